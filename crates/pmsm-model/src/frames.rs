@@ -1,0 +1,257 @@
+//! Reference frames and the transforms between them — the one place in the workspace where they live.
+//!
+//! Conventions (see `docs/conventions.md`):
+//! - phase axes a, b, c at 0°, +120°, −120°;
+//! - **amplitude-invariant** Clarke transform: a balanced set of peak `I` gives `|iαβ| = I` and
+//!   `iα = ia`;
+//! - Park rotates αβ by the electrical angle θ of the rotor d axis (magnet north):
+//!   `d = α cos θ + β sin θ`, `q = −α sin θ + β cos θ`.
+//!
+//! Other crates reuse these types rather than re-deriving the transforms.
+
+use crate::Real;
+use core::ops::{Add, Mul, Neg, Sub};
+
+/// Three phase quantities (currents, voltages or flux linkages) on the a, b, c axes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Abc<T> {
+    /// Phase a (axis at 0°).
+    pub a: T,
+    /// Phase b (axis at +120°).
+    pub b: T,
+    /// Phase c (axis at −120°).
+    pub c: T,
+}
+
+/// A space vector in the stationary two-axis frame (α on phase a).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AlphaBeta<T> {
+    /// α component (along phase a).
+    pub alpha: T,
+    /// β component (90° ahead of α).
+    pub beta: T,
+}
+
+/// A space vector in the rotor frame (d on the magnet north axis, q 90° ahead).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Dq<T> {
+    /// Direct-axis component.
+    pub d: T,
+    /// Quadrature-axis component.
+    pub q: T,
+}
+
+impl<T> Abc<T> {
+    /// Builds a phase triple.
+    pub const fn new(a: T, b: T, c: T) -> Self {
+        Self { a, b, c }
+    }
+}
+
+impl<T> AlphaBeta<T> {
+    /// Builds an αβ vector.
+    pub const fn new(alpha: T, beta: T) -> Self {
+        Self { alpha, beta }
+    }
+}
+
+impl<T> Dq<T> {
+    /// Builds a dq vector.
+    pub const fn new(d: T, q: T) -> Self {
+        Self { d, q }
+    }
+}
+
+impl<T: Real> Abc<T> {
+    /// Amplitude-invariant Clarke transform; the zero-sequence component is dropped.
+    ///
+    /// ```
+    /// use pmsm_model::frames::Abc;
+    /// let v = Abc::new(1.0, -0.5, -0.5).to_alpha_beta();
+    /// assert!((v.alpha - 1.0_f64).abs() < 1e-15 && v.beta.abs() < 1e-15);
+    /// ```
+    #[inline]
+    pub fn to_alpha_beta(self) -> AlphaBeta<T> {
+        let third = T::of(1.0 / 3.0);
+        AlphaBeta {
+            alpha: (self.a + self.a - self.b - self.c) * third,
+            beta: (self.b - self.c) * T::of(1.0 / 3f64.sqrt()),
+        }
+    }
+
+    /// Zero-sequence component `(a + b + c) / 3`.
+    #[inline]
+    pub fn zero_sequence(self) -> T {
+        (self.a + self.b + self.c) * T::of(1.0 / 3.0)
+    }
+
+    /// Phase `k` (0 = a, 1 = b, 2 = c); any other index gives phase c.
+    #[inline]
+    pub fn phase(self, k: usize) -> T {
+        match k {
+            0 => self.a,
+            1 => self.b,
+            _ => self.c,
+        }
+    }
+
+    /// The triple as an array `[a, b, c]`.
+    #[inline]
+    pub fn to_array(self) -> [T; 3] {
+        [self.a, self.b, self.c]
+    }
+
+    /// Applies `f` to each phase.
+    #[inline]
+    pub fn map(self, mut f: impl FnMut(T) -> T) -> Self {
+        Abc::new(f(self.a), f(self.b), f(self.c))
+    }
+}
+
+impl<T: Real> AlphaBeta<T> {
+    /// Inverse amplitude-invariant Clarke transform (zero sequence = 0).
+    #[inline]
+    pub fn to_abc(self) -> Abc<T> {
+        let h = T::of(0.5);
+        let s = T::of(0.5 * 3f64.sqrt()) * self.beta;
+        Abc { a: self.alpha, b: -h * self.alpha + s, c: -h * self.alpha - s }
+    }
+
+    /// Park transform by the electrical angle `theta`.
+    #[inline]
+    pub fn to_dq(self, theta: T) -> Dq<T> {
+        Rotation::new(theta).park(self)
+    }
+
+    /// Euclidean magnitude (the peak of the phase quantity for a balanced set).
+    #[inline]
+    pub fn norm(self) -> T {
+        self.alpha.hypot(self.beta)
+    }
+
+    /// Angle of the vector from the α axis, in (−π, π].
+    #[inline]
+    pub fn angle(self) -> T {
+        self.beta.atan2(self.alpha)
+    }
+
+    /// Unit vector at angle `theta` from α.
+    #[inline]
+    pub fn from_angle(theta: T) -> Self {
+        let (s, c) = theta.sin_cos();
+        AlphaBeta { alpha: c, beta: s }
+    }
+}
+
+impl<T: Real> Dq<T> {
+    /// Inverse Park transform by the electrical angle `theta`.
+    #[inline]
+    pub fn to_alpha_beta(self, theta: T) -> AlphaBeta<T> {
+        Rotation::new(theta).inverse_park(self)
+    }
+
+    /// Euclidean magnitude.
+    #[inline]
+    pub fn norm(self) -> T {
+        self.d.hypot(self.q)
+    }
+}
+
+/// A precomputed rotation by an angle, for applying Park and inverse Park repeatedly without
+/// recomputing `sin` and `cos`.
+///
+/// ```
+/// use pmsm_model::frames::{AlphaBeta, Rotation};
+/// let r = Rotation::new(0.3_f64);
+/// let v = AlphaBeta::new(1.2, -0.4);
+/// let back = r.inverse_park(r.park(v));
+/// assert!((back.alpha - v.alpha).abs() < 1e-15 && (back.beta - v.beta).abs() < 1e-15);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotation<T> {
+    /// `sin θ`.
+    pub sin: T,
+    /// `cos θ`.
+    pub cos: T,
+}
+
+impl<T: Real> Rotation<T> {
+    /// The rotation by `theta` (rad).
+    #[inline]
+    pub fn new(theta: T) -> Self {
+        let (sin, cos) = theta.sin_cos();
+        Self { sin, cos }
+    }
+
+    /// αβ → dq.
+    #[inline]
+    pub fn park(self, v: AlphaBeta<T>) -> Dq<T> {
+        Dq {
+            d: v.alpha * self.cos + v.beta * self.sin,
+            q: -v.alpha * self.sin + v.beta * self.cos,
+        }
+    }
+
+    /// dq → αβ.
+    #[inline]
+    pub fn inverse_park(self, v: Dq<T>) -> AlphaBeta<T> {
+        AlphaBeta {
+            alpha: v.d * self.cos - v.q * self.sin,
+            beta: v.d * self.sin + v.q * self.cos,
+        }
+    }
+}
+
+/// Wraps an angle into `[0, 2π)`.
+///
+/// ```
+/// use pmsm_model::frames::wrap_2pi;
+/// assert!((wrap_2pi(-0.5_f64) - (2.0 * core::f64::consts::PI - 0.5)).abs() < 1e-15);
+/// ```
+#[inline]
+pub fn wrap_2pi<T: Real>(theta: T) -> T {
+    let tau = T::TAU();
+    let r = theta - (theta / tau).floor() * tau;
+    // Rounding can land exactly on 2π for tiny negative inputs.
+    if r >= tau { r - tau } else { r }
+}
+
+/// Wraps an angle into `[−π, π)`.
+#[inline]
+pub fn wrap_pi<T: Real>(theta: T) -> T {
+    wrap_2pi(theta + T::PI()) - T::PI()
+}
+
+/// The signed smallest difference `a − b`, in `[−π, π)`.
+#[inline]
+pub fn angle_diff<T: Real>(a: T, b: T) -> T {
+    wrap_pi(a - b)
+}
+
+macro_rules! vector_ops {
+    ($ty:ident { $($f:ident),+ }) => {
+        impl<T: Real> Add for $ty<T> {
+            type Output = Self;
+            #[inline]
+            fn add(self, o: Self) -> Self { $ty { $($f: self.$f + o.$f),+ } }
+        }
+        impl<T: Real> Sub for $ty<T> {
+            type Output = Self;
+            #[inline]
+            fn sub(self, o: Self) -> Self { $ty { $($f: self.$f - o.$f),+ } }
+        }
+        impl<T: Real> Neg for $ty<T> {
+            type Output = Self;
+            #[inline]
+            fn neg(self) -> Self { $ty { $($f: -self.$f),+ } }
+        }
+        impl<T: Real> Mul<T> for $ty<T> {
+            type Output = Self;
+            #[inline]
+            fn mul(self, k: T) -> Self { $ty { $($f: self.$f * k),+ } }
+        }
+    };
+}
+vector_ops!(Abc { a, b, c });
+vector_ops!(AlphaBeta { alpha, beta });
+vector_ops!(Dq { d, q });

@@ -1,0 +1,3 @@
+//! Command-line program for the sensorless PMSM drive.
+
+fn main() {}

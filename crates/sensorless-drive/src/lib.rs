@@ -1,0 +1,2 @@
+//! Sensorless salient-PMSM drive: EKF process model, start-up state machine (pulse detection, EKF seeding, closed loop), scenarios and the benchmarked control step.
+
