@@ -186,19 +186,13 @@ impl<T: Real> Rotation<T> {
     /// αβ → dq.
     #[inline]
     pub fn park(self, v: AlphaBeta<T>) -> Dq<T> {
-        Dq {
-            d: v.alpha * self.cos + v.beta * self.sin,
-            q: -v.alpha * self.sin + v.beta * self.cos,
-        }
+        Dq { d: v.alpha * self.cos + v.beta * self.sin, q: -v.alpha * self.sin + v.beta * self.cos }
     }
 
     /// dq → αβ.
     #[inline]
     pub fn inverse_park(self, v: Dq<T>) -> AlphaBeta<T> {
-        AlphaBeta {
-            alpha: v.d * self.cos - v.q * self.sin,
-            beta: v.d * self.sin + v.q * self.cos,
-        }
+        AlphaBeta { alpha: v.d * self.cos - v.q * self.sin, beta: v.d * self.sin + v.q * self.cos }
     }
 }
 

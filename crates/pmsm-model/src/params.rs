@@ -243,11 +243,7 @@ impl<T: Real> InverterParams<T> {
     /// The paper's inverter: 316 V DC link, 5 kHz PWM, no dead time.
     pub fn chbeb2009() -> Self {
         let t = chbeb2009::TABLE_III;
-        Self {
-            dc_voltage: T::of(t.dc_voltage),
-            pwm_frequency: T::of(t.pwm_frequency),
-            dead_time: T::zero(),
-        }
+        Self { dc_voltage: T::of(t.dc_voltage), pwm_frequency: T::of(t.pwm_frequency), dead_time: T::zero() }
     }
 
     /// DC-link voltage `Vdc` (V).

@@ -13,9 +13,7 @@ use num_traits::{Float, FloatConst};
 /// fn half<T: Real>(x: T) -> T { x * T::of(0.5) }
 /// assert_eq!(half(3.0_f32), 1.5);
 /// ```
-pub trait Real:
-    Float + FloatConst + Debug + Display + Default + Send + Sync + 'static
-{
+pub trait Real: Float + FloatConst + Debug + Display + Default + Send + Sync + 'static {
     /// Converts an `f64` literal or parameter into this type (rounding for `f32`).
     fn of(x: f64) -> Self;
     /// Converts this value to `f64` (exact for both `f32` and `f64`).
