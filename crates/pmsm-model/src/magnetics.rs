@@ -1,0 +1,238 @@
+//! Magnetic models: the map between dq flux linkages and dq currents.
+//!
+//! The simulator integrates flux linkages (the true state of a magnetic circuit) and asks a
+//! [`MagneticModel`] for the currents, so any monotone flux–current map can be plugged in: the
+//! [`Linear`] model (constant `Ld`, `Lq`), the [`SaturatingD`] d-axis saturation with magnet bias that the
+//! long-pulse polarity test needs, or a user-supplied one. Flux linkages include the magnet's `ψf`
+//! on the d axis; the frame is the amplitude-invariant dq frame.
+
+use crate::Real;
+use crate::frames::Dq;
+use crate::params::{MotorParams, ParamError, positive};
+
+/// A flux–current map in the rotor frame. Implementations must be invertible (`current` and `flux`
+/// inverse of each other) and conservative (`id` a function of `ψd` only and `iq` of `ψq` only, or more
+/// generally the gradient of [`MagneticModel::energy`]).
+pub trait MagneticModel<T: Real> {
+    /// dq currents for the total dq flux linkages `psi` (magnet included).
+    fn current(&self, psi: Dq<T>) -> Dq<T>;
+    /// dq flux linkages for the dq currents `i` (the inverse of [`MagneticModel::current`]).
+    fn flux(&self, i: Dq<T>) -> Dq<T>;
+    /// Field energy `1.5 ∫ (id dψd + iq dψq)` from the no-current state to `psi` (J), so that
+    /// `dW/dt = 1.5 (id dψd/dt + iq dψq/dt)` in the power balance.
+    fn energy(&self, psi: Dq<T>) -> T;
+    /// Incremental inductances `(∂ψd/∂id, ∂ψq/∂iq)` at `psi` (H).
+    fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T>;
+}
+
+/// Constant inductances: `ψd = Ld id + ψf`, `ψq = Lq iq`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Linear<T> {
+    ld: T,
+    lq: T,
+    psi_f: T,
+}
+
+impl<T: Real> Linear<T> {
+    /// The linear magnetics of a motor.
+    pub fn new(params: &MotorParams<T>) -> Self {
+        Self { ld: params.ld(), lq: params.lq(), psi_f: params.psi_f() }
+    }
+}
+
+impl<T: Real> MagneticModel<T> for Linear<T> {
+    #[inline]
+    fn current(&self, psi: Dq<T>) -> Dq<T> {
+        Dq::new((psi.d - self.psi_f) / self.ld, psi.q / self.lq)
+    }
+    #[inline]
+    fn flux(&self, i: Dq<T>) -> Dq<T> {
+        Dq::new(self.ld * i.d + self.psi_f, self.lq * i.q)
+    }
+    fn energy(&self, psi: Dq<T>) -> T {
+        let i = self.current(psi);
+        T::of(0.75) * (self.ld * i.d * i.d + self.lq * i.q * i.q)
+    }
+    fn incremental_inductance(&self, _psi: Dq<T>) -> Dq<T> {
+        Dq::new(self.ld, self.lq)
+    }
+}
+
+/// d-axis saturation with magnet bias; the q axis stays linear.
+///
+/// `id(ψd) = A u + B u^N − (A + B)` with `u = ψd / ψf`, so `id = 0` at `ψd = ψf` and the incremental
+/// inductance there is `ψf / (A + N B)`. Current that adds to the magnet flux (`u > 1`) drives the
+/// `u^N` term up and saturates the iron; current that opposes it (`u < 1`) sees an almost linear
+/// characteristic. `A, B > 0` make the map strictly increasing, hence invertible.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaturatingD<T> {
+    a: T,
+    b: T,
+    n: i32,
+    psi_f: T,
+    lq: T,
+}
+
+/// Exponent `N` of the saturation term used by the built-in calibration.
+pub const SATURATION_EXPONENT: i32 = 5;
+
+impl<T: Real> SaturatingD<T> {
+    /// Builds the model from its coefficients `A`, `B` (A), exponent `N ≥ 2`, and the motor's `ψf`, `Lq`.
+    pub fn new(a: T, b: T, n: i32, params: &MotorParams<T>) -> Result<Self, ParamError> {
+        if n < 2 {
+            return Err(ParamError { field: "n", value: f64::from(n), expected: ">= 2" });
+        }
+        Ok(Self {
+            a: positive("a", a)?,
+            b: positive("b", b)?,
+            n,
+            psi_f: params.psi_f(),
+            lq: params.lq(),
+        })
+    }
+
+    /// The model with `A + N B = ψf / Ld`, i.e. the incremental d inductance at `ψd = ψf` equals the
+    /// motor's `Ld`, and the given `B`.
+    pub fn with_ld_and_b(params: &MotorParams<T>, b: T, n: i32) -> Result<Self, ParamError> {
+        let a = params.psi_f() / params.ld() - T::of(f64::from(n)) * b;
+        Self::new(a, b, n, params)
+    }
+
+    /// The calibration of the built-in Table III motor (see [`calibrate_b`] and `docs/models.md`):
+    /// incremental `Ld` at `ψd = ψf` equals 5.47 mH, and a 300 µs (100) pulse from 316 V at θ = 0 peaks at
+    /// `2 Tr / Kt` = 14.317 A.
+    pub fn chbeb2009() -> Self {
+        let params = MotorParams::<T>::chbeb2009();
+        let b = T::of(CHBEB2009_B);
+        let a = params.psi_f() / params.ld() - T::of(f64::from(SATURATION_EXPONENT)) * b;
+        Self { a, b, n: SATURATION_EXPONENT, psi_f: params.psi_f(), lq: params.lq() }
+    }
+
+    /// Coefficient `A` (A).
+    pub fn a(&self) -> T {
+        self.a
+    }
+    /// Coefficient `B` (A).
+    pub fn b(&self) -> T {
+        self.b
+    }
+    /// Exponent `N`.
+    pub fn exponent(&self) -> i32 {
+        self.n
+    }
+
+    fn id_of_u(&self, u: T) -> T {
+        self.a * u + self.b * u.powi(self.n) - (self.a + self.b)
+    }
+
+    fn did_du(&self, u: T) -> T {
+        self.a + T::of(f64::from(self.n)) * self.b * u.powi(self.n - 1)
+    }
+
+    /// `u = ψd/ψf` with `id(u) = id`, by Newton's method safeguarded by bisection (the map is strictly
+    /// increasing, so a bracket always exists).
+    fn u_of_id(&self, id: T) -> T {
+        let f = |u: T| self.id_of_u(u) - id;
+        let mut lo = -T::one();
+        let mut hi = T::one() + T::one();
+        while f(lo) > T::zero() {
+            lo = lo + lo;
+        }
+        while f(hi) < T::zero() {
+            hi = hi + hi;
+        }
+        let mut u = T::one() + id / self.did_du(T::one());
+        if !(u > lo && u < hi) {
+            u = (lo + hi) * T::of(0.5);
+        }
+        for _ in 0..100 {
+            let fu = f(u);
+            if fu > T::zero() {
+                hi = u;
+            } else {
+                lo = u;
+            }
+            let mut next = u - fu / self.did_du(u);
+            if !(next > lo && next < hi) {
+                next = (lo + hi) * T::of(0.5);
+            }
+            if (next - u).abs() <= T::epsilon() * (T::one() + u.abs()) {
+                return next;
+            }
+            u = next;
+        }
+        u
+    }
+}
+
+/// `B` of the built-in calibration (A), reproduced by [`calibrate_b`] in the tests.
+pub const CHBEB2009_B: f64 = 0.131_633_837_52;
+
+impl<T: Real> MagneticModel<T> for SaturatingD<T> {
+    #[inline]
+    fn current(&self, psi: Dq<T>) -> Dq<T> {
+        Dq::new(self.id_of_u(psi.d / self.psi_f), psi.q / self.lq)
+    }
+    fn flux(&self, i: Dq<T>) -> Dq<T> {
+        Dq::new(self.u_of_id(i.d) * self.psi_f, self.lq * i.q)
+    }
+    fn energy(&self, psi: Dq<T>) -> T {
+        let u = psi.d / self.psi_f;
+        let one = T::one();
+        let n1 = T::of(f64::from(self.n + 1));
+        let wd = self.psi_f
+            * (self.a * (u * u - one) * T::of(0.5) + self.b * (u.powi(self.n + 1) - one) / n1
+                - (self.a + self.b) * (u - one));
+        let iq = psi.q / self.lq;
+        T::of(1.5) * wd + T::of(0.75) * self.lq * iq * iq
+    }
+    fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T> {
+        Dq::new(self.psi_f / self.did_du(psi.d / self.psi_f), self.lq)
+    }
+}
+
+/// Finds `B` such that a d-axis voltage pulse `vd` of length `duration` on the stopped motor (starting
+/// from zero current) ends at `target_peak` amperes of `id`, with `A + N B = ψf / Ld`.
+///
+/// The pulse is integrated on `dψd/dt = vd − Rs id(ψd)` with RK4 (`steps` steps), and `B` is found by
+/// bisection in `(0, ψf / (N Ld))`. Returns `None` when the target lies outside what that range can give.
+pub fn calibrate_b<T: Real>(
+    params: &MotorParams<T>,
+    vd: T,
+    duration: T,
+    target_peak: T,
+    n: i32,
+    steps: usize,
+) -> Option<T> {
+    let peak = |b: T| -> Option<T> {
+        let model = SaturatingD::with_ld_and_b(params, b, n).ok()?;
+        let h = duration / T::of(steps as f64);
+        let f = |psi: T| vd - params.rs() * model.id_of_u(psi / params.psi_f());
+        let mut psi = params.psi_f();
+        for _ in 0..steps {
+            let k1 = f(psi);
+            let k2 = f(psi + k1 * h * T::of(0.5));
+            let k3 = f(psi + k2 * h * T::of(0.5));
+            let k4 = f(psi + k3 * h);
+            psi = psi + (k1 + (k2 + k3) * T::of(2.0) + k4) * h * T::of(1.0 / 6.0);
+        }
+        Some(model.id_of_u(psi / params.psi_f()))
+    };
+    let b_max = params.psi_f() / (params.ld() * T::of(f64::from(n)));
+    let (mut lo, mut hi) = (b_max * T::of(1e-9), b_max * (T::one() - T::of(1e-9)));
+    if peak(lo)? > target_peak || peak(hi)? < target_peak {
+        return None;
+    }
+    for _ in 0..200 {
+        let mid = (lo + hi) * T::of(0.5);
+        if peak(mid)? < target_peak {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= T::epsilon() * hi {
+            break;
+        }
+    }
+    Some((lo + hi) * T::of(0.5))
+}

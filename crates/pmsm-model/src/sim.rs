@@ -1,0 +1,251 @@
+//! The fixed-step plant simulator: motor (any [`MagneticModel`]), rotor and inverter.
+//!
+//! The state is the stator flux linkage in the stationary frame `(ψα, ψβ)`, the electrical speed `ω`
+//! and the unwrapped electrical angle `θ`. Integrating flux (not current) lets any flux–current map,
+//! saturating or not, be used without inverting an inductance matrix; currents follow from the
+//! magnetic model in the rotor frame. Voltages are phase-to-neutral with the neutral floating, so only
+//! their αβ part acts. Every input is held constant over the interval it is applied for, and RK4
+//! sub-steps never straddle an inverter edge.
+
+use crate::Real;
+use crate::dq;
+use crate::frames::{Abc, AlphaBeta, Dq, Rotation, wrap_2pi};
+use crate::integrate::{rk4_step, substeps};
+use crate::inverter::{Carrier, PwmMode, SwitchState, averaged_phase_voltages};
+use crate::magnetics::MagneticModel;
+use crate::mechanics::{Load, speed_derivative};
+use crate::params::{InverterParams, MotorParams};
+
+/// How the rotor moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RotorMode {
+    /// Held at its angle with zero speed (standstill pulse tests).
+    #[default]
+    Locked,
+    /// Driven at a constant speed (set with [`Simulator::set_speed`]).
+    FixedSpeed,
+    /// Free, accelerated by the electromagnetic torque against load and friction.
+    Free,
+}
+
+/// Default largest RK4 sub-step (s): `ω h` = 0.02 rad at 4000 rpm on the built-in motor.
+pub const DEFAULT_MAX_SUBSTEP: f64 = 10e-6;
+
+/// A PMSM on a two-level inverter, integrated with fixed-step RK4.
+#[derive(Debug, Clone)]
+pub struct Simulator<T, M> {
+    params: MotorParams<T>,
+    magnetics: M,
+    mode: RotorMode,
+    load: Load<T>,
+    x: [T; 4],
+    time: T,
+    max_substep: T,
+}
+
+impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
+    /// A simulator at rest: zero current, zero speed, θ = 0, t = 0.
+    ///
+    /// ```
+    /// use pmsm_model::frames::Abc;
+    /// use pmsm_model::magnetics::Linear;
+    /// use pmsm_model::params::MotorParams;
+    /// use pmsm_model::sim::{RotorMode, Simulator};
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
+    /// sim.step_voltages(Abc::new(10.0, -5.0, -5.0), 1e-3);
+    /// assert!(sim.currents().a > 0.0);
+    /// ```
+    pub fn new(params: MotorParams<T>, magnetics: M, mode: RotorMode) -> Self {
+        let psi0 = magnetics.flux(Dq::default());
+        Self {
+            params,
+            magnetics,
+            mode,
+            load: Load::none(),
+            x: [psi0.d, psi0.q, T::zero(), T::zero()],
+            time: T::zero(),
+            max_substep: T::of(DEFAULT_MAX_SUBSTEP),
+        }
+    }
+
+    /// Sets the largest RK4 sub-step (s); non-positive or non-finite values are ignored.
+    pub fn set_max_substep(&mut self, h: T) {
+        if h.is_finite() && h > T::zero() {
+            self.max_substep = h;
+        }
+    }
+
+    /// Sets the rotor mode; `Locked` also zeroes the speed.
+    pub fn set_mode(&mut self, mode: RotorMode) {
+        self.mode = mode;
+        if mode == RotorMode::Locked {
+            self.x[2] = T::zero();
+        }
+    }
+
+    /// Sets the load torque model.
+    pub fn set_load(&mut self, load: Load<T>) {
+        self.load = load;
+    }
+
+    /// Moves the rotor to electrical angle `theta`, keeping the dq currents.
+    pub fn set_angle(&mut self, theta: T) {
+        let i = self.currents_dq();
+        self.x[3] = theta;
+        self.set_currents_dq(i);
+    }
+
+    /// Sets the electrical speed `omega` (rad/s); ignored while `Locked`.
+    pub fn set_speed(&mut self, omega: T) {
+        if self.mode != RotorMode::Locked {
+            self.x[2] = omega;
+        }
+    }
+
+    /// Sets the dq currents (through the magnetic model's flux).
+    pub fn set_currents_dq(&mut self, i: Dq<T>) {
+        let psi = self.magnetics.flux(i).to_alpha_beta(self.x[3]);
+        self.x[0] = psi.alpha;
+        self.x[1] = psi.beta;
+    }
+
+    /// Resets the clock to `t`.
+    pub fn set_time(&mut self, t: T) {
+        self.time = t;
+    }
+
+    /// The motor parameters.
+    pub fn params(&self) -> &MotorParams<T> {
+        &self.params
+    }
+    /// The magnetic model.
+    pub fn magnetics(&self) -> &M {
+        &self.magnetics
+    }
+    /// The rotor mode.
+    pub fn mode(&self) -> RotorMode {
+        self.mode
+    }
+    /// Simulated time (s).
+    pub fn time(&self) -> T {
+        self.time
+    }
+    /// Electrical speed ω (rad/s).
+    pub fn speed(&self) -> T {
+        self.x[2]
+    }
+    /// Mechanical speed Ω (rad/s).
+    pub fn speed_mech(&self) -> T {
+        self.x[2] / self.params.np()
+    }
+    /// Electrical angle wrapped to `[0, 2π)`.
+    pub fn angle(&self) -> T {
+        wrap_2pi(self.x[3])
+    }
+    /// Electrical angle as integrated, without wrapping (counts turns).
+    pub fn angle_unwrapped(&self) -> T {
+        self.x[3]
+    }
+    /// Stator flux linkage in the stationary frame (Wb).
+    pub fn flux_alpha_beta(&self) -> AlphaBeta<T> {
+        AlphaBeta::new(self.x[0], self.x[1])
+    }
+    /// Stator flux linkage in the rotor frame (Wb).
+    pub fn flux_dq(&self) -> Dq<T> {
+        self.flux_alpha_beta().to_dq(self.x[3])
+    }
+    /// dq currents (A).
+    pub fn currents_dq(&self) -> Dq<T> {
+        self.magnetics.current(self.flux_dq())
+    }
+    /// αβ currents (A).
+    pub fn currents_alpha_beta(&self) -> AlphaBeta<T> {
+        self.currents_dq().to_alpha_beta(self.x[3])
+    }
+    /// Phase currents (A).
+    pub fn currents(&self) -> Abc<T> {
+        self.currents_alpha_beta().to_abc()
+    }
+    /// Electromagnetic torque (N m).
+    pub fn torque(&self) -> T {
+        dq::torque(&self.params, self.flux_dq(), self.currents_dq())
+    }
+    /// Field energy stored in the winding (J), from the magnetic model.
+    pub fn magnetic_energy(&self) -> T {
+        self.magnetics.energy(self.flux_dq())
+    }
+    /// The raw state `[ψα, ψβ, ω, θ]`.
+    pub fn state(&self) -> [T; 4] {
+        self.x
+    }
+
+    fn derivative(&self, x: &[T; 4], v: AlphaBeta<T>) -> [T; 4] {
+        let rot = Rotation::new(x[3]);
+        let psi = rot.park(AlphaBeta::new(x[0], x[1]));
+        let i = self.magnetics.current(psi);
+        let i_ab = rot.inverse_park(i);
+        let domega = match self.mode {
+            RotorMode::Free => {
+                speed_derivative(&self.params, dq::torque(&self.params, psi, i), x[2], &self.load)
+            }
+            RotorMode::Locked | RotorMode::FixedSpeed => T::zero(),
+        };
+        [v.alpha - self.params.rs() * i_ab.alpha, v.beta - self.params.rs() * i_ab.beta, domega, x[2]]
+    }
+
+    /// Applies phase-to-neutral voltages `v` (held constant) for `dt` seconds.
+    pub fn step_voltages(&mut self, v: Abc<T>, dt: T) {
+        if !(dt > T::zero()) {
+            return;
+        }
+        let v_ab = v.to_alpha_beta();
+        let n = substeps(dt, self.max_substep);
+        let h = dt / T::of(n as f64);
+        let mut x = self.x;
+        for _ in 0..n {
+            x = rk4_step(&mut |_t, x: &[T; 4]| self.derivative(x, v_ab), self.time, &x, h);
+        }
+        self.x = x;
+        self.time = self.time + dt;
+    }
+
+    /// Applies the inverter switch state `s` from a DC link `vdc` for `dt` seconds.
+    pub fn step_switch_state(&mut self, s: SwitchState, vdc: T, dt: T) {
+        self.step_voltages(s.phase_voltages(vdc), dt);
+    }
+
+    /// Applies duties `duties` (in `[0, 1]`, clamped) through the inverter for `dt` seconds. The carrier
+    /// runs free from `t = 0`, so a call may start and end anywhere within a carrier period.
+    pub fn step_pwm(&mut self, duties: Abc<T>, inverter: &InverterParams<T>, mode: PwmMode, dt: T) {
+        let vdc = inverter.dc_voltage();
+        match mode {
+            PwmMode::Averaged => {
+                let td = inverter.dead_time() * inverter.pwm_frequency();
+                self.step_voltages(averaged_phase_voltages(duties, vdc, td, self.currents()), dt);
+            }
+            PwmMode::Switching => {
+                let period = inverter.pwm_period();
+                let carrier = Carrier::new(period, inverter.dead_time());
+                let end = self.time + dt;
+                let tiny = period * T::of(1e-9);
+                let mut segs = [(T::zero(), SwitchState::S000); 7];
+                while end - self.time > tiny {
+                    let mut k = (self.time / period).floor();
+                    if (k + T::one()) * period - self.time <= tiny {
+                        k = k + T::one();
+                    }
+                    let start = k * period;
+                    let stop = (start + period).min(end);
+                    let n = carrier.segments(start, self.time, stop, duties, self.currents(), &mut segs);
+                    for &(seg_end, state) in &segs[..n] {
+                        self.step_switch_state(state, vdc, seg_end - self.time);
+                        self.time = seg_end;
+                    }
+                    self.time = stop;
+                }
+                self.time = end;
+            }
+        }
+    }
+}
