@@ -1,0 +1,178 @@
+//! The `pmsm-model` simulator behind the [`Probe`] trait (feature `sim`).
+//!
+//! [`SimProbe`] pulses a simulated machine — locked or free rotor, any magnetic model, an optional current
+//! sensor with noise and ADC — exactly as an inverter would: the pulse is one switch state from the DC link.
+//! The decay after a pulse is active, so that a whole test stays within a few milliseconds: first the
+//! opposite vector until the current along the pulsed axis returns to zero (the fast part, at full voltage),
+//! then a proportional current regulator on period-averaged voltages, limited to the inverter's linear
+//! range `Vdc/√3`, drives the remaining current (the part across the pulsed axis) below a tolerance.
+
+use crate::{PhaseCurrents, Probe, ProbeError, ProbeErrorKind, SwitchVector};
+use pmsm_model::Real;
+use pmsm_model::frames::{Abc, AlphaBeta};
+use pmsm_model::inverter::SwitchState;
+use pmsm_model::magnetics::MagneticModel;
+use pmsm_model::sensor::CurrentSensor;
+use pmsm_model::sim::Simulator;
+
+/// Why a simulated pulse failed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SimProbeError {
+    /// A pulse or timeout that is not positive and finite (s).
+    InvalidDuration {
+        /// The rejected duration (s).
+        value: f64,
+    },
+    /// The current was still above the tolerance when the timeout ran out.
+    DecayTimeout {
+        /// The largest phase current left (A).
+        residual: f64,
+    },
+}
+
+impl ProbeError for SimProbeError {
+    fn kind(&self) -> ProbeErrorKind {
+        match self {
+            SimProbeError::InvalidDuration { .. } => ProbeErrorKind::InvalidRequest,
+            SimProbeError::DecayTimeout { .. } => ProbeErrorKind::DecayTimeout,
+        }
+    }
+}
+
+impl core::fmt::Display for SimProbeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SimProbeError::InvalidDuration { value } => write!(f, "pulse duration {value} s is invalid"),
+            SimProbeError::DecayTimeout { residual } => write!(f, "{residual} A left after the decay timeout"),
+        }
+    }
+}
+
+impl core::error::Error for SimProbeError {}
+
+/// A simulated machine on an ideal two-level inverter, seen through the [`Probe`] trait.
+///
+/// ```
+/// use pmsm_model::magnetics::Linear;
+/// use pmsm_model::params::MotorParams;
+/// use pmsm_model::sim::{RotorMode, Simulator};
+/// use pulse_position::sim::SimProbe;
+/// use pulse_position::{Detector, DetectorConfig};
+///
+/// let p = MotorParams::<f64>::chbeb2009();
+/// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
+/// sim.set_angle(1.0);
+/// let mut probe = SimProbe::new(sim, 316.0);
+/// let r = Detector::new(DetectorConfig::default()).unwrap().detect(&mut probe).unwrap();
+/// assert!((r.angle_mod_pi - 1.0).abs() < 1e-3);
+/// ```
+#[derive(Debug, Clone)]
+pub struct SimProbe<T: Real, M> {
+    sim: Simulator<T, M>,
+    dc_voltage: T,
+    sensor: Option<CurrentSensor<T>>,
+    last: Option<SwitchVector>,
+    step: T,
+    tolerance: T,
+    gain: T,
+}
+
+impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
+    /// Wraps `sim`, fed from a DC link of `dc_voltage` volts, with exact current read-back.
+    ///
+    /// The decay regulator runs at a 1 µs step with gain `Ld / 5 µs` and stops below 0.1 mA.
+    pub fn new(sim: Simulator<T, M>, dc_voltage: T) -> Self {
+        let gain = sim.params().ld() / T::of(5e-6);
+        Self { sim, dc_voltage, sensor: None, last: None, step: T::of(1e-6), tolerance: T::of(1e-4), gain }
+    }
+
+    /// Reads the currents through `sensor` (noise, offset, gain, ADC) instead of exactly.
+    pub fn with_sensor(mut self, sensor: CurrentSensor<T>) -> Self {
+        self.sensor = Some(sensor);
+        self
+    }
+
+    /// Sets the current (A) below which the decay is complete; non-positive values are ignored.
+    pub fn with_decay_tolerance(mut self, tolerance: T) -> Self {
+        if tolerance > T::zero() && tolerance.is_finite() {
+            self.tolerance = tolerance;
+        }
+        self
+    }
+
+    /// The simulator (rotor angle, speed, time, currents).
+    pub fn simulator(&self) -> &Simulator<T, M> {
+        &self.sim
+    }
+
+    /// The simulator, mutably (to move the rotor between tests, for instance).
+    pub fn simulator_mut(&mut self) -> &mut Simulator<T, M> {
+        &mut self.sim
+    }
+
+    /// Unwraps the simulator.
+    pub fn into_simulator(self) -> Simulator<T, M> {
+        self.sim
+    }
+
+    fn state(v: SwitchVector) -> SwitchState {
+        SwitchState::from_bits(v.bits())
+    }
+}
+
+fn check<T: Real>(t: T) -> Result<(), SimProbeError> {
+    if t > T::zero() && t.is_finite() { Ok(()) } else { Err(SimProbeError::InvalidDuration { value: t.to_f64() }) }
+}
+
+fn max_abs<T: Real>(i: Abc<T>) -> T {
+    i.a.abs().max(i.b.abs()).max(i.c.abs())
+}
+
+impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
+    type Error = SimProbeError;
+
+    fn pulse(&mut self, vector: SwitchVector, duration: T) -> Result<PhaseCurrents<T>, SimProbeError> {
+        check(duration)?;
+        self.sim.step_switch_state(Self::state(vector), self.dc_voltage, duration);
+        self.last = Some(vector);
+        let i = self.sim.currents();
+        let m = match self.sensor.as_mut() {
+            Some(s) => s.measure(i),
+            None => i,
+        };
+        Ok(PhaseCurrents::new(m.a, m.b, m.c))
+    }
+
+    fn decay(&mut self, timeout: T) -> Result<T, SimProbeError> {
+        check(timeout)?;
+        let start = self.sim.time();
+        let elapsed = |sim: &Simulator<T, M>| sim.time() - start;
+        if let Some(v) = self.last.take() {
+            let back = Self::state(v.opposite());
+            while elapsed(&self.sim) < timeout {
+                let i = self.sim.currents();
+                if v.along(PhaseCurrents::new(i.a, i.b, i.c)) <= T::zero() {
+                    break;
+                }
+                self.sim.step_switch_state(back, self.dc_voltage, self.step);
+            }
+        }
+        let v_max = self.dc_voltage / T::of(3f64.sqrt());
+        loop {
+            let i = self.sim.currents();
+            if max_abs(i) < self.tolerance {
+                return Ok(elapsed(&self.sim));
+            }
+            if elapsed(&self.sim) >= timeout {
+                return Err(SimProbeError::DecayTimeout { residual: max_abs(i).to_f64() });
+            }
+            let i_ab = self.sim.currents_alpha_beta();
+            let mut v = AlphaBeta::new(-self.gain * i_ab.alpha, -self.gain * i_ab.beta);
+            let n = v.norm();
+            if n > v_max {
+                v = AlphaBeta::new(v.alpha * v_max / n, v.beta * v_max / n);
+            }
+            self.sim.step_voltages(v.to_abc(), self.step);
+        }
+    }
+}
