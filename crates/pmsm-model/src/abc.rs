@@ -58,13 +58,7 @@ pub fn flux<T: Real>(p: &MotorParams<T>, i: Abc<T>, theta: T) -> Abc<T> {
 
 /// `d(ia, ib, ic)/dt` for phase currents `i` (summing to zero), speed `omega`, angle `theta` and phase
 /// voltages `v` (any common-mode part is rejected, as the floating neutral does).
-pub fn current_derivative<T: Real>(
-    p: &MotorParams<T>,
-    i: Abc<T>,
-    omega: T,
-    theta: T,
-    v: Abc<T>,
-) -> Abc<T> {
+pub fn current_derivative<T: Real>(p: &MotorParams<T>, i: Abc<T>, omega: T, theta: T, v: Abc<T>) -> Abc<T> {
     let l = inductance(p, theta);
     let dl_i = mat_vec(&inductance_derivative(p, theta), &i.to_array());
     let dm = magnet_flux_derivative(p, theta).to_array();

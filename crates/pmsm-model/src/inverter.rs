@@ -36,8 +36,7 @@ impl SwitchState {
     /// (111): zero vector, all upper switches on.
     pub const S111: Self = Self { bits: 0b111 };
     /// The six active vectors in order of increasing angle (0°, 60°, …, 300°).
-    pub const ACTIVE: [Self; 6] =
-        [Self::S100, Self::S110, Self::S010, Self::S011, Self::S001, Self::S101];
+    pub const ACTIVE: [Self; 6] = [Self::S100, Self::S110, Self::S010, Self::S011, Self::S001, Self::S101];
 
     /// Builds a state from the three leg states (C1 = phase a).
     pub const fn new(c1: bool, c2: bool, c3: bool) -> Self {
@@ -119,7 +118,9 @@ pub fn averaged_phase_voltages<T: Real>(
     currents: Abc<T>,
 ) -> Abc<T> {
     let eff = |d: T, i: T| clamp01(d - dead_time_fraction * sign(i));
-    pole_to_phase(Abc::new(eff(duties.a, currents.a), eff(duties.b, currents.b), eff(duties.c, currents.c)) * vdc)
+    pole_to_phase(
+        Abc::new(eff(duties.a, currents.a), eff(duties.b, currents.b), eff(duties.c, currents.c)) * vdc,
+    )
 }
 
 fn sign<T: Real>(x: T) -> T {

@@ -82,13 +82,7 @@ impl<T: Real> SaturatingD<T> {
         if n < 2 {
             return Err(ParamError { field: "n", value: f64::from(n), expected: ">= 2" });
         }
-        Ok(Self {
-            a: positive("a", a)?,
-            b: positive("b", b)?,
-            n,
-            psi_f: params.psi_f(),
-            lq: params.lq(),
-        })
+        Ok(Self { a: positive("a", a)?, b: positive("b", b)?, n, psi_f: params.psi_f(), lq: params.lq() })
     }
 
     /// The model with `A + N B = ψf / Ld`, i.e. the incremental d inductance at `ψd = ψf` equals the

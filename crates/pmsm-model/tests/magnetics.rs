@@ -20,3 +20,80 @@ fn calibration_reproduces_the_built_in_constant() {
     println!("calibrated B = {b:.10}");
     assert!((b - CHBEB2009_B).abs() < 1e-8 * CHBEB2009_B, "B = {b}");
 }
+
+#[test]
+fn incremental_ld_at_the_magnet_flux_equals_table_iii() {
+    let p = MotorParams::<f64>::chbeb2009();
+    let m = SaturatingD::<f64>::chbeb2009();
+    let l = m.incremental_inductance(Dq::new(p.psi_f(), 0.0));
+    assert!((l.d - p.ld()).abs() < 1e-12 && (l.q - p.lq()).abs() < 1e-15);
+    // And by finite differences of the flux map around zero current.
+    let h = 1e-4;
+    let fd = (m.flux(Dq::new(h, 0.0)).d - m.flux(Dq::new(-h, 0.0)).d) / (2.0 * h);
+    assert!((fd - p.ld()).abs() < 1e-9 * 1e3, "{fd}");
+}
+
+#[test]
+fn flux_and_current_maps_are_inverse() {
+    let m = SaturatingD::<f64>::chbeb2009();
+    for k in -300..=300 {
+        let i = Dq::new(k as f64 * 0.1, -0.07 * k as f64);
+        let back = m.current(m.flux(i));
+        assert!((back.d - i.d).abs() < 1e-10 && (back.q - i.q).abs() < 1e-12, "{i:?} -> {back:?}");
+    }
+}
+
+/// Peak phase-a current of a (100) pulse of `duration` on the locked rotor at electrical angle `theta`.
+fn peak<M: MagneticModel<f64>>(mag: M, theta: f64, duration: f64) -> f64 {
+    let p = MotorParams::<f64>::chbeb2009();
+    let mut sim = Simulator::new(p, mag, RotorMode::Locked);
+    sim.set_angle(theta);
+    sim.set_max_substep(1e-6);
+    sim.step_switch_state(SwitchState::S100, TABLE_III.dc_voltage, duration);
+    sim.currents().a
+}
+
+#[test]
+fn long_pulse_at_theta_zero_peaks_at_twice_rated_current() {
+    let i = peak(SaturatingD::chbeb2009(), 0.0, TABLE_III.long_pulse);
+    assert!((i - target_peak()).abs() < 1e-3, "{i} A vs {} A", target_peak());
+}
+
+#[test]
+fn saturation_makes_the_long_pulse_see_the_magnet_polarity() {
+    let p = MotorParams::<f64>::chbeb2009();
+    let (north, south) = (0.0, std::f64::consts::PI);
+    let sat_n = peak(SaturatingD::chbeb2009(), north, TABLE_III.long_pulse);
+    let sat_s = peak(SaturatingD::chbeb2009(), south, TABLE_III.long_pulse);
+    let lin_n = peak(Linear::new(&p), north, TABLE_III.long_pulse);
+    let lin_s = peak(Linear::new(&p), south, TABLE_III.long_pulse);
+    println!(
+        "long pulse peaks: saturating N {sat_n:.3} A / S {sat_s:.3} A, linear N {lin_n:.3} / S {lin_s:.3}"
+    );
+    assert!(sat_n > sat_s + 2.0, "saturating: N {sat_n} vs S {sat_s}");
+    assert!((lin_n - lin_s).abs() < 1e-12, "linear: N {lin_n} vs S {lin_s}");
+    // Opposing the magnet, the d axis stays nearly linear: within 5 % of the linear peak.
+    assert!((sat_s - lin_s).abs() < 0.05 * lin_s, "S {sat_s} vs linear {lin_s}");
+}
+
+/// A 30 µs pulse moves ψd by about 10 % of ψf, where the u⁵ term already bends the curve slightly:
+/// the peak differs from the linear one by ≈ 1.3 % at θ = 0 (1.166 A vs 1.151 A).
+#[test]
+fn short_pulses_stay_nearly_linear() {
+    let p = MotorParams::<f64>::chbeb2009();
+    for theta in [0.0, std::f64::consts::PI] {
+        let sat = peak(SaturatingD::chbeb2009(), theta, TABLE_III.short_pulse);
+        let lin = peak(Linear::new(&p), theta, TABLE_III.short_pulse);
+        assert!((sat - lin).abs() < 0.015 * lin, "θ = {theta}: {sat} vs {lin}");
+    }
+}
+
+#[test]
+fn invalid_saturation_coefficients_are_rejected() {
+    let p = MotorParams::<f64>::chbeb2009();
+    assert_eq!(SaturatingD::new(-1.0, 0.1, 5, &p).unwrap_err().field, "a");
+    assert_eq!(SaturatingD::new(1.0, f64::NAN, 5, &p).unwrap_err().field, "b");
+    assert_eq!(SaturatingD::new(1.0, 0.1, 1, &p).unwrap_err().field, "n");
+    // B too large for the Ld constraint makes A negative.
+    assert_eq!(SaturatingD::with_ld_and_b(&p, 5.0, 5).unwrap_err().field, "a");
+}
