@@ -1,2 +1,41 @@
-//! Field-oriented control for salient PMSMs: PI with anti-windup, decoupled dq current loop, speed loop, MTPA, SVPWM; no_std, f32/f64, no allocation.
-#![no_std]
+//! Field-oriented control (FOC) for a salient-pole PMSM, usable with any angle source — an encoder
+//! or an estimator such as an EKF.
+//!
+//! One call per sample, [`FocController::step`], runs the whole chain:
+//!
+//! speed PI ([`SpeedController`]) → current reference, `id = 0` or MTPA ([`CurrentReference`]) →
+//! decoupled dq current PIs with the DC-link voltage limit and sample-and-hold compensation
+//! ([`CurrentController`]) → space-vector PWM ([`Svpwm`]).
+//!
+//! [`FocController::step_current`] bypasses the speed loop (start-up, tests). The seams are two small
+//! traits, [`AngleSource`] and [`PwmSink`]. The gains follow the rules in [`tuning`]; the preset
+//! [`FocConfig::chbeb2009`] is tuned for the built-in motor (Table III of Chbeb et al. 2009).
+//!
+//! Conventions are those of `pmsm-model`, whose frames this crate reuses: amplitude-invariant
+//! Clarke/Park, θ the electrical angle of the d axis (magnet north) from phase a, speeds in electrical
+//! rad/s. Generic over `f32`/`f64`, `no_std` without the default `std` feature (enable `libm`), no
+//! allocation; configuration is validated at construction and non-finite inputs are rejected with
+//! typed errors.
+#![doc = include_str!("../README.md")]
+#![cfg_attr(not(feature = "std"), no_std)]
+
+mod config;
+mod controller;
+pub mod current;
+mod error;
+mod pi;
+mod reference;
+mod seams;
+mod speed;
+mod svpwm;
+pub mod tuning;
+
+pub use config::{FocConfig, Machine, Tuning};
+pub use controller::{CurrentInput, FocController, FocInput, FocOutput};
+pub use current::{CurrentController, CurrentStep};
+pub use error::{ConfigError, InputError};
+pub use pi::{Pi, PiGains};
+pub use reference::{CurrentReference, CurrentStrategy};
+pub use seams::{AngleSource, PwmSink, RotorState};
+pub use speed::{SpeedController, SpeedStep};
+pub use svpwm::{Edges, Modulation, Segment, Svpwm};

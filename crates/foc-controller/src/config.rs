@@ -1,0 +1,194 @@
+//! Controller configuration: the controller's model of the motor, gains and limits, validated when a
+//! [`FocController`](crate::FocController) is built; plus the tuned preset for the built-in motor.
+
+use crate::error::{ConfigError, check, non_negative, positive};
+use crate::pi::PiGains;
+use crate::reference::CurrentStrategy;
+use crate::tuning::{current_gains, current_loop_delay, speed_gains};
+use pmsm_model::Real;
+use pmsm_model::params::{InverterParams, MotorParams, chbeb2009::TABLE_III};
+
+/// The motor as the controller believes it to be (it may differ from the real one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Machine<T> {
+    /// Stator resistance `Rs` (Ω).
+    pub rs: T,
+    /// d-axis inductance `Ld` (H).
+    pub ld: T,
+    /// q-axis inductance `Lq` (H).
+    pub lq: T,
+    /// Magnet flux linkage `ψf` (Wb, amplitude-invariant).
+    pub psi_f: T,
+    /// Pole pairs `np`.
+    pub pole_pairs: T,
+    /// Inertia `J` (kg m²), for tuning the speed loop.
+    pub inertia: T,
+}
+
+impl<T: Real> Machine<T> {
+    /// The controller's model taken from validated motor parameters.
+    pub fn from_params(p: &MotorParams<T>) -> Self {
+        Self {
+            rs: p.rs(),
+            ld: p.ld(),
+            lq: p.lq(),
+            psi_f: p.psi_f(),
+            pole_pairs: p.np(),
+            inertia: p.inertia(),
+        }
+    }
+
+    /// Electrical acceleration per ampere of q current at `id = 0`, `1.5 np² ψf / J` (rad/s² per A).
+    pub fn speed_plant_gain(&self) -> T {
+        T::of(1.5) * self.pole_pairs * self.pole_pairs * self.psi_f / self.inertia
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("machine.rs", self.rs)?;
+        positive("machine.ld", self.ld)?;
+        positive("machine.lq", self.lq)?;
+        positive("machine.psi_f", self.psi_f)?;
+        check("machine.pole_pairs", self.pole_pairs, |v| v >= T::one(), "finite and >= 1")?;
+        positive("machine.inertia", self.inertia)?;
+        Ok(())
+    }
+}
+
+/// Bandwidth choices from which [`FocConfig::tuned`] computes the gains (see [`crate::tuning`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tuning<T> {
+    /// Closed-loop bandwidth `ωc` of both current loops (rad/s).
+    pub current_bandwidth: T,
+    /// Symmetric-optimum spacing factor `a > 1` of the speed loop.
+    pub speed_spacing: T,
+}
+
+impl<T: Real> Tuning<T> {
+    /// The choice for Table III at `Ts = 500 µs`: `ωc = 1000 rad/s` (`ωc Ts = 0.5`, a 2 % settling in
+    /// 8 samples = 4 ms) and `a = 4` (62° phase margin, speed crossover ≈ 197 rad/s).
+    pub fn chbeb2009() -> Self {
+        Self { current_bandwidth: T::of(1000.0), speed_spacing: T::of(4.0) }
+    }
+}
+
+/// Everything a [`FocController`](crate::FocController) needs. Fields are public: build one, change
+/// what you need, and let [`FocController::new`](crate::FocController::new) validate it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FocConfig<T> {
+    /// Control sampling period `Ts` (s); the duties are held for one sample.
+    pub sample_time: T,
+    /// DC-link voltage `Vdc` (V).
+    pub dc_voltage: T,
+    /// Radius of the voltage circle as a fraction of the linear limit `Vdc/√3`, in `(0, 2/√3]`.
+    /// Up to 1 the modulator stays linear; above 1 the command may leave the inscribed circle and the
+    /// modulator scales it onto the hexagon (over-modulation, with low-order harmonics).
+    pub modulation_limit: T,
+    /// The controller's model of the motor (decoupling, MTPA).
+    pub machine: Machine<T>,
+    /// d-axis current PI (V per A).
+    pub current_d: PiGains<T>,
+    /// q-axis current PI (V per A).
+    pub current_q: PiGains<T>,
+    /// Speed PI (A per electrical rad/s).
+    pub speed: PiGains<T>,
+    /// Current limit `Im` (A, peak phase current): bounds the speed loop output and current commands.
+    pub max_current: T,
+    /// How the current amplitude is split between d and q.
+    pub strategy: CurrentStrategy,
+    /// Angle advance `k_adv` in samples: the inverse Park uses `θ + k_adv ω Ts`. `0.5` when the
+    /// duties apply from the sampling instant (the centre of the hold), `1.5` with one sample of
+    /// computation delay. In `[0, 4]`.
+    pub angle_advance: T,
+    /// Divide the command by `sinc(ω Ts / 2)` so that the mean rotor-frame voltage over the hold
+    /// equals the demand.
+    pub hold_compensation: bool,
+}
+
+impl<T: Real> FocConfig<T> {
+    /// Gains by the rules of [`crate::tuning`] for `machine`, with `id = 0`, `k_adv = 0.5`, hold
+    /// compensation on and the full linear range (`modulation_limit = 1`).
+    pub fn tuned(
+        machine: Machine<T>,
+        dc_voltage: T,
+        sample_time: T,
+        max_current: T,
+        tuning: Tuning<T>,
+    ) -> Result<Self, ConfigError> {
+        machine.validate()?;
+        let ts = positive("sample_time", sample_time)?;
+        let wc = positive("current_bandwidth", tuning.current_bandwidth)?;
+        let a = check("speed_spacing", tuning.speed_spacing, |v| v > T::one(), "finite and > 1")?;
+        Ok(Self::from_valid_tuning(machine, dc_voltage, ts, max_current, wc, a))
+    }
+
+    fn from_valid_tuning(machine: Machine<T>, dc_voltage: T, ts: T, max_current: T, wc: T, a: T) -> Self {
+        let t_sigma = current_loop_delay(ts, wc);
+        Self {
+            sample_time: ts,
+            dc_voltage,
+            modulation_limit: T::one(),
+            machine,
+            current_d: current_gains(machine.rs, machine.ld, ts, wc),
+            current_q: current_gains(machine.rs, machine.lq, ts, wc),
+            speed: speed_gains(machine.speed_plant_gain(), t_sigma, a),
+            max_current,
+            strategy: CurrentStrategy::ZeroD,
+            angle_advance: T::of(0.5),
+            hold_compensation: true,
+        }
+    }
+
+    /// The built-in motor (Table III): `Ts = 500 µs`, `Vdc = 316 V`, `Im = 15 A`, tuned with
+    /// [`Tuning::chbeb2009`], `id = 0` as in the paper.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// let cfg = FocConfig::<f32>::chbeb2009();
+    /// assert_eq!(cfg.max_current, 15.0);
+    /// assert!(FocController::new(cfg).is_ok());
+    /// ```
+    pub fn chbeb2009() -> Self {
+        let t = Tuning::chbeb2009();
+        Self::from_valid_tuning(
+            Machine::from_params(&MotorParams::chbeb2009()),
+            InverterParams::<T>::chbeb2009().dc_voltage(),
+            T::of(TABLE_III.sampling_period),
+            T::of(TABLE_III.max_phase_current),
+            t.current_bandwidth,
+            t.speed_spacing,
+        )
+    }
+
+    /// The same configuration with another current strategy.
+    pub fn with_strategy(mut self, strategy: CurrentStrategy) -> Self {
+        self.strategy = strategy;
+        self
+    }
+
+    /// Checks every field (the gains are checked again by the PI constructors).
+    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+        positive("sample_time", self.sample_time)?;
+        positive("dc_voltage", self.dc_voltage)?;
+        check(
+            "modulation_limit",
+            self.modulation_limit,
+            |v| v > T::zero() && v <= T::of(2.0 / 3f64.sqrt()),
+            "in (0, 2/sqrt(3)]",
+        )?;
+        self.machine.validate()?;
+        positive("max_current", self.max_current)?;
+        check("angle_advance", self.angle_advance, |v| v >= T::zero() && v <= T::of(4.0), "in [0, 4]")?;
+        let gains = [
+            ("current_d.kp", self.current_d.kp),
+            ("current_d.ki", self.current_d.ki),
+            ("current_q.kp", self.current_q.kp),
+            ("current_q.ki", self.current_q.ki),
+            ("speed.kp", self.speed.kp),
+            ("speed.ki", self.speed.ki),
+        ];
+        for (field, g) in gains {
+            non_negative(field, g)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,207 @@
+//! The dq current controller: two PI loops with decoupling, the DC-link voltage limit, compensation
+//! of the sample-and-hold, and space-vector modulation.
+//!
+//! One sample, in order:
+//! 1. Park the measured αβ current with the sampled angle θ.
+//! 2. PI on each axis, plus the decoupling feedforward from the motor model (measured currents):
+//!    `vd = PI_d − ω Lq iq`, `vq = PI_q + ω (Ld id + ψf)`.
+//! 3. Divide by the hold gain (below) and limit to the circle `|v| ≤ m Vdc/√3`, **d axis first**:
+//!    the d voltage is kept and the q voltage gets what is left, so near the limit the drive loses
+//!    torque rather than control of the d current (whose drift would raise the voltage demand further).
+//! 4. Inverse Park with the advanced angle `θ + k_adv ω Ts`, then SVPWM.
+//! 5. Both PIs track the voltage actually applied (anti-windup, see [`crate::Pi`]).
+//!
+//! **Why the advance and the hold gain.** The duties are held for the whole sample `Ts` (the αβ
+//! voltage is constant) while the rotor turns by `ω Ts` — 60° electrical at 4000 rpm. Seen from the
+//! rotor, the voltage rotates backwards through that angle, so its mean over the sample is the
+//! command rotated back by `ω Ts / 2` and shortened by `sinc(ω Ts / 2) = sin(x)/x`. Rotating the
+//! command forward by half the hold (`k_adv = 0.5`; `1.5` when the hardware applies the duties one
+//! sample late) and dividing it by the sinc makes the *mean* rotor-frame voltage equal the
+//! controller's demand. The limit in step 3 is applied to what the inverter must produce, i.e. after
+//! the division.
+
+use crate::error::{InputError, check_common, finite_input};
+use crate::pi::{Pi, PiGains};
+use crate::svpwm::{Modulation, Svpwm};
+use pmsm_model::Real;
+use pmsm_model::frames::{Abc, AlphaBeta, Dq, Rotation};
+
+/// What one current-controller sample produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentStep<T> {
+    /// The measured current in the rotor frame (A).
+    pub i_dq: Dq<T>,
+    /// The mean rotor-frame voltage applied over the coming sample, after all limits (V).
+    pub v_dq: Dq<T>,
+    /// The αβ voltage command actually modulated, held for the coming sample (V).
+    pub v_ab: AlphaBeta<T>,
+    /// Duties of the three legs, in `[0, 1]`.
+    pub duties: Abc<T>,
+    /// Whether the voltage limit (circle or hexagon) acted this sample.
+    pub voltage_limited: bool,
+}
+
+/// Motor constants the current controller needs (the controller's *model*, which may differ from the
+/// real motor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Decoupling<T> {
+    pub(crate) ld: T,
+    pub(crate) lq: T,
+    pub(crate) psi_f: T,
+}
+
+/// Decoupled dq current controller with voltage limit, delay compensation and SVPWM.
+///
+/// Built by [`crate::FocController`] from a validated [`crate::FocConfig`]; reach it through
+/// [`crate::FocController::step_current`] or [`crate::FocController::current_controller`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentController<T> {
+    pi_d: Pi<T>,
+    pi_q: Pi<T>,
+    model: Decoupling<T>,
+    modulator: Svpwm<T>,
+    v_max: T,
+    /// `k_adv Ts`: the angle advance is this times ω.
+    advance: T,
+    half_ts: T,
+    hold_compensation: bool,
+}
+
+impl<T: Real> CurrentController<T> {
+    /// Assembles a controller from already validated parts.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_parts(
+        d: PiGains<T>,
+        q: PiGains<T>,
+        ts: T,
+        model: Decoupling<T>,
+        modulator: Svpwm<T>,
+        v_max: T,
+        k_adv: T,
+        hold_compensation: bool,
+    ) -> Result<Self, crate::ConfigError> {
+        // The PI clamps never act: the vector limit below decides and the PIs track it.
+        let wide = T::of(4.0) * v_max;
+        Ok(Self {
+            pi_d: Pi::new(d, ts, -wide, wide)?,
+            pi_q: Pi::new(q, ts, -wide, wide)?,
+            model,
+            modulator,
+            v_max,
+            advance: k_adv * ts,
+            half_ts: T::of(0.5) * ts,
+            hold_compensation,
+        })
+    }
+
+    /// One sample with measured αβ current `i_ab` (A), rotor angle `theta` and electrical speed
+    /// `omega` (rad/s) at the sampling instant, and the reference `i_ref` (A, rotor frame).
+    ///
+    /// Non-finite inputs are rejected and leave the state untouched.
+    pub fn step(
+        &mut self,
+        i_ab: AlphaBeta<T>,
+        theta: T,
+        omega: T,
+        i_ref: Dq<T>,
+    ) -> Result<CurrentStep<T>, InputError> {
+        check_common(i_ab, theta, omega)?;
+        finite_input("i_d_ref", i_ref.d)?;
+        finite_input("i_q_ref", i_ref.q)?;
+        Ok(self.step_valid(i_ab, theta, omega, i_ref))
+    }
+
+    /// [`CurrentController::step`] for inputs already known to be finite.
+    #[inline]
+    pub(crate) fn step_valid(
+        &mut self,
+        i_ab: AlphaBeta<T>,
+        theta: T,
+        omega: T,
+        i_ref: Dq<T>,
+    ) -> CurrentStep<T> {
+        let m = &self.model;
+        let i = Rotation::new(theta).park(i_ab);
+        let e = i_ref - i;
+        let ff = Dq::new(-omega * m.lq * i.q, omega * (m.ld * i.d + m.psi_f));
+        let demand = Dq::new(self.pi_d.unlimited(e.d), self.pi_q.unlimited(e.q)) + ff;
+
+        let g = if self.hold_compensation { hold_gain(omega * self.half_ts) } else { T::one() };
+        let wanted = demand * (T::one() / g);
+        let (cmd, circle_limited) = limit_d_first(wanted, self.v_max);
+
+        let v_ab = Rotation::new(theta + self.advance * omega).inverse_park(cmd);
+        let Modulation { duties, v_ab, scale } = self.modulator.modulate(v_ab);
+        let applied = cmd * (scale * g);
+        self.pi_d.track(e.d, applied.d - ff.d);
+        self.pi_q.track(e.q, applied.q - ff.q);
+        CurrentStep {
+            i_dq: i,
+            v_dq: applied,
+            v_ab,
+            duties,
+            voltage_limited: circle_limited || scale < T::one(),
+        }
+    }
+
+    /// The radius of the voltage circle the command is limited to (V).
+    pub fn voltage_limit(&self) -> T {
+        self.v_max
+    }
+
+    /// The d- and q-axis PI controllers (for inspection).
+    pub fn pi(&self) -> (&Pi<T>, &Pi<T>) {
+        (&self.pi_d, &self.pi_q)
+    }
+
+    /// Clears both integrators.
+    pub fn reset(&mut self) {
+        self.pi_d.reset();
+        self.pi_q.reset();
+    }
+}
+
+/// `sin(x)/x` for the hold of the voltage over a sample, `x = ω Ts / 2`, clamped to `|x| ≤ π/2`
+/// (a sample of more than half an electrical turn is outside any sensible operation; the clamp keeps
+/// the gain ≥ 2/π). Degree-8 Taylor polynomial: error < 3e-6 at the clamp, < 1e-10 at 4000 rpm.
+#[inline]
+fn hold_gain<T: Real>(x: T) -> T {
+    let x = x.abs().min(T::FRAC_PI_2());
+    let x2 = x * x;
+    T::one()
+        - x2 * (T::of(1.0 / 6.0)
+            - x2 * (T::of(1.0 / 120.0) - x2 * (T::of(1.0 / 5040.0) - x2 * T::of(1.0 / 362_880.0))))
+}
+
+/// Limits `v` to the circle of radius `r`, keeping `vd` (clipped to `±r`) and giving `vq` the rest.
+#[inline]
+fn limit_d_first<T: Real>(v: Dq<T>, r: T) -> (Dq<T>, bool) {
+    let d = v.d.max(-r).min(r);
+    let q_max = (r * r - d * d).max(T::zero()).sqrt();
+    let q = v.q.max(-q_max).min(q_max);
+    (Dq::new(d, q), d != v.d || q != v.q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hold_gain_matches_sinc() {
+        for k in 0..=100 {
+            let x = f64::from(k) * core::f64::consts::FRAC_PI_2 / 100.0;
+            let exact = if x == 0.0 { 1.0 } else { x.sin() / x };
+            assert!((hold_gain(x) - exact).abs() < 3e-6, "x = {x}");
+        }
+    }
+
+    #[test]
+    fn d_first_limit_keeps_d_and_stays_on_circle() {
+        let (v, hit) = limit_d_first(Dq::new(-120.0, 160.0_f64), 182.0);
+        assert!(hit);
+        assert_eq!(v.d, -120.0);
+        assert!((v.d.hypot(v.q) - 182.0).abs() < 1e-9);
+        let (v, hit) = limit_d_first(Dq::new(30.0, -40.0_f64), 182.0);
+        assert!(!hit && v == Dq::new(30.0, -40.0));
+    }
+}

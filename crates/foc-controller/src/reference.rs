@@ -1,0 +1,80 @@
+//! Current references: from a signed current amplitude to a dq current, by `id = 0` or MTPA.
+//!
+//! The speed loop commands a signed current *amplitude* `is ∈ [−Im, Im]`; the strategy splits it into
+//! `id`, `iq` with `id² + iq² = is²`, so the current limit holds in both strategies.
+//!
+//! **MTPA** (maximum torque per ampere). With `Te = 1.5 np (ψf iq + (Ld − Lq) id iq)`, put
+//! `id = −I sin β`, `iq = I cos β` at fixed `I`. Setting `dTe/dβ = 0` gives
+//! `−ψf I sin β + (Lq − Ld) I² cos 2β = 0`, a quadratic in `sin β` whose root near `β = 0` is
+//!
+//! `id = (ψf − √(ψf² + 8 (Lq − Ld)² I²)) / (4 (Lq − Ld)) = −2 (Lq − Ld) I² / (ψf + √(ψf² + 8 (Lq − Ld)² I²))`.
+//!
+//! The second form is used: it has no cancellation, tends to `id = 0` for a non-salient motor and
+//! gives the correct (positive) `id` for `Ld > Lq`.
+
+use pmsm_model::Real;
+use pmsm_model::frames::Dq;
+
+/// How the current amplitude is split between the d and q axes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CurrentStrategy {
+    /// `id = 0`, `iq = is` (the paper's choice): torque is linear in the current.
+    #[default]
+    ZeroD,
+    /// Maximum torque per ampere for a salient motor (uses the reluctance torque).
+    Mtpa,
+}
+
+/// Maps a signed current amplitude to a dq current reference (constants precomputed).
+///
+/// ```
+/// use foc_controller::{CurrentReference, CurrentStrategy};
+/// let r = CurrentReference::new(CurrentStrategy::Mtpa, 5.47e-3, 7.58e-3, 0.061467_f64);
+/// let i = r.dq(15.0);
+/// assert!((i.d.hypot(i.q) - 15.0).abs() < 1e-12 && i.d < 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentReference<T> {
+    strategy: CurrentStrategy,
+    /// `2 (Lq − Ld)`.
+    two_dl: T,
+    /// `8 (Lq − Ld)²`.
+    eight_dl2: T,
+    psi_f: T,
+    psi_f2: T,
+}
+
+impl<T: Real> CurrentReference<T> {
+    /// A reference generator for a motor with inductances `ld`, `lq` (H) and magnet flux `psi_f`
+    /// (Wb); the values are taken as given (the controller's configuration validates them).
+    pub fn new(strategy: CurrentStrategy, ld: T, lq: T, psi_f: T) -> Self {
+        let dl = lq - ld;
+        Self {
+            strategy,
+            two_dl: T::of(2.0) * dl,
+            eight_dl2: T::of(8.0) * dl * dl,
+            psi_f,
+            psi_f2: psi_f * psi_f,
+        }
+    }
+
+    /// The strategy in use.
+    pub fn strategy(&self) -> CurrentStrategy {
+        self.strategy
+    }
+
+    /// The dq current for the signed amplitude `is` (A): the sign of `is` is the sign of the torque.
+    #[inline]
+    pub fn dq(&self, is: T) -> Dq<T> {
+        match self.strategy {
+            CurrentStrategy::ZeroD => Dq::new(T::zero(), is),
+            CurrentStrategy::Mtpa => {
+                let i2 = is * is;
+                let id = -self.two_dl * i2 / (self.psi_f + (self.psi_f2 + self.eight_dl2 * i2).sqrt());
+                // |id| < |is| always (the root is sin β with |β| < 45°); max() guards rounding.
+                let iq = (i2 - id * id).max(T::zero()).sqrt();
+                Dq::new(id, if is < T::zero() { -iq } else { iq })
+            }
+        }
+    }
+}
