@@ -97,7 +97,7 @@ impl<T: Real> FocController<T> {
         let modulator = Svpwm::new(c.dc_voltage)?;
         let v_max = c.modulation_limit * modulator.linear_limit();
         let reference = CurrentReference::new(c.strategy, m.ld, m.lq, m.psi_f);
-        let model = Decoupling { ld: m.ld, lq: m.lq, psi_f: m.psi_f };
+        let model = Decoupling::new(m.rs, m.ld, m.lq, m.psi_f, c.current_d, c.current_q, c.sample_time);
         Ok(Self {
             speed: SpeedController::new(c.speed, c.sample_time, c.max_current, reference)?,
             current: CurrentController::from_parts(

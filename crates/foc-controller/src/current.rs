@@ -3,8 +3,11 @@
 //!
 //! One sample, in order:
 //! 1. Park the measured αβ current with the sampled angle θ.
-//! 2. PI on each axis, plus the decoupling feedforward from the motor model (measured currents):
-//!    `vd = PI_d − ω Lq iq`, `vq = PI_q + ω (Ld id + ψf)`.
+//! 2. PI on each axis, plus the decoupling feedforward from the motor model:
+//!    `vd = PI_d − ω Lq īq`, `vq = PI_q + ω (Ld īd + ψf)`, with `ī` the mean current expected over
+//!    the coming sample, `ī = i + κ (i* − i)`. The loop moves the current by `(1 − p)` of the error
+//!    per sample (`p` its closed-loop pole), so `κ = (1 − p)/2`; with the measured current alone
+//!    (`κ = 0`) an iq step at 2000 rpm pushes id to 1.2 A, with `κ = (1 − p)/2` to 0.13 A.
 //! 3. Divide by the hold gain (below) and limit to the circle `|v| ≤ m Vdc/√3`, **d axis first**:
 //!    the d voltage is kept and the q voltage gets what is left, so near the limit the drive loses
 //!    torque rather than control of the d current (whose drift would raise the voltage demand further).
@@ -48,6 +51,19 @@ pub(crate) struct Decoupling<T> {
     pub(crate) ld: T,
     pub(crate) lq: T,
     pub(crate) psi_f: T,
+    /// `κ` for the d and q axes: `(1 − p)/2`, `1 − p = Kp (1 − e^{−R Ts / L}) / R`.
+    pub(crate) kappa: Dq<T>,
+}
+
+impl<T: Real> Decoupling<T> {
+    /// The model with the feedforward weights `κ` for PI gains `d`, `q` (see the module docs).
+    pub(crate) fn new(rs: T, ld: T, lq: T, psi_f: T, d: PiGains<T>, q: PiGains<T>, ts: T) -> Self {
+        let kappa = |l: T, kp: T| {
+            let one_minus_p = kp * (T::one() - (-rs * ts / l).exp()) / rs;
+            (T::of(0.5) * one_minus_p).max(T::zero()).min(T::of(0.5))
+        };
+        Self { ld, lq, psi_f, kappa: Dq::new(kappa(ld, d.kp), kappa(lq, q.kp)) }
+    }
 }
 
 /// Decoupled dq current controller with voltage limit, delay compensation and SVPWM.
@@ -123,7 +139,8 @@ impl<T: Real> CurrentController<T> {
         let m = &self.model;
         let i = Rotation::new(theta).park(i_ab);
         let e = i_ref - i;
-        let ff = Dq::new(-omega * m.lq * i.q, omega * (m.ld * i.d + m.psi_f));
+        let mean = Dq::new(i.d + m.kappa.d * e.d, i.q + m.kappa.q * e.q);
+        let ff = Dq::new(-omega * m.lq * mean.q, omega * (m.ld * mean.d + m.psi_f));
         let demand = Dq::new(self.pi_d.unlimited(e.d), self.pi_q.unlimited(e.q)) + ff;
 
         let g = if self.hold_compensation { hold_gain(omega * self.half_ts) } else { T::one() };
