@@ -80,9 +80,11 @@ pub struct SimProbe<T: Real, M> {
 impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
     /// Wraps `sim`, fed from a DC link of `dc_voltage` volts, with exact current read-back.
     ///
-    /// The decay regulator runs at a 1 µs step with gain `Ld / 5 µs` and stops below 0.1 mA.
+    /// The decay regulator runs at a 1 µs step with gain `Ld / 3 µs` (a closed-loop time constant of about
+    /// 3 µs, stiff enough that a slowly moving rotor's back-EMF leaves well under 0.1 mA) and stops below
+    /// 0.1 mA.
     pub fn new(sim: Simulator<T, M>, dc_voltage: T) -> Self {
-        let gain = sim.params().ld() / T::of(5e-6);
+        let gain = sim.params().ld() / T::of(3e-6);
         Self { sim, dc_voltage, sensor: None, last: None, step: T::of(1e-6), tolerance: T::of(1e-4), gain }
     }
 
