@@ -12,6 +12,11 @@
 use crate::Real;
 use core::ops::{Add, Mul, Neg, Sub};
 
+/// 1/√3 (a literal: `f64::sqrt` is not available in `core`).
+const FRAC_1_SQRT_3: f64 = 0.577_350_269_189_625_8;
+/// √3/2.
+const SQRT_3_2: f64 = 0.866_025_403_784_438_6;
+
 /// Three phase quantities (currents, voltages or flux linkages) on the a, b, c axes.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Abc<T> {
@@ -75,7 +80,7 @@ impl<T: Real> Abc<T> {
         let third = T::of(1.0 / 3.0);
         AlphaBeta {
             alpha: (self.a + self.a - self.b - self.c) * third,
-            beta: (self.b - self.c) * T::of(1.0 / 3f64.sqrt()),
+            beta: (self.b - self.c) * T::of(FRAC_1_SQRT_3),
         }
     }
 
@@ -113,7 +118,7 @@ impl<T: Real> AlphaBeta<T> {
     #[inline]
     pub fn to_abc(self) -> Abc<T> {
         let h = T::of(0.5);
-        let s = T::of(0.5 * 3f64.sqrt()) * self.beta;
+        let s = T::of(SQRT_3_2) * self.beta;
         Abc { a: self.alpha, b: -h * self.alpha + s, c: -h * self.alpha - s }
     }
 

@@ -198,7 +198,7 @@ impl<T: Real> Carrier<T> {
                 }
             }
         }
-        edges[..n].sort_by(|x, y| x.partial_cmp(y).unwrap_or(core::cmp::Ordering::Equal));
+        edges[..n].sort_unstable_by(|x, y| x.partial_cmp(y).unwrap_or(core::cmp::Ordering::Equal));
         let state_at = |t: T| {
             let hi = |k: usize| t >= iv[k].0 && t < iv[k].1;
             SwitchState::new(hi(0), hi(1), hi(2))

@@ -30,3 +30,8 @@ pub mod sensor;
 pub mod sim;
 
 pub use real::Real;
+
+// The README's examples run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

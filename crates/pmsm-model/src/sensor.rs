@@ -39,7 +39,7 @@ impl<T: Real> CurrentSensorSpec<T> {
         if self.adc_bits == 0 {
             T::zero()
         } else {
-            self.full_scale * T::of(2.0) / T::of(2f64.powi(self.adc_bits as i32))
+            self.full_scale * T::of(2.0) / T::of((1u64 << self.adc_bits) as f64)
         }
     }
 }

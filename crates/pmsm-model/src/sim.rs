@@ -196,7 +196,7 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
 
     /// Applies phase-to-neutral voltages `v` (held constant) for `dt` seconds.
     pub fn step_voltages(&mut self, v: Abc<T>, dt: T) {
-        if !(dt > T::zero()) {
+        if dt.is_nan() || dt <= T::zero() {
             return;
         }
         let v_ab = v.to_alpha_beta();

@@ -130,3 +130,21 @@ fn inverse_clarke_puts_phase_b_at_plus_120_degrees() {
         assert!((abc.c - 7.0 * (th + third).cos()).abs() < 1e-12);
     }
 }
+
+/// The paper's eq. 22: with the (100) vector on the stopped motor and no leakage,
+/// `dia/dt = 4/9 (L0 + L2 cos 2θ) / (L0² − L2²) · Vab`. It holds (our L2 has the paper's sign: positive
+/// for Lq > Ld); the abc model with its floating-neutral solution reproduces it at every angle.
+#[test]
+fn paper_eq_22_initial_current_slope_holds_without_leakage() {
+    let p = MotorParams::<f64>::chbeb2009();
+    assert_eq!(p.leakage(), 0.0);
+    let vdc = TABLE_III.dc_voltage;
+    let v = SwitchState::S100.phase_voltages(vdc);
+    for deg in 0..360 {
+        let th = (deg as f64).to_radians();
+        let slope = pmsm_model::abc::current_derivative(&p, Abc::default(), 0.0, th, v).a;
+        let (l0, l2) = (p.l0(), p.l2());
+        let eq22 = 4.0 / 9.0 * (l0 + l2 * (2.0 * th).cos()) / (l0 * l0 - l2 * l2) * vdc;
+        assert!((slope - eq22).abs() < 1e-9 * eq22, "θ = {deg}°: {slope} vs {eq22}");
+    }
+}

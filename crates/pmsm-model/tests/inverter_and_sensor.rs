@@ -78,7 +78,10 @@ fn switching_and_averaged_plants_track_each_other() {
         worst = worst.max(d.norm());
         mean_q += d.q / n as f64;
     }
-    println!("switching vs averaged: worst {worst:.3} A, mean q offset {mean_q:.4} A, iq {:.3} A", av.currents_dq().q);
+    println!(
+        "switching vs averaged: worst {worst:.3} A, mean q offset {mean_q:.4} A, iq {:.3} A",
+        av.currents_dq().q
+    );
     assert!((sw.time() - av.time()).abs() < 1e-15 && (sw.time() - n as f64 * ts).abs() < 1e-12);
     assert!(worst < 0.02, "sampled difference {worst} A");
     assert!(mean_q.abs() < 0.005, "mean offset {mean_q} A");
@@ -96,7 +99,8 @@ fn dead_time_reduces_the_voltage_against_the_current() {
     assert!(((off - on) - (off0 - on0 + 2e-6)).abs() < 1e-15, "negative current gains td");
     // Averaged: a phase carrying positive current loses td·fc·Vdc = 3.16 V of pole voltage and the
     // two negative ones gain as much, so the line voltage a−b drops by 6.32 V.
-    let v = averaged_phase_voltages(Abc::new(0.5, 0.5, 0.5), 316.0_f64, 2e-6 * 5e3, Abc::new(1.0, -0.5, -0.5));
+    let v =
+        averaged_phase_voltages(Abc::new(0.5, 0.5, 0.5), 316.0_f64, 2e-6 * 5e3, Abc::new(1.0, -0.5, -0.5));
     assert!((v.a - v.b - (-2.0 * 3.16)).abs() < 1e-9, "{v:?}");
 }
 
@@ -126,6 +130,9 @@ fn sensor_noise_is_seeded_gaussian_and_the_adc_quantizes() {
     let gain_err = CurrentSensorSpec::<f64> { gain: 1.02, offset: 0.1, ..CurrentSensorSpec::ideal() };
     let mut g = CurrentSensor::new(gain_err, 0).unwrap();
     assert!((g.measure_one(5.0) - 5.2).abs() < 1e-12);
-    assert_eq!(CurrentSensor::new(CurrentSensorSpec { noise_rms: -1.0, ..spec }, 0).unwrap_err().field, "noise_rms");
+    assert_eq!(
+        CurrentSensor::new(CurrentSensorSpec { noise_rms: -1.0, ..spec }, 0).unwrap_err().field,
+        "noise_rms"
+    );
     assert_eq!(CurrentSensor::new(CurrentSensorSpec { gain: 0.0, ..spec }, 0).unwrap_err().field, "gain");
 }
