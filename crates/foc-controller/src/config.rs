@@ -4,6 +4,7 @@
 use crate::error::{ConfigError, check, non_negative, positive};
 use crate::pi::PiGains;
 use crate::reference::CurrentStrategy;
+use crate::svpwm::FRAC_1_SQRT_3;
 use crate::tuning::{current_gains, current_loop_delay, speed_gains};
 use pmsm_model::Real;
 use pmsm_model::params::{InverterParams, MotorParams, chbeb2009::TABLE_III};
@@ -172,7 +173,7 @@ impl<T: Real> FocConfig<T> {
         check(
             "modulation_limit",
             self.modulation_limit,
-            |v| v > T::zero() && v <= T::of(2.0 / 3f64.sqrt()),
+            |v| v > T::zero() && v <= T::of(2.0 * FRAC_1_SQRT_3),
             "in (0, 2/sqrt(3)]",
         )?;
         self.machine.validate()?;

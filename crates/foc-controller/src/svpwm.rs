@@ -21,6 +21,9 @@ use crate::error::{ConfigError, positive};
 use pmsm_model::Real;
 use pmsm_model::frames::{Abc, AlphaBeta};
 
+/// `1/√3`: the linear range is `Vdc/√3` (a literal, because `f64::sqrt` is not available without std).
+pub(crate) const FRAC_1_SQRT_3: f64 = 0.577_350_269_189_625_8;
+
 /// A space-vector modulator for a fixed DC-link voltage.
 ///
 /// ```
@@ -81,7 +84,7 @@ impl<T: Real> Svpwm<T> {
 
     /// Radius of the linear range, `Vdc / √3` (V): the largest voltage available at every angle.
     pub fn linear_limit(&self) -> T {
-        self.vdc * T::of(1.0 / 3f64.sqrt())
+        self.vdc * T::of(FRAC_1_SQRT_3)
     }
 
     /// Duties for the αβ voltage command `v` (V). Non-finite commands give 50 % duties (zero voltage).

@@ -126,7 +126,7 @@ fn speed_step_to_1000_rpm_then_rated_load() {
     // leaves the limit once the proportional term starts falling (at about half the error), which
     // costs ~8 ms against the bound and buys a step without overshoot.
     let t90 = n.iter().position(|&x| x >= 900.0).unwrap() as f64 * TS;
-    assert!(t90 >= 0.0395 && t90 < 0.0395 * 1.25, "t90 = {t90}");
+    assert!((0.0395..0.0395 * 1.25).contains(&t90), "t90 = {t90}");
     let overshoot = n.iter().cloned().fold(0.0, f64::max) - 1000.0;
     let settle = n.iter().rposition(|&x| (x - 1000.0).abs() > 10.0).unwrap() as f64 * TS;
     println!(
@@ -144,7 +144,7 @@ fn speed_step_to_1000_rpm_then_rated_load() {
     let dip = 1000.0 - n.iter().cloned().fold(f64::INFINITY, f64::min);
     let recover = n.iter().rposition(|&x| (x - 1000.0).abs() > 10.0).unwrap() as f64 * TS;
     println!("load step: dip {dip:.1} rpm, back within 1 % after {:.1} ms", recover * 1e3);
-    assert!(dip > 5.0 && dip < 100.0, "dip {dip} rpm");
+    assert!((5.0..100.0).contains(&dip), "dip {dip} rpm");
     assert!(n[n.len() - 100..].iter().all(|&x| (x - 1000.0).abs() < 0.1), "end {}", n[n.len() - 1]);
     let iq = rig.sim.currents_dq().q;
     let expected =
@@ -190,9 +190,10 @@ fn at_4000_rpm_rated_torque(strategy: CurrentStrategy) -> (FocOutput<f64>, f64, 
 
 /// 4000 rpm at rated torque. In steady state the mean torque must equal load plus friction, 3.3 N m
 /// (checked over a sample: at 60° per sample the torque ripples within it). The model's voltage
-/// budget: with id = 0 and the *mean* currents, 179 V of the 182.4 V circle; the loop regulates the
-/// *sampled* current, whose mean over the hold has id ≈ −1 A, which lowers the demand. MTPA
-/// (id < 0 by design) needs less voltage than id = 0 for the same torque.
+/// budget: a mean current of (0, 7.16) A would need 179.4 V of mean voltage, 187.9 V of command after
+/// the hold loss, above the 182.4 V circle; but the loop regulates the *sampled* current, whose mean
+/// over the hold has id ≈ −1 A, which lowers the demand below the limit. MTPA (id < 0 by design)
+/// needs less voltage than id = 0 for the same torque.
 #[test]
 fn reaches_4000_rpm_at_rated_torque() {
     let (zero, zero_torque, _) = at_4000_rpm_rated_torque(CurrentStrategy::ZeroD);
