@@ -1,2 +1,18 @@
-//! Extended Kalman filter generic over state, input and measurement dimensions (const generics, no heap, no_std), with Joseph/standard covariance updates, NIS monitoring and an optional faer dynamic-size backend.
-#![no_std]
+#![doc = include_str!("../README.md")]
+#![cfg_attr(not(feature = "std"), no_std)]
+
+mod consistency;
+#[cfg(feature = "faer")]
+pub mod dynamic;
+mod error;
+mod filter;
+mod linalg;
+mod model;
+
+pub use consistency::{NisMonitor, NisStatus, chi_square_quantile, normal_quantile};
+pub use error::{Error, Quantity};
+pub use filter::{CovarianceForm, Ekf, Innovation};
+pub use model::{
+    JacobianCheck, MeasurementModel, ProcessModel, check_measurement_jacobian, check_process_jacobian,
+    numerical_measurement_jacobian, numerical_process_jacobian,
+};
