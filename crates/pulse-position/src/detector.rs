@@ -1,7 +1,7 @@
 //! The detection sequence: short pulses for θ modulo 180°, long pulses for the polarity, one result.
 
-use crate::saliency::{IdentifyError, Inductances, PeakSet, SaliencyFit, to_f64};
 use crate::polarity::Votes;
+use crate::saliency::{IdentifyError, Inductances, PeakSet, SaliencyFit, to_f64};
 use crate::{Polarity, PolarityDecision, PolarityRule, Probe, Scalar, SwitchVector, of};
 use core::fmt;
 
@@ -152,7 +152,9 @@ impl<T: fmt::Debug, E: fmt::Debug> fmt::Display for Error<T, E> {
                 write!(f, "vector {vector} drove {current:?} A, above the {limit:?} A limit")
             }
             Error::NotFinite { vector } => write!(f, "vector {vector} returned a non-finite current"),
-            Error::NoResponse { mean, min } => write!(f, "mean short-pulse peak {mean:?} A is below {min:?} A"),
+            Error::NoResponse { mean, min } => {
+                write!(f, "mean short-pulse peak {mean:?} A is below {min:?} A")
+            }
             Error::InsufficientSaliency { ratio, min } => {
                 write!(f, "saliency ratio {ratio:?} is below {min:?}: the angle cannot be read")
             }
@@ -318,7 +320,8 @@ impl<T: Scalar> Detector<T> {
         let i = probe.pulse(vector, duration).map_err(|error| Error::Probe { vector, error })?;
         clock.time = clock.time + duration;
         clock.pulses = clock.pulses.saturating_add(1);
-        let waited = probe.decay(self.config.decay_timeout).map_err(|error| Error::Probe { vector, error })?;
+        let waited =
+            probe.decay(self.config.decay_timeout).map_err(|error| Error::Probe { vector, error })?;
         clock.time = clock.time + waited;
         if !i.is_finite() {
             return Err(Error::NotFinite { vector });

@@ -49,6 +49,9 @@ pub trait Scalar: Float + FloatConst + core::fmt::Debug {}
 
 impl<T: Float + FloatConst + core::fmt::Debug> Scalar for T {}
 
+/// `√3/2`, the sine of 120°.
+pub(crate) const HALF_SQRT_3: f64 = 0.866_025_403_784_438_6;
+
 /// An `f64` constant in `T` (exact for `f64`, rounded for `f32`; never fails for either).
 pub(crate) fn of<T: Scalar>(x: f64) -> T {
     <T as num_traits::NumCast>::from(x).unwrap_or_else(T::nan)

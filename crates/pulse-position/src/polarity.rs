@@ -65,14 +65,15 @@ impl PolarityRule {
                 let d = [peaks[0] - peaks[3], peaks[2] - peaks[5], peaks[4] - peaks[1]];
                 // Σ D_k e^{jφk}, φ = 0°, 120°, 240°.
                 let x = d[0] - (d[1] + d[2]) * of(0.5);
-                let y = (d[1] - d[2]) * of(0.5 * 3f64.sqrt());
+                let y = (d[1] - d[2]) * of(crate::HALF_SQRT_3);
                 let mean = peaks.iter().fold(T::zero(), |acc, &p| acc + p) / of(6.0);
                 (x * c + y * s) * of(2.0 / 3.0) / mean
             }
             PolarityRule::PaperTable2 => {
                 let p = [peaks[0], peaks[2], peaks[4]];
                 let mut order = [0usize, 1, 2];
-                order.sort_unstable_by(|&i, &j| p[j].partial_cmp(&p[i]).unwrap_or(core::cmp::Ordering::Equal));
+                order
+                    .sort_unstable_by(|&i, &j| p[j].partial_cmp(&p[i]).unwrap_or(core::cmp::Ordering::Equal));
                 let winner = crate::Phase::ALL[order[0]].axis::<T>();
                 let mean = (p[0] + p[1] + p[2]) / of(3.0);
                 (angle_mod_pi - winner).cos() * (p[order[0]] - p[order[1]]) / mean

@@ -96,7 +96,7 @@ impl<T: Scalar> SaliencyFit<T> {
         let half = of::<T>(0.5);
         // Σ_k I_k e^{j2φ_k} with 2φ = 0°, 240°, 480° ≡ 120° for a, b, c.
         let x = a - (b + c) * half;
-        let y = (c - b) * of(0.5 * 3f64.sqrt());
+        let y = (c - b) * of(crate::HALF_SQRT_3);
         let mean = (a + b + c) / of(3.0);
         let mut angle = y.atan2(x) * half;
         if angle < T::zero() {
@@ -148,7 +148,12 @@ impl<T: Scalar> SaliencyFit<T> {
     /// let l = fit.inductances(t, vdc, r).unwrap();
     /// assert!((l.ld - ld).abs() < 1e-12 && (l.lq - lq).abs() < 1e-12);
     /// ```
-    pub fn inductances(&self, pulse: T, dc_voltage: T, resistance: T) -> Result<Inductances<T>, IdentifyError> {
+    pub fn inductances(
+        &self,
+        pulse: T,
+        dc_voltage: T,
+        resistance: T,
+    ) -> Result<Inductances<T>, IdentifyError> {
         positive_input("pulse", pulse)?;
         positive_input("dc_voltage", dc_voltage)?;
         if resistance < T::zero() || !resistance.is_finite() {
@@ -202,7 +207,9 @@ pub enum IdentifyError {
 impl core::fmt::Display for IdentifyError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            IdentifyError::Input { field, value } => write!(f, "{field} = {value} must be positive and finite"),
+            IdentifyError::Input { field, value } => {
+                write!(f, "{field} = {value} must be positive and finite")
+            }
             IdentifyError::Unphysical { axis, admittance } => {
                 write!(f, "{axis}-axis pulse admittance {admittance} A/V is not that of a passive winding")
             }
@@ -213,7 +220,11 @@ impl core::fmt::Display for IdentifyError {
 impl core::error::Error for IdentifyError {}
 
 fn positive_input<T: Scalar>(field: &'static str, x: T) -> Result<(), IdentifyError> {
-    if x > T::zero() && x.is_finite() { Ok(()) } else { Err(IdentifyError::Input { field, value: to_f64(x) }) }
+    if x > T::zero() && x.is_finite() {
+        Ok(())
+    } else {
+        Err(IdentifyError::Input { field, value: to_f64(x) })
+    }
 }
 
 pub(crate) fn to_f64<T: Scalar>(x: T) -> f64 {

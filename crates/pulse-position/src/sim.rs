@@ -43,7 +43,9 @@ impl core::fmt::Display for SimProbeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             SimProbeError::InvalidDuration { value } => write!(f, "pulse duration {value} s is invalid"),
-            SimProbeError::DecayTimeout { residual } => write!(f, "{residual} A left after the decay timeout"),
+            SimProbeError::DecayTimeout { residual } => {
+                write!(f, "{residual} A left after the decay timeout")
+            }
         }
     }
 }
@@ -123,7 +125,11 @@ impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
 }
 
 fn check<T: Real>(t: T) -> Result<(), SimProbeError> {
-    if t > T::zero() && t.is_finite() { Ok(()) } else { Err(SimProbeError::InvalidDuration { value: t.to_f64() }) }
+    if t > T::zero() && t.is_finite() {
+        Ok(())
+    } else {
+        Err(SimProbeError::InvalidDuration { value: t.to_f64() })
+    }
 }
 
 fn max_abs<T: Real>(i: Abc<T>) -> T {
@@ -159,7 +165,7 @@ impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
                 self.sim.step_switch_state(back, self.dc_voltage, self.step);
             }
         }
-        let v_max = self.dc_voltage / T::of(3f64.sqrt());
+        let v_max = self.dc_voltage / T::of(3.0).sqrt();
         loop {
             let i = self.sim.currents();
             if max_abs(i) < self.tolerance {

@@ -67,7 +67,8 @@ impl TableRow {
 
     /// `true` when `theta_deg` (any real angle) falls in the sector modulo 180°.
     pub fn contains_deg(&self, theta_deg: f64) -> bool {
-        let t = theta_deg.rem_euclid(180.0);
+        let r = theta_deg % 180.0;
+        let t = if r < 0.0 { r + 180.0 } else { r };
         t >= f64::from(self.from_deg) && t < f64::from(self.to_deg)
     }
 }

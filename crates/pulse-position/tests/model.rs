@@ -88,7 +88,9 @@ fn sweep_every_degree() {
     let lin3 = worst(Model::Linear, VectorSet::PhaseAxes);
     let sat3 = worst(Model::Saturating, VectorSet::PhaseAxes);
     let sat6 = worst(Model::Saturating, VectorSet::All);
-    println!("worst θ mod 180° error: linear {lin3:.4}°, saturating 3 vectors {sat3:.4}°, 6 vectors {sat6:.4}°");
+    println!(
+        "worst θ mod 180° error: linear {lin3:.4}°, saturating 3 vectors {sat3:.4}°, 6 vectors {sat6:.4}°"
+    );
     // The closed form is exact on the linear machine: what is left is integration error.
     assert!(lin3 < 0.01, "linear {lin3}");
     // The magnet bias makes the +d and −d responses differ (a cos(θ − φ) term); over three axes 120° apart
@@ -140,7 +142,9 @@ fn inductances_within_two_percent() {
             worst_uncorrected = worst_uncorrected.max(rel(l0.ld, p.ld())).max(rel(l0.lq, p.lq()));
         }
     }
-    println!("Ld/Lq worst relative error: {worst:.5} corrected, {worst_uncorrected:.5} without the resistance");
+    println!(
+        "Ld/Lq worst relative error: {worst:.5} corrected, {worst_uncorrected:.5} without the resistance"
+    );
     assert!(worst < 0.02, "{worst}");
     // The correction is not cosmetic: it removes most of the error.
     assert!(worst < worst_uncorrected / 2.0);
@@ -215,7 +219,8 @@ fn overcurrent_is_reported_with_its_value() {
         Error::CurrentOutOfRange { current, limit, .. } => assert!(current > 10.0 && limit == 10.0),
         e => panic!("unexpected {e:?}"),
     }
-    let e = Detector::new(DetectorConfig::default()).unwrap().detect(&mut faulty(f64::NAN, None)).unwrap_err();
+    let e =
+        Detector::new(DetectorConfig::default()).unwrap().detect(&mut faulty(f64::NAN, None)).unwrap_err();
     assert!(matches!(e, Error::NotFinite { .. }));
 }
 
@@ -224,7 +229,8 @@ fn round_rotor_has_insufficient_saliency() {
     use pmsm_model::magnetics::Linear;
     use pmsm_model::params::MotorSpec;
     use pmsm_model::sim::{RotorMode, Simulator};
-    let spec = MotorSpec { lq: MotorParams::<f64>::chbeb2009().ld(), ..MotorParams::<f64>::chbeb2009().spec() };
+    let spec =
+        MotorSpec { lq: MotorParams::<f64>::chbeb2009().ld(), ..MotorParams::<f64>::chbeb2009().spec() };
     let p = MotorParams::new(spec).unwrap();
     let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
     sim.set_angle(0.7);
@@ -237,7 +243,8 @@ fn round_rotor_has_insufficient_saliency() {
 fn invalid_config_names_the_field() {
     let e = Detector::new(DetectorConfig { long_pulse: -1.0, ..DetectorConfig::default() }).unwrap_err();
     assert_eq!((e.field, e.value), ("long_pulse", -1.0));
-    let e = Detector::new(DetectorConfig::<f64> { short_repeats: 0, ..DetectorConfig::default() }).unwrap_err();
+    let e =
+        Detector::new(DetectorConfig::<f64> { short_repeats: 0, ..DetectorConfig::default() }).unwrap_err();
     assert_eq!(e.field, "short_repeats");
 }
 

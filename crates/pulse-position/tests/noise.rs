@@ -26,7 +26,8 @@ fn one_set_at_20_ma_meets_the_15_degree_claim() {
     let recs = recordings(Model::Saturating);
     let cfg = DetectorConfig { short_repeats: 1, long_repeats: 1, ..DetectorConfig::default() };
     let det = Detector::new(cfg).unwrap();
-    let three = Detector::new(DetectorConfig { vectors: pulse_position::VectorSet::PhaseAxes, ..cfg }).unwrap();
+    let three =
+        Detector::new(DetectorConfig { vectors: pulse_position::VectorSet::PhaseAxes, ..cfg }).unwrap();
     let stats = par_map(360, |deg| {
         let th = (deg as f64).to_radians();
         let (mut over, mut over3, mut sq, mut worst) = (0usize, 0usize, 0.0, 0.0f64);
@@ -127,7 +128,9 @@ fn linear_model_stays_ambiguous_under_noise() {
     let det = Detector::new(DetectorConfig::default()).unwrap();
     let wrong_or_guess = par_map(36, |k| {
         let rec = Recording::of(Model::Linear, (10.0 * k as f64).to_radians(), &[SHORT, LONG]);
-        (0..20).filter(|&t| det.detect(&mut rec.replay(0.05, seed(k, t, 11))).unwrap().angle().is_some()).count()
+        (0..20)
+            .filter(|&t| det.detect(&mut rec.replay(0.05, seed(k, t, 11))).unwrap().angle().is_some())
+            .count()
     });
     assert_eq!(wrong_or_guess.iter().sum::<usize>(), 0);
 }

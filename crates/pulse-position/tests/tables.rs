@@ -6,7 +6,7 @@ mod common;
 use common::{Model, MotorProbe};
 use proptest::prelude::*;
 use pulse_position::table::{Condition, SECTOR_TABLE, TableRow};
-use pulse_position::{Phase, PeakSet, Probe, SaliencyFit, SwitchVector};
+use pulse_position::{PeakSet, Phase, Probe, SaliencyFit, SwitchVector};
 
 const PAPER_TABLES: &str = include_str!("data/paper-tables.md");
 
@@ -74,33 +74,39 @@ fn rows_after(heading: &str) -> Vec<Vec<String>> {
 
 /// Table 1 as printed: its first sector (in [0, 180) after reduction) and its three conditions.
 fn paper_table1() -> Vec<TableRow> {
-    rows_after("## Table 1").iter().map(|cells| {
-        let first = cells[0].split(" or ").next().unwrap();
-        let (a, b) = first.split_once('-').unwrap();
-        let (a, b): (u16, u16) = (a.trim().parse().unwrap(), b.trim().parse().unwrap());
-        // "180-195 or 360-375" is the sector 0-15 modulo 180°.
-        let (from_deg, to_deg) = (a % 180, (a % 180) + (b - a));
-        TableRow { from_deg, to_deg, conditions: [1, 2, 3].map(|k| condition(&cells[k])) }
-    }).collect()
+    rows_after("## Table 1")
+        .iter()
+        .map(|cells| {
+            let first = cells[0].split(" or ").next().unwrap();
+            let (a, b) = first.split_once('-').unwrap();
+            let (a, b): (u16, u16) = (a.trim().parse().unwrap(), b.trim().parse().unwrap());
+            // "180-195 or 360-375" is the sector 0-15 modulo 180°.
+            let (from_deg, to_deg) = (a % 180, (a % 180) + (b - a));
+            TableRow { from_deg, to_deg, conditions: [1, 2, 3].map(|k| condition(&cells[k])) }
+        })
+        .collect()
 }
 
 /// Table 2 as printed: the pulsed phase and the sector (degrees, as a centre ± 60°) it claims.
 fn paper_table2() -> Vec<(Phase, f64)> {
-    rows_after("## Table 2").iter().map(|cells| {
-        let winner = match cells[0].rsplit_once('(').unwrap().1.trim_end_matches(')') {
-            "100" => Phase::A,
-            "010" => Phase::B,
-            "001" => Phase::C,
-            v => panic!("vector {v}"),
-        };
-        // The claimed range: the two numbers of "lo° < θ < hi°" (the OCR minus sign is U+2212).
-        let nums: Vec<f64> = cells[2]
-            .replace('−', "-")
-            .split(|c: char| !(c.is_ascii_digit() || c == '-'))
-            .filter_map(|t| t.parse().ok())
-            .collect();
-        (winner, 0.5 * (nums[0] + nums[1]))
-    }).collect()
+    rows_after("## Table 2")
+        .iter()
+        .map(|cells| {
+            let winner = match cells[0].rsplit_once('(').unwrap().1.trim_end_matches(')') {
+                "100" => Phase::A,
+                "010" => Phase::B,
+                "001" => Phase::C,
+                v => panic!("vector {v}"),
+            };
+            // The claimed range: the two numbers of "lo° < θ < hi°" (the OCR minus sign is U+2212).
+            let nums: Vec<f64> = cells[2]
+                .replace('−', "-")
+                .split(|c: char| !(c.is_ascii_digit() || c == '-'))
+                .filter_map(|t| t.parse().ok())
+                .collect();
+            (winner, 0.5 * (nums[0] + nums[1]))
+        })
+        .collect()
 }
 
 #[test]
@@ -129,18 +135,18 @@ fn interior() -> impl Strategy<Value = f64> {
 /// six rows also hold over two further sectors. Listed by row (printed order): the sectors (start, degrees
 /// mod 180) where the row holds.
 const TABLE1_HOLDS_ON: [&[u16]; 12] = [
-    &[0, 15, 165],  // "15-30": also 0-15 and 165-180
+    &[0, 15, 165], // "15-30": also 0-15 and 165-180
     &[30],
     &[45],
-    &[60, 75, 90],  // "60-75": also 75-90 and 90-105
+    &[60, 75, 90], // "60-75": also 75-90 and 90-105
     &[75],
     &[90, 105, 120], // "90-105"
-    &[75, 90, 105], // "105-120"
+    &[75, 90, 105],  // "105-120"
     &[120],
     &[135],
     &[0, 150, 165], // "150-165"
     &[165],
-    &[0, 15, 30],   // "180-195", i.e. 0-15
+    &[0, 15, 30], // "180-195", i.e. 0-15
 ];
 
 proptest! {
