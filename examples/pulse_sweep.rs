@@ -4,7 +4,7 @@
 //! Figs. 13–18.
 //!
 //! ```text
-//! cargo run --example pulse_sweep --features pulse-position/sim > pulses.csv
+//! cargo run --example pulse_sweep > pulses.csv
 //! ```
 //!
 //! Columns: `theta_deg,pulse,vector,model,peak_a,peak_b,peak_c` (pulse: short|long; vector: the switch
