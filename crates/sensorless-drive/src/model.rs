@@ -212,7 +212,7 @@ impl<T: Real> PmsmModel<T> {
 
     /// The one-sample map from `x = [iα, iβ, ω, θ]` with voltage `v` held for `dt`; with `jac`, also its
     /// Jacobian `∂f/∂x`. The returned angle is not wrapped.
-    pub fn propagate(&self, x: [T; 4], v: [T; 2], dt: T, mut jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
+    pub fn propagate(&self, x: [T; 4], v: [T; 2], dt: T, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
         let omega = x[2];
         let mut i = [x[0], x[1]];
         let mut theta = x[3];
@@ -299,7 +299,7 @@ impl<T: Real> PmsmModel<T> {
                 }
             }
         }
-        if let Some(j) = jac.as_deref_mut() {
+        if let Some(j) = jac {
             *j = [ti[0], ti[1], [T::zero(), T::zero(), T::one(), T::zero()], tt];
         }
         [i[0], i[1], omega, theta]

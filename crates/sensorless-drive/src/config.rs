@@ -1,0 +1,154 @@
+//! The complete, validated description of a simulated drive: the real motor and inverter (the plant),
+//! the controller and filter settings, the detector, the current sensor and the plant options.
+//!
+//! [`DriveConfig::chbeb2009`] is the built-in default: Table III motor, 316 V / 5 kHz inverter, the
+//! paper's `Ts` = 500 µs, a 20 mA rms 12-bit ±20 A current sensor, the saturating plant (so that the
+//! polarity test works) on the switching inverter.
+
+use foc_controller::{CurrentStrategy, FocConfig, FocController};
+use pmsm_model::inverter::PwmMode;
+use pmsm_model::params::{InverterParams, MotorParams};
+use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
+use pulse_position::{Detector, DetectorConfig};
+
+use crate::drive::{ControllerConfig, EkfTuning, MonitorConfig};
+use crate::error::ConfigError;
+use crate::scenario::Mismatch;
+
+/// The plant's flux–current map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Magnetics {
+    /// Constant `Ld`, `Lq` (the EKF's own assumption).
+    Linear,
+    /// `pmsm_model::magnetics::SaturatingD::chbeb2009()`: d-axis saturation with magnet bias (needed for
+    /// the long-pulse polarity test).
+    #[default]
+    Saturating,
+}
+
+/// How the plant is simulated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantOptions {
+    /// Flux–current map of the motor.
+    pub magnetics: Magnetics,
+    /// Exact switching instants or period-averaged voltages.
+    pub pwm: PwmMode,
+    /// Largest RK4 sub-step of the plant (s).
+    pub max_substep: f64,
+}
+
+impl Default for PlantOptions {
+    fn default() -> Self {
+        Self {
+            magnetics: Magnetics::Saturating,
+            pwm: PwmMode::Switching,
+            max_substep: pmsm_model::sim::DEFAULT_MAX_SUBSTEP,
+        }
+    }
+}
+
+/// Everything [`crate::run`] needs besides the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveConfig {
+    /// The real motor (the plant). The EKF uses it too, scaled by the scenario's [`Mismatch`].
+    pub motor: MotorParams<f64>,
+    /// The inverter of the plant (its dead time is the plant's; the controller does not compensate it).
+    pub inverter: InverterParams<f64>,
+    /// Field-oriented controller; its `sample_time` is the control period `Ts`.
+    pub foc: FocConfig<f64>,
+    /// EKF noise settings.
+    pub ekf: EkfTuning<f64>,
+    /// Fault limits.
+    pub monitor: MonitorConfig<f64>,
+    /// The initial-position test.
+    pub detector: DetectorConfig<f64>,
+    /// The phase-current sensor.
+    pub sensor: CurrentSensorSpec<f64>,
+    /// Plant simulation options.
+    pub plant: PlantOptions,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// How many times a fault may restart the detection (0: a fault ends the run's control).
+    pub max_restarts: u32,
+    /// Time spent in the fault state, at zero voltage, before a restart (s).
+    pub restart_delay: f64,
+}
+
+impl DriveConfig {
+    /// The built-in drive (see the module documentation). The controller uses MTPA rather than the
+    /// paper's `id = 0`: with `id = 0` the rated torque needs more than the available voltage at
+    /// 4000 rpm (190 V of command against the 182 V circle), with MTPA 173 V.
+    ///
+    /// ```
+    /// let cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// assert!(cfg.validate().is_ok());
+    /// assert_eq!(cfg.sample_time(), 500e-6);
+    /// ```
+    pub fn chbeb2009() -> Self {
+        let sensor = CurrentSensorSpec::adc12(0.02);
+        Self {
+            motor: MotorParams::chbeb2009(),
+            inverter: InverterParams::chbeb2009(),
+            foc: FocConfig::chbeb2009().with_strategy(CurrentStrategy::Mtpa),
+            ekf: EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
+            monitor: MonitorConfig::chbeb2009(),
+            detector: DetectorConfig::default(),
+            sensor,
+            plant: PlantOptions::default(),
+            seed: 1,
+            max_restarts: 2,
+            restart_delay: 0.2,
+        }
+    }
+
+    /// The control period `Ts` (s).
+    pub fn sample_time(&self) -> f64 {
+        self.foc.sample_time
+    }
+
+    /// The same drive with a plant dead time of `dead_time` seconds.
+    ///
+    /// # Errors
+    /// `inverter.dead_time` out of range (negative, or not shorter than half a PWM period).
+    pub fn with_dead_time(mut self, dead_time: f64) -> Result<Self, ConfigError> {
+        let i = &self.inverter;
+        self.inverter = InverterParams::new(i.dc_voltage(), i.pwm_frequency(), dead_time)
+            .map_err(|e| ConfigError::from(e).within("inverter"))?;
+        Ok(self)
+    }
+
+    /// Checks every setting; the error names the field and the allowed range.
+    ///
+    /// ```
+    /// let mut cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// cfg.ekf.q_speed = -1.0;
+    /// let e = cfg.validate().unwrap_err();
+    /// assert_eq!(e.field, "ekf.q_speed");
+    /// ```
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.controller(&Mismatch::NONE)?;
+        FocController::new(self.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
+        Detector::new(self.detector).map_err(|e| ConfigError::from(e).within("detector"))?;
+        CurrentSensor::new(self.sensor, self.seed).map_err(|e| ConfigError::from(e).within("sensor"))?;
+        let h = self.plant.max_substep;
+        if !(h.is_finite() && h > 0.0 && h <= 1e-4) {
+            return Err(ConfigError::new("plant.max_substep", h, "in (0, 1e-4] s"));
+        }
+        let d = self.restart_delay;
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(ConfigError::new("restart_delay", d, "finite and >= 0 s"));
+        }
+        Ok(())
+    }
+
+    /// The controller settings, with the EKF's motor model scaled by `mismatch`.
+    ///
+    /// # Errors
+    /// `scenario.mismatch.*` when a scaled parameter is invalid, or the EKF settings.
+    pub fn controller(&self, mismatch: &Mismatch) -> Result<ControllerConfig<f64>, ConfigError> {
+        let model = mismatch.apply(&self.motor)?;
+        let c = ControllerConfig { model, ekf: self.ekf, foc: self.foc, monitor: self.monitor };
+        crate::drive::validate_settings(&c)?;
+        Ok(c)
+    }
+}

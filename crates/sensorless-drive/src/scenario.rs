@@ -1,0 +1,363 @@
+//! What a simulated run does: the speed-reference and load profiles, the initial rotor angle, how the
+//! EKF is started (pulse detection, or seeded at a chosen offset from the true angle), the EKF's
+//! parameter mismatch, and the window over which steady-state errors are measured.
+//!
+//! Named presets reproduce the studies of `docs/results.md`; see [`Scenario::PRESETS`].
+
+use pmsm_model::mechanics::Load;
+use pmsm_model::params::{MotorParams, MotorSpec, chbeb2009::TABLE_III};
+
+use crate::error::ConfigError;
+
+/// How the estimator is started.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// Pulse-test the stopped machine, seed the EKF with the detected angle (the product's start-up).
+    Detect,
+    /// Skip the detection: seed the EKF at the true angle plus `offset` (rad electrical) with standard
+    /// deviation `sigma` (rad) — the paper's Figs. 5–6 and the wrong-polarity counter-case.
+    Seeded {
+        /// Seed error, rad electrical.
+        offset: f64,
+        /// Seed standard deviation given to the filter, rad.
+        sigma: f64,
+    },
+}
+
+/// Multiplicative errors of the EKF's motor model (1 = exact).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mismatch {
+    /// Factor on `Rs`.
+    pub rs: f64,
+    /// Factor on `ψf`.
+    pub psi_f: f64,
+    /// Factor on `Ld`.
+    pub ld: f64,
+    /// Factor on `Lq`.
+    pub lq: f64,
+}
+
+impl Mismatch {
+    /// No mismatch.
+    pub const NONE: Mismatch = Mismatch { rs: 1.0, psi_f: 1.0, ld: 1.0, lq: 1.0 };
+
+    /// `p` with the factors applied.
+    ///
+    /// # Errors
+    /// `scenario.mismatch.<name>` for a factor that is not finite and positive.
+    pub fn apply(&self, p: &MotorParams<f64>) -> Result<MotorParams<f64>, ConfigError> {
+        for (field, k) in [("rs", self.rs), ("psi_f", self.psi_f), ("ld", self.ld), ("lq", self.lq)] {
+            if !(k.is_finite() && k > 0.0 && k <= 10.0) {
+                return Err(ConfigError::new(format!("scenario.mismatch.{field}"), k, "in (0, 10]"));
+            }
+        }
+        let s = p.spec();
+        MotorParams::new(MotorSpec {
+            rs: s.rs * self.rs,
+            psi_f: s.psi_f * self.psi_f,
+            ld: s.ld * self.ld,
+            lq: s.lq * self.lq,
+            ..s
+        })
+        .map_err(|e| ConfigError::from(e).within("scenario.mismatch"))
+    }
+}
+
+impl Default for Mismatch {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+/// A scenario. Fields are public: start from a preset and change what you need; [`crate::run`]
+/// validates it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Name used in reports.
+    pub name: String,
+    /// Simulated time (s), detection included.
+    pub duration: f64,
+    /// Rotor electrical angle at the start (rad).
+    pub initial_angle: f64,
+    /// Speed reference as `(time s, speed rpm)` breakpoints, linear in between, held after the last; two
+    /// breakpoints at the same time make a step. Times count from the start of the closed loop.
+    pub speed_profile: Vec<(f64, f64)>,
+    /// Load torque from each `(time s, load)` on (piecewise constant, none before the first); times count
+    /// from the start of the closed loop.
+    pub load_profile: Vec<(f64, Load<f64>)>,
+    /// How the EKF is started.
+    pub start: Start,
+    /// Errors of the EKF's motor model.
+    pub mismatch: Mismatch,
+    /// `(from, to)` (s, from the start of the closed loop) over which the steady-state errors are
+    /// reported.
+    pub steady_window: Option<(f64, f64)>,
+}
+
+/// Rated torque of the built-in motor (N m).
+pub const RATED_TORQUE: f64 = TABLE_III.rated_torque;
+
+/// A load that opposes motion in proportion to speed, `torque` N m at `rpm`.
+pub fn viscous_load(torque: f64, rpm: f64) -> Load<f64> {
+    Load::proportional(torque, rpm)
+}
+
+/// The constant load under which the motor develops `torque` at `rpm` (friction of Table III subtracted).
+pub fn load_for_torque(torque: f64, rpm: f64) -> Load<f64> {
+    Load::constant(torque - TABLE_III.friction * rpm * core::f64::consts::PI / 30.0)
+}
+
+impl Scenario {
+    /// The preset names accepted by [`Scenario::preset`].
+    pub const PRESETS: &'static [&'static str] = &[
+        "paper",
+        "fig5",
+        "fig6",
+        "standstill",
+        "wrong_polarity",
+        "steps",
+        "load_step",
+        "reversal",
+        "mismatch",
+        "low_speed",
+    ];
+
+    fn base(name: &str, duration: f64, rpm: f64) -> Self {
+        Self {
+            name: name.to_string(),
+            duration,
+            initial_angle: 0.0,
+            speed_profile: vec![(0.0, rpm)],
+            load_profile: Vec::new(),
+            start: Start::Detect,
+            mismatch: Mismatch::NONE,
+            steady_window: None,
+        }
+    }
+
+    /// The paper's experiment on the built-in motor: pulse detection at standstill (rotor at 40°), start to
+    /// 1000 rpm, rated load step (3.3 N m) at 0.3 s; steady errors over the last 0.15 s.
+    pub fn paper() -> Self {
+        let mut s = Self::base("paper", 0.6, 1000.0);
+        s.initial_angle = 40f64.to_radians();
+        s.load_profile = vec![(0.3, Load::constant(RATED_TORQUE))];
+        s.steady_window = Some((0.45, 0.6));
+        s
+    }
+
+    /// Fig. 5: EKF seeded at the true angle (θ0 = 0), start to 1000 rpm.
+    pub fn fig5() -> Self {
+        let mut s = Self::base("fig5", 0.3, 1000.0);
+        s.start = Start::Seeded { offset: 0.0, sigma: 2f64.to_radians() };
+        s.steady_window = Some((0.2, 0.3));
+        s
+    }
+
+    /// Fig. 6: rotor at θ0 = 90°, EKF seeded at 0 (90° off), start to 1000 rpm.
+    pub fn fig6() -> Self {
+        let mut s = Self::fig5();
+        s.name = "fig6".into();
+        s.initial_angle = 90f64.to_radians();
+        s.start = Start::Seeded { offset: -90f64.to_radians(), sigma: 90f64.to_radians() };
+        s
+    }
+
+    /// Start from standstill at `angle` (rad electrical) through the detector, against a load proportional
+    /// to speed (rated 3.3 N m at 1000 rpm) when `loaded`, to 1000 rpm.
+    pub fn standstill(angle: f64, loaded: bool) -> Self {
+        let mut s = Self::base("standstill", 0.25, 1000.0);
+        s.initial_angle = angle;
+        if loaded {
+            s.load_profile = vec![(0.0, viscous_load(RATED_TORQUE, 1000.0))];
+        }
+        s.steady_window = Some((0.2, 0.25));
+        s
+    }
+
+    /// The counter-case: the EKF seeded with the wrong polarity (180° off), start to 1000 rpm.
+    pub fn wrong_polarity() -> Self {
+        let mut s = Self::base("wrong_polarity", 0.3, 1000.0);
+        s.initial_angle = 30f64.to_radians();
+        s.start = Start::Seeded { offset: core::f64::consts::PI, sigma: 2f64.to_radians() };
+        s
+    }
+
+    /// Speed steps: 1000 rpm, 4000 rpm at 0.3 s, rated torque at 4000 rpm from 0.6 s.
+    pub fn steps() -> Self {
+        let mut s = Self::base("steps", 1.0, 1000.0);
+        s.speed_profile = vec![(0.0, 1000.0), (0.3, 1000.0), (0.3, 4000.0)];
+        s.load_profile = vec![(0.6, load_for_torque(RATED_TORQUE, 4000.0))];
+        s.steady_window = Some((0.8, 1.0));
+        s
+    }
+
+    /// Rated load step at 1000 rpm.
+    pub fn load_step() -> Self {
+        let mut s = Self::base("load_step", 0.6, 1000.0);
+        s.load_profile = vec![(0.3, Load::constant(RATED_TORQUE))];
+        s.steady_window = Some((0.45, 0.6));
+        s
+    }
+
+    /// Reversal through zero: +1000 rpm, a ramp to −1000 rpm over 0.2 s from 0.3 s.
+    pub fn reversal() -> Self {
+        let mut s = Self::base("reversal", 0.9, 1000.0);
+        s.speed_profile = vec![(0.0, 1000.0), (0.3, 1000.0), (0.5, -1000.0)];
+        s.load_profile = vec![(0.0, viscous_load(RATED_TORQUE, 1000.0))];
+        s.steady_window = Some((0.75, 0.9));
+        s
+    }
+
+    /// Parameter mismatch `m` of the EKF: a 0.3 s ramp to 1000 rpm against a load proportional to speed,
+    /// rated torque at 1000 rpm.
+    pub fn mismatch(m: Mismatch) -> Self {
+        let mut s = Self::base("mismatch", 0.6, 1000.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.3, 1000.0)];
+        s.load_profile = vec![(0.0, viscous_load(RATED_TORQUE, 1000.0))];
+        s.mismatch = m;
+        s.steady_window = Some((0.45, 0.6));
+        s
+    }
+
+    /// Hold `rpm` under rated torque: start to 300 rpm unloaded, then a ramp down to `rpm` with the
+    /// rated load applied.
+    pub fn low_speed(rpm: f64) -> Self {
+        let mut s = Self::base("low_speed", 1.2, 300.0);
+        s.speed_profile = vec![(0.0, 300.0), (0.2, 300.0), (0.5, rpm)];
+        s.load_profile = vec![(0.2, load_for_torque(RATED_TORQUE, rpm))];
+        s.steady_window = Some((0.9, 1.2));
+        s
+    }
+
+    /// A preset by name (see [`Scenario::PRESETS`]).
+    ///
+    /// ```
+    /// use sensorless_drive::Scenario;
+    /// assert_eq!(Scenario::preset("fig6").unwrap().name, "fig6");
+    /// let e = Scenario::preset("fig7").unwrap_err();
+    /// assert_eq!(e.field, "scenario.preset");
+    /// ```
+    ///
+    /// # Errors
+    /// `scenario.preset` for an unknown name (the message lists the known ones).
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        Ok(match name {
+            "paper" => Self::paper(),
+            "fig5" => Self::fig5(),
+            "fig6" => Self::fig6(),
+            "standstill" => Self::standstill(1.0, true),
+            "wrong_polarity" => Self::wrong_polarity(),
+            "steps" => Self::steps(),
+            "load_step" => Self::load_step(),
+            "reversal" => Self::reversal(),
+            "mismatch" => Self::mismatch(Mismatch { psi_f: 1.1, ..Mismatch::NONE }),
+            "low_speed" => Self::low_speed(100.0),
+            _ => {
+                return Err(ConfigError::new(
+                    "scenario.preset",
+                    f64::NAN,
+                    format!("one of {}", Self::PRESETS.join(", ")),
+                ));
+            }
+        })
+    }
+
+    /// The speed reference (rpm) at `t` seconds after the start of the closed loop.
+    pub fn speed_ref_rpm(&self, t: f64) -> f64 {
+        let p = &self.speed_profile;
+        let Some(&(t0, n0)) = p.first() else { return 0.0 };
+        if t < t0 {
+            return n0;
+        }
+        // The last segment that starts at or before t: steps (equal times) resolve to the later value.
+        for w in p.windows(2).rev() {
+            let ((ta, na), (tb, nb)) = (w[0], w[1]);
+            if t >= tb {
+                return nb;
+            }
+            if t >= ta {
+                return na + (nb - na) * (t - ta) / (tb - ta);
+            }
+        }
+        n0
+    }
+
+    /// The load at `t` seconds after the start of the closed loop.
+    pub fn load(&self, t: f64) -> Load<f64> {
+        self.load_profile.iter().rev().find(|(ts, _)| t >= *ts).map_or(Load::none(), |&(_, l)| l)
+    }
+
+    /// Checks the scenario; the error names the field and the allowed range.
+    ///
+    /// # Errors
+    /// `scenario.<field>` out of range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let d = self.duration;
+        if !(d.is_finite() && d > 0.0 && d <= 600.0) {
+            return Err(ConfigError::new("scenario.duration", d, "in (0, 600] s"));
+        }
+        if !self.initial_angle.is_finite() {
+            return Err(ConfigError::new("scenario.initial_angle", self.initial_angle, "finite (rad)"));
+        }
+        if self.speed_profile.is_empty() {
+            return Err(ConfigError::new("scenario.speed_profile", 0.0, "at least one breakpoint"));
+        }
+        let mut last = 0.0;
+        for (k, &(t, n)) in self.speed_profile.iter().enumerate() {
+            if !(t.is_finite() && t >= last) {
+                return Err(ConfigError::new(
+                    format!("scenario.speed_profile[{k}].time"),
+                    t,
+                    format!("finite, >= 0 and >= the previous time ({last} s)"),
+                ));
+            }
+            if !(n.is_finite() && n.abs() <= 2.0 * TABLE_III.max_speed_rpm) {
+                return Err(ConfigError::new(
+                    format!("scenario.speed_profile[{k}].rpm"),
+                    n,
+                    "within ±8000 rpm",
+                ));
+            }
+            last = t;
+        }
+        let mut last = 0.0;
+        for (k, (t, l)) in self.load_profile.iter().enumerate() {
+            if !(t.is_finite() && *t >= last) {
+                return Err(ConfigError::new(
+                    format!("scenario.load_profile[{k}].time"),
+                    *t,
+                    format!("finite, >= 0 and >= the previous time ({last} s)"),
+                ));
+            }
+            if !(l.constant.is_finite() && l.constant.abs() <= 100.0) {
+                return Err(ConfigError::new(
+                    format!("scenario.load_profile[{k}].constant"),
+                    l.constant,
+                    "within ±100 N m",
+                ));
+            }
+            if !(l.viscous.is_finite() && l.viscous >= 0.0) {
+                return Err(ConfigError::new(
+                    format!("scenario.load_profile[{k}].viscous"),
+                    l.viscous,
+                    "finite and >= 0 N m s",
+                ));
+            }
+            last = *t;
+        }
+        if let Start::Seeded { offset, sigma } = self.start {
+            if !offset.is_finite() {
+                return Err(ConfigError::new("scenario.start.offset", offset, "finite (rad)"));
+            }
+            if !(sigma.is_finite() && sigma > 0.0) {
+                return Err(ConfigError::new("scenario.start.sigma", sigma, "finite and > 0 (rad)"));
+            }
+        }
+        if let Some((a, b)) = self.steady_window
+            && !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b)
+        {
+            return Err(ConfigError::new("scenario.steady_window", a, "0 <= from < to, finite"));
+        }
+        Ok(())
+    }
+}
