@@ -396,13 +396,22 @@ impl<T: Scalar> SensorlessDrive<T> {
     /// # Errors
     /// [`DriveError::Phase`] from `Run` or `Fault`; [`DriveError::Filter`] for a non-finite angle.
     pub fn seed(&mut self, angle: T, sigma: T) -> Result<(), DriveError> {
+        self.seed_running(angle, sigma, T::zero())
+    }
+
+    /// [`seed`](Self::seed) with a known electrical speed `omega` (rad/s): a flying start, e.g. after a
+    /// speed measurement by other means, or to replay recorded data.
+    ///
+    /// # Errors
+    /// As [`seed`](Self::seed); a non-finite `omega` is rejected by the filter.
+    pub fn seed_running(&mut self, angle: T, sigma: T, omega: T) -> Result<(), DriveError> {
         if !matches!(self.phase.kind(), PhaseKind::Detect | PhaseKind::Seed) {
             return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() });
         }
         let e = &self.config.ekf;
         let sigma =
             if Float::is_finite(sigma) { Float::max(sigma, e.min_seed_sigma) } else { e.min_seed_sigma };
-        let x0 = SVector::<T, 4>::new(T::zero(), T::zero(), T::zero(), pmsm_model::frames::wrap_2pi(angle));
+        let x0 = SVector::<T, 4>::new(T::zero(), T::zero(), omega, pmsm_model::frames::wrap_2pi(angle));
         self.ekf.reset(x0, Self::seed_covariance(e, sigma))?;
         self.foc.reset();
         self.monitor.clear();

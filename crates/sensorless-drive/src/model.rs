@@ -15,6 +15,8 @@
 //! used (forward-mode differentiation through the RK4 stages), not of the continuous model; the tests
 //! check it against the `ekf` crate's central differences.
 
+use core::cell::Cell;
+
 use ekf::{MeasurementModel, ProcessModel};
 use nalgebra::{RealField, SMatrix, SVector};
 use pmsm_model::Real;
@@ -92,8 +94,8 @@ impl<T: Real> Trig<T> {
 /// let check = ekf::check_process_jacobian(&m, &x, &Vector2::new(50.0, -20.0), 500e-6);
 /// assert!(check.max_rel_error < 1e-7);
 /// ```
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PmsmModel<T> {
+#[derive(Debug, Clone, PartialEq)]
+pub struct PmsmModel<T: Copy> {
     rs: T,
     ld: T,
     lq: T,
@@ -102,6 +104,17 @@ pub struct PmsmModel<T> {
     delta: T,
     inv_det: T,
     discretisation: Discretisation,
+    /// The last `(x, u, dt) → f(x, u, dt)` computed with the Jacobian: the filter asks for the Jacobian
+    /// and then for the prediction at the same point, and the second call reuses the first.
+    last: Cell<Option<Evaluation<T>>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Evaluation<T> {
+    x: [T; 4],
+    u: [T; 2],
+    dt: T,
+    y: [T; 4],
 }
 
 /// A discretisation that cannot be used.
@@ -140,6 +153,7 @@ impl<T: Real> PmsmModel<T> {
             delta: (p.ld() - p.lq()) * half,
             inv_det: T::one() / (p.ld() * p.lq()),
             discretisation,
+            last: Cell::new(None),
         })
     }
 
@@ -309,14 +323,20 @@ impl<T: Real> PmsmModel<T> {
 impl<T: Scalar> ProcessModel<T, 4, 2> for PmsmModel<T> {
     #[inline]
     fn predict(&self, x: &SVector<T, 4>, u: &SVector<T, 2>, dt: T) -> SVector<T, 4> {
-        let y = self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, None);
+        let (x, u) = ([x[0], x[1], x[2], x[3]], [u[0], u[1]]);
+        let y = match self.last.get() {
+            Some(e) if e.x == x && e.u == u && e.dt == dt => e.y,
+            _ => self.propagate(x, u, dt, None),
+        };
         SVector::<T, 4>::new(y[0], y[1], y[2], wrap_2pi(y[3]))
     }
 
     #[inline]
     fn process_jacobian(&self, x: &SVector<T, 4>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, 4, 4> {
         let mut j = [[T::zero(); 4]; 4];
-        self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, Some(&mut j));
+        let (x, u) = ([x[0], x[1], x[2], x[3]], [u[0], u[1]]);
+        let y = self.propagate(x, u, dt, Some(&mut j));
+        self.last.set(Some(Evaluation { x, u, dt, y }));
         SMatrix::<T, 4, 4>::from_fn(|r, c| j[r][c])
     }
 }

@@ -118,3 +118,17 @@ fn f32_model_agrees_with_f64() {
     let j32 = m32.process_jacobian(&x.cast::<f32>(), &u.cast::<f32>(), 500e-6_f32);
     assert!((j32.cast::<f64>() - j64).amax() < 1e-4 * j64.amax());
 }
+
+#[test]
+fn prediction_after_the_jacobian_equals_a_fresh_one() {
+    let p = MotorParams::<f64>::chbeb2009();
+    let m = PmsmModel::new(&p, Discretisation::default()).unwrap();
+    let fresh = PmsmModel::new(&p, Discretisation::default()).unwrap();
+    let x = SVector::<f64, 4>::new(1.0, -2.0, 1800.0, 2.5);
+    let (u, u2) = (Vector2::new(30.0, 90.0), Vector2::new(31.0, 90.0));
+    m.process_jacobian(&x, &u, TS);
+    assert_eq!(m.predict(&x, &u, TS), fresh.predict(&x, &u, TS));
+    // Another input is not served from the last evaluation.
+    assert_eq!(m.predict(&x, &u2, TS), fresh.predict(&x, &u2, TS));
+    assert_ne!(m.predict(&x, &u2, TS), m.predict(&x, &u, TS));
+}

@@ -1,0 +1,271 @@
+//! The issue's scenarios on the simulated drive (switching inverter, saturating motor, 20 mA rms noise,
+//! 12-bit ADC over ±20 A, seeded). Each test prints the figures that `docs/results.md` reports; run with
+//! `cargo test -p sensorless-drive --test scenarios -- --nocapture` to see them.
+
+mod common;
+
+use common::{angle_bound, parallel_map, run_default};
+use pmsm_model::mechanics::Load;
+use sensorless_drive::model::Discretisation;
+use sensorless_drive::scenario::{RATED_TORQUE, load_for_torque, viscous_load};
+use sensorless_drive::{DriveConfig, FaultReason, Mismatch, PhaseKind, Scenario, Start, Summary, run};
+
+fn print(s: &Summary) {
+    println!(
+        "{}: convergence {:?} s, initial max error {:?}°, steady error {:?}° ± {:?}°, speed {:?} rpm, \
+         estimate bias {:?} rpm, backwards {:.3}° mech, NIS {:?}, faults {:?}",
+        s.scenario,
+        s.convergence_time,
+        s.initial_max_error_deg,
+        s.angle_error_mean_deg,
+        s.angle_error_std_deg,
+        s.speed_mean_rpm,
+        s.speed_estimate_bias_rpm,
+        s.max_backward_mech_deg,
+        s.nis_mean,
+        s.faults.iter().map(|f| (f.t, f.reason.to_string())).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn fig5_seeded_at_the_true_angle() {
+    let s = run_default(&Scenario::fig5()).summary;
+    print(&s);
+    assert!(s.faults.is_empty());
+    assert!(s.convergence_time.unwrap() < 0.01, "{:?}", s.convergence_time);
+    assert!(s.initial_max_error_deg.unwrap() < 3.0);
+    assert!(angle_bound(&s) < 1.0, "{}", angle_bound(&s));
+    assert!((s.speed_mean_rpm.unwrap() - 1000.0).abs() < 5.0);
+}
+
+#[test]
+fn fig6_seeded_90_degrees_off() {
+    // With the monitor: the filter loses the rotor, the NIS trips, the drive waits for standstill,
+    // detects the rotor and starts properly.
+    let mut sc = Scenario::fig6();
+    sc.duration = 0.8;
+    sc.steady_window = Some((0.7, 0.8));
+    let s = run_default(&sc).summary;
+    print(&s);
+    let first = &s.faults[0];
+    assert!(matches!(first.reason, FaultReason::Divergence { .. }) && first.t < 0.05, "{first:?}");
+    assert_eq!(s.detections.len(), 1);
+    assert!(s.detections[0].error_deg.unwrap().abs() < 5.0);
+    assert_eq!(s.final_phase, PhaseKind::Run);
+    assert!((s.final_speed_rpm - 1000.0).abs() < 10.0);
+    assert!(angle_bound(&s) < 1.0);
+
+    // Without it the drive runs away backwards until the overcurrent trip.
+    let mut cfg = DriveConfig::chbeb2009();
+    cfg.monitor.nis_limit = 1e12;
+    cfg.max_restarts = 0;
+    let s = run(&cfg, &Scenario::fig6()).unwrap().summary;
+    print(&s);
+    assert!(s.max_backward_mech_deg > 360.0, "{}", s.max_backward_mech_deg);
+}
+
+#[test]
+fn wrong_polarity_seed_turns_the_rotor_backwards() {
+    let mut cfg = DriveConfig::chbeb2009();
+    cfg.monitor.nis_limit = 1e12;
+    let unmonitored = run(&cfg, &Scenario::wrong_polarity()).unwrap().summary;
+    print(&unmonitored);
+    let monitored = run_default(&Scenario::wrong_polarity()).summary;
+    print(&monitored);
+    // The counter-case: a start 180° off turns the rotor the wrong way, far beyond the 1° allowed.
+    assert!(unmonitored.max_backward_mech_deg > 10.0, "{}", unmonitored.max_backward_mech_deg);
+    assert!(monitored.max_backward_mech_deg > 10.0);
+    assert!(matches!(monitored.faults[0].reason, FaultReason::Divergence { .. }));
+}
+
+#[test]
+fn standstill_starts_at_every_angle_with_and_without_load() {
+    let cases: Vec<(u32, bool)> = (0..72).flat_map(|k| [(k, false), (k, true)]).collect();
+    let results = parallel_map(&cases, |&(k, loaded)| {
+        let mut cfg = DriveConfig::chbeb2009();
+        cfg.seed = u64::from(k) * 2 + u64::from(loaded);
+        let sc = Scenario::standstill(f64::from(k * 5).to_radians(), loaded);
+        run(&cfg, &sc).unwrap().summary
+    });
+    let mut worst_back: f64 = 0.0;
+    let mut worst_detection: f64 = 0.0;
+    let mut worst_bound: f64 = 0.0;
+    for ((k, loaded), s) in cases.iter().zip(&results) {
+        let ctx = format!("start at {}° (loaded: {loaded})", k * 5);
+        assert!(s.faults.is_empty(), "{ctx}: {:?}", s.faults);
+        let d = s.detections[0].error_deg.unwrap();
+        assert!(d.abs() < 10.0, "{ctx}: detection error {d}°");
+        assert!(s.max_backward_mech_deg < 1.0, "{ctx}: backwards {}°", s.max_backward_mech_deg);
+        assert!((s.final_speed_rpm - 1000.0).abs() < 20.0, "{ctx}: {} rpm", s.final_speed_rpm);
+        worst_back = worst_back.max(s.max_backward_mech_deg);
+        worst_detection = worst_detection.max(d.abs());
+        worst_bound = worst_bound.max(angle_bound(s));
+    }
+    println!(
+        "144 starts: worst detection error {worst_detection:.2}°, worst backward rotation {worst_back:.4}° mech, \
+         worst steady |mean|+2σ {worst_bound:.3}°"
+    );
+}
+
+/// Accelerates to `rpm`, applies the load for rated electromagnetic torque and measures the steady angle
+/// error over 0.15 s.
+fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
+    let ramp = (rpm / 4000.0 * 0.3).max(0.05);
+    let sc = Scenario {
+        name: format!("{rpm} rpm rated torque ({discretisation:?})"),
+        duration: ramp + 0.45,
+        initial_angle: 1.0,
+        speed_profile: vec![(0.0, 0.0), (ramp, rpm)],
+        load_profile: vec![(ramp + 0.05, load_for_torque(RATED_TORQUE, rpm))],
+        start: Start::Detect,
+        mismatch: Mismatch::NONE,
+        steady_window: Some((ramp + 0.25, ramp + 0.4)),
+    };
+    let mut cfg = DriveConfig::chbeb2009();
+    cfg.ekf.discretisation = discretisation;
+    run(&cfg, &sc).unwrap().summary
+}
+
+#[test]
+fn steady_angle_error_within_one_degree_from_250_to_4000_rpm_at_rated_load() {
+    let speeds = [250.0, 500.0, 1000.0, 2000.0, 3000.0, 4000.0];
+    let results = parallel_map(&speeds, |&n| rated_load_at(n, Discretisation::default()));
+    for (n, s) in speeds.iter().zip(&results) {
+        print(s);
+        assert!(s.faults.is_empty(), "{n} rpm: {:?}", s.faults);
+        assert!((s.speed_mean_rpm.unwrap() - n).abs() < 0.01 * n, "{n} rpm: {:?}", s.speed_mean_rpm);
+        assert!(angle_bound(s) <= 1.0, "{n} rpm: |mean| + 2σ = {}°", angle_bound(s));
+    }
+}
+
+#[test]
+fn forward_euler_baseline_is_biased_at_speed() {
+    let speeds = [1000.0, 2000.0, 4000.0];
+    let results = parallel_map(&speeds, |&n| rated_load_at(n, Discretisation::ForwardEuler));
+    for (n, s) in speeds.iter().zip(&results) {
+        print(s);
+        let bound =
+            s.angle_error_mean_deg.map_or(f64::INFINITY, |m| m.abs() + 2.0 * s.angle_error_std_deg.unwrap());
+        println!("Euler at {n} rpm: |mean| + 2σ = {bound:.2}°, faults {}", s.faults.len());
+    }
+    // At 4000 rpm Euler fails the 1° target (or loses the rotor altogether).
+    let s = &results[2];
+    assert!(!s.faults.is_empty() || angle_bound(s) > 1.0, "Euler passed at 4000 rpm: {}", angle_bound(s));
+}
+
+#[test]
+fn speed_steps_load_step_and_reversal() {
+    let presets = [Scenario::steps(), Scenario::load_step(), Scenario::reversal(), Scenario::paper()];
+    let results = parallel_map(&presets, run_default);
+    for (sc, t) in presets.iter().zip(&results) {
+        let s = &t.summary;
+        print(s);
+        assert!(s.faults.is_empty(), "{}: {:?}", sc.name, s.faults);
+        let target = sc.speed_ref_rpm(sc.duration);
+        assert!((s.speed_mean_rpm.unwrap() - target).abs() < 0.01 * target.abs(), "{}", sc.name);
+        assert!(angle_bound(s) <= 1.0, "{}: {}", sc.name, angle_bound(s));
+    }
+    // The reversal passes through zero speed under a load that opposes motion: the angle error stays
+    // bounded through it.
+    let rev = &results[2];
+    let through_zero = rev.records.iter().filter(|r| r.speed_rpm.abs() < 100.0 && r.t > 0.2);
+    let worst = through_zero.map(|r| r.angle_error.abs().to_degrees()).fold(0.0, f64::max);
+    println!("reversal: worst angle error below 100 rpm {worst:.2}°");
+    assert!(worst < 10.0, "{worst}");
+}
+
+#[test]
+fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
+    let m = Mismatch::NONE;
+    let cases = [
+        ("Rs +30 %", Mismatch { rs: 1.3, ..m }),
+        ("Rs -30 %", Mismatch { rs: 0.7, ..m }),
+        ("Rs +20 %", Mismatch { rs: 1.2, ..m }),
+        ("psi_f +10 %", Mismatch { psi_f: 1.1, ..m }),
+        ("psi_f -10 %", Mismatch { psi_f: 0.9, ..m }),
+        ("Ld +10 %", Mismatch { ld: 1.1, ..m }),
+        ("Ld -10 %", Mismatch { ld: 0.9, ..m }),
+        ("Lq +10 %", Mismatch { lq: 1.1, ..m }),
+        ("Lq -10 %", Mismatch { lq: 0.9, ..m }),
+        ("none", m),
+    ];
+    let results = parallel_map(&cases, |(_, mm)| run_default(&Scenario::mismatch(*mm)).summary);
+    for ((name, mm), s) in cases.iter().zip(&results) {
+        println!(
+            "mismatch {name}: angle bias {:?}°, σ {:?}°, speed {:?} rpm, estimate bias {:?} rpm, NIS {:?}, faults {:?}",
+            s.angle_error_mean_deg,
+            s.angle_error_std_deg,
+            s.speed_mean_rpm,
+            s.speed_estimate_bias_rpm,
+            s.nis_mean,
+            s.faults.iter().map(|f| f.reason.to_string()).collect::<Vec<_>>()
+        );
+        if mm.rs > 1.25 {
+            // The limit of the method: at standstill and low speed the back-EMF is smaller than a 30 %
+            // error of the resistive drop, the filter loses the rotor in the first 30 ms of the start
+            // and the monitor stops the drive (every restart fails the same way).
+            assert!(matches!(s.faults[0].reason, FaultReason::Divergence { .. }) && s.faults[0].t < 0.05);
+            continue;
+        }
+        assert!(s.faults.is_empty(), "{name}: {:?}", s.faults);
+        // It runs: speed within 10 % of the reference (the speed estimate inherits the model error).
+        assert!((s.speed_mean_rpm.unwrap() - 1000.0).abs() < 100.0, "{name}: {:?}", s.speed_mean_rpm);
+        assert!(s.angle_error_mean_deg.unwrap().abs() < 10.0, "{name}: {:?}", s.angle_error_mean_deg);
+    }
+    // Without mismatch the bias is what the accuracy test allows.
+    assert!(angle_bound(&results[9]) < 1.0);
+}
+
+/// Lowest of `speeds` (descending) held under rated torque; `None` if none.
+fn lowest_held(cfg: &DriveConfig, speeds: &[f64]) -> Vec<(f64, Summary)> {
+    parallel_map(speeds, |&n| run(cfg, &Scenario::low_speed(n)).unwrap().summary)
+        .into_iter()
+        .zip(speeds)
+        .map(|(s, &n)| (n, s))
+        .collect()
+}
+
+fn holds(n: f64, s: &Summary) -> bool {
+    s.faults.is_empty()
+        && s.speed_mean_rpm.is_some_and(|m| (m - n).abs() <= 0.1 * n)
+        && s.speed_error_rms_rpm.is_some_and(|e| e <= 0.2 * n)
+}
+
+#[test]
+fn lowest_speed_held_under_rated_load() {
+    let speeds = [1000.0, 700.0, 500.0, 300.0, 200.0, 150.0, 100.0, 70.0, 50.0, 30.0, 20.0, 10.0, 5.0, 2.0];
+    let nominal = DriveConfig::chbeb2009();
+    // 1 µs is 0.5 % of the carrier period: a 1.6 V error of the mean phase voltage, uncompensated.
+    let dead = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let mut lowest = [None, None];
+    for (k, cfg) in [nominal, dead].iter().enumerate() {
+        for (n, s) in lowest_held(cfg, &speeds) {
+            let ok = holds(n, &s);
+            println!(
+                "dead time {} µs, {n} rpm: holds {ok}, speed {:?} rpm (rms error {:?}), angle {:?}° ± {:?}°, faults {}",
+                cfg.inverter.dead_time() * 1e6,
+                s.speed_mean_rpm,
+                s.speed_error_rms_rpm,
+                s.angle_error_mean_deg,
+                s.angle_error_std_deg,
+                s.faults.len()
+            );
+            if ok && lowest[k].is_none_or(|l| n < l) {
+                lowest[k] = Some(n);
+            }
+        }
+    }
+    println!(
+        "lowest speed held at rated torque: {:?} rpm without dead time, {:?} rpm with 1 µs",
+        lowest[0], lowest[1]
+    );
+    assert!(lowest[0].is_some_and(|n| n <= 20.0), "{:?}", lowest[0]);
+    // The uncompensated dead time costs the low-speed range: the drive needs more back-EMF.
+    assert!(lowest[1].is_none_or(|n| n > lowest[0].unwrap_or(0.0)), "{lowest:?}");
+}
+
+#[test]
+fn viscous_load_helper_is_rated_at_1000_rpm() {
+    let l: Load<f64> = viscous_load(RATED_TORQUE, 1000.0);
+    assert!((l.torque(1000.0 * core::f64::consts::PI / 30.0) - 3.3).abs() < 1e-12);
+}
