@@ -153,10 +153,14 @@ impl Scenario {
         s
     }
 
-    /// Fig. 6: rotor at θ0 = 90°, EKF seeded at 0 (90° off), start to 1000 rpm.
+    /// Fig. 6: rotor at θ0 = 90°, EKF seeded at 0 (90° off, with a 90° standard deviation), start to
+    /// 1000 rpm. Long enough (0.8 s) for the divergence fault, the standstill wait, the pulse test and
+    /// the restart.
     pub fn fig6() -> Self {
         let mut s = Self::fig5();
         s.name = "fig6".into();
+        s.duration = 0.8;
+        s.steady_window = Some((0.7, 0.8));
         s.initial_angle = 90f64.to_radians();
         s.start = Start::Seeded { offset: -90f64.to_radians(), sigma: 90f64.to_radians() };
         s
@@ -174,9 +178,11 @@ impl Scenario {
         s
     }
 
-    /// The counter-case: the EKF seeded with the wrong polarity (180° off), start to 1000 rpm.
+    /// The counter-case: the EKF seeded with the wrong polarity (180° off), start to 1000 rpm; 0.8 s
+    /// as for [`Scenario::fig6`].
     pub fn wrong_polarity() -> Self {
-        let mut s = Self::base("wrong_polarity", 0.3, 1000.0);
+        let mut s = Self::base("wrong_polarity", 0.8, 1000.0);
+        s.steady_window = Some((0.7, 0.8));
         s.initial_angle = 30f64.to_radians();
         s.start = Start::Seeded { offset: core::f64::consts::PI, sigma: 2f64.to_radians() };
         s

@@ -42,10 +42,7 @@ fn fig5_seeded_at_the_true_angle() {
 fn fig6_seeded_90_degrees_off() {
     // With the monitor: the filter loses the rotor, the NIS trips, the drive waits for standstill,
     // detects the rotor and starts properly.
-    let mut sc = Scenario::fig6();
-    sc.duration = 0.8;
-    sc.steady_window = Some((0.7, 0.8));
-    let s = run_default(&sc).summary;
+    let s = run_default(&Scenario::fig6()).summary;
     print(&s);
     let first = &s.faults[0];
     assert!(matches!(first.reason, FaultReason::Divergence { .. }) && first.t < 0.05, "{first:?}");
@@ -62,6 +59,7 @@ fn fig6_seeded_90_degrees_off() {
     let s = run(&cfg, &Scenario::fig6()).unwrap().summary;
     print(&s);
     assert!(s.max_backward_mech_deg > 360.0, "{}", s.max_backward_mech_deg);
+    assert!(matches!(s.faults[0].reason, FaultReason::Overcurrent { .. }), "{:?}", s.faults);
 }
 
 #[test]
@@ -72,6 +70,12 @@ fn wrong_polarity_seed_turns_the_rotor_backwards() {
     print(&unmonitored);
     let monitored = run_default(&Scenario::wrong_polarity()).summary;
     print(&monitored);
+    // Unmonitored, the filter finds the rotor again after the backward lurch; monitored, the drive stops,
+    // waits for standstill, detects and restarts. Both end at speed.
+    for s in [&unmonitored, &monitored] {
+        assert_eq!(s.final_phase, PhaseKind::Run);
+        assert!((s.final_speed_rpm - 1000.0).abs() < 10.0, "{}", s.final_speed_rpm);
+    }
     // The counter-case: a start 180° off turns the rotor the wrong way, far beyond the 1° allowed.
     assert!(unmonitored.max_backward_mech_deg > 10.0, "{}", unmonitored.max_backward_mech_deg);
     assert!(monitored.max_backward_mech_deg > 10.0);
@@ -148,6 +152,8 @@ fn forward_euler_baseline_is_biased_at_speed() {
             s.angle_error_mean_deg.map_or(f64::INFINITY, |m| m.abs() + 2.0 * s.angle_error_std_deg.unwrap());
         println!("Euler at {n} rpm: |mean| + 2σ = {bound:.2}°, faults {}", s.faults.len());
     }
+    let one = rated_load_at(4000.0, Discretisation::Rk4 { substeps: 1 });
+    print(&one);
     // At 4000 rpm Euler fails the 1° target (or loses the rotor altogether).
     let s = &results[2];
     assert!(!s.faults.is_empty() || angle_bound(s) > 1.0, "Euler passed at 4000 rpm: {}", angle_bound(s));
