@@ -3,9 +3,13 @@
 //!
 //! `data/motor-chbeb2009.toml` in the repository is itself a valid configuration (the defaults).
 
+use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
+use pmsm_model::inverter::PwmMode;
+use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, ParamError, chbeb2009::TABLE_III};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
+use sensorless_drive::{DriveConfig, EkfTuning, Mismatch, Scenario};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -67,7 +71,7 @@ impl Default for MotorSection {
     }
 }
 
-/// `[derived]`: the magnet flux, if given, must agree with `Kt / (1.5 np)`.
+/// `[derived]`: the magnet flux, if given, must agree with `Kt / (1.5 np)`, from which it is taken.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct DerivedSection {
@@ -164,6 +168,79 @@ impl Default for PlantSection {
     }
 }
 
+/// `[controller]`: tuning of the field-oriented controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct ControllerSection {
+    /// Closed-loop bandwidth of the current loops (rad/s).
+    pub(crate) current_bandwidth: f64,
+    /// Symmetric-optimum spacing of the speed loop (> 1).
+    pub(crate) speed_spacing: f64,
+    /// `mtpa` (default) or `id0` (the paper's id = 0).
+    pub(crate) strategy: String,
+    /// Inverse-Park angle advance in samples of ω·Ts (0.5 without computation delay).
+    pub(crate) angle_advance: f64,
+}
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        let t = Tuning::<f64>::chbeb2009();
+        Self {
+            current_bandwidth: t.current_bandwidth,
+            speed_spacing: t.speed_spacing,
+            strategy: "mtpa".into(),
+            angle_advance: 0.5,
+        }
+    }
+}
+
+/// `[scenario]`: which run, and overrides of the preset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct ScenarioSection {
+    /// A preset name (see `run --help`).
+    pub(crate) preset: String,
+    /// Simulated time (s).
+    pub(crate) duration: Option<f64>,
+    /// Rotor angle at the start (electrical degrees).
+    pub(crate) initial_angle_deg: Option<f64>,
+    /// Speed reference breakpoints `[[time s, rpm], ...]` from the start of the closed loop.
+    pub(crate) speed_profile: Option<Vec<[f64; 2]>>,
+    /// Constant load torques `[[time s, N m], ...]` from the start of the closed loop.
+    pub(crate) load_steps: Option<Vec<[f64; 2]>>,
+    /// Factors on the EKF's model parameters (1 = exact): `{ rs, psi_f, ld, lq }`.
+    pub(crate) ekf_mismatch: Option<MismatchSection>,
+}
+
+impl Default for ScenarioSection {
+    fn default() -> Self {
+        Self {
+            preset: "paper".into(),
+            duration: None,
+            initial_angle_deg: None,
+            speed_profile: None,
+            load_steps: None,
+            ekf_mismatch: None,
+        }
+    }
+}
+
+/// Parameter factors of the EKF's model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct MismatchSection {
+    pub(crate) rs: f64,
+    pub(crate) psi_f: f64,
+    pub(crate) ld: f64,
+    pub(crate) lq: f64,
+}
+
+impl Default for MismatchSection {
+    fn default() -> Self {
+        Self { rs: 1.0, psi_f: 1.0, ld: 1.0, lq: 1.0 }
+    }
+}
+
 /// The whole file. Every section and key is optional; missing ones take the built-in values.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -175,6 +252,8 @@ pub(crate) struct Config {
     pub(crate) pulse_test: PulseSection,
     pub(crate) sensor: SensorSection,
     pub(crate) plant: PlantSection,
+    pub(crate) controller: ControllerSection,
+    pub(crate) scenario: ScenarioSection,
 }
 
 /// Which magnetic model the plant uses.
@@ -189,15 +268,13 @@ pub(crate) enum Magnetics {
 pub(crate) struct Validated {
     pub(crate) motor: MotorParams<f64>,
     pub(crate) inverter: InverterParams<f64>,
-    pub(crate) sampling_period: f64,
-    pub(crate) max_current: f64,
-    pub(crate) rated_torque: f64,
-    pub(crate) max_speed_rpm: f64,
     pub(crate) detector: DetectorConfig<f64>,
     pub(crate) sensor: CurrentSensorSpec<f64>,
     pub(crate) seed: u64,
-    pub(crate) magnetics: Magnetics,
-    pub(crate) switching: bool,
+    /// The whole drive, for `run`.
+    pub(crate) drive: DriveConfig,
+    /// The scenario of `run`, with the file's overrides applied.
+    pub(crate) scenario: Scenario,
 }
 
 /// TOML key of a [`MotorSpec`] or [`InverterParams`] field named in a [`ParamError`].
@@ -220,6 +297,16 @@ fn motor_key(field: &str) -> &'static str {
         "gain" => "sensor.gain",
         "offset" => "sensor.offset",
         _ => "(unknown)",
+    }
+}
+
+/// TOML key of a controller field named by the controller's configuration error.
+fn controller_key(field: &str) -> String {
+    match field {
+        "sample_time" => "control.sampling_period".into(),
+        "max_current" => "motor.max_phase_current".into(),
+        "dc_voltage" => "inverter.dc_voltage".into(),
+        other => format!("controller.{other}"),
     }
 }
 
@@ -256,8 +343,9 @@ impl Config {
         }
         let kt = positive("motor.torque_constant", m.torque_constant)?;
         let psi_from_kt = kt / (1.5 * f64::from(m.pole_pairs));
-        let psi_f = match self.derived.magnet_flux {
-            Some(psi) => {
+        // ψf follows from Kt (SPEC: amplitude-invariant frame); a stated magnet flux is only checked.
+        if let Some(psi) = self.derived.magnet_flux {
+            {
                 positive("derived.magnet_flux", psi)?;
                 if (psi - psi_from_kt).abs() > 1e-3 * psi_from_kt {
                     return Err(err(
@@ -268,10 +356,9 @@ impl Config {
                         ),
                     ));
                 }
-                psi
             }
-            None => psi_from_kt,
-        };
+        }
+        let psi_f = psi_from_kt;
         let motor = MotorParams::new(MotorSpec {
             pole_pairs: m.pole_pairs,
             rs: m.stator_resistance,
@@ -284,8 +371,8 @@ impl Config {
         })
         .map_err(from_param)?;
         let max_current = positive("motor.max_phase_current", m.max_phase_current)?;
-        let rated_torque = positive("motor.rated_torque", m.rated_torque)?;
-        let max_speed_rpm = positive("motor.max_speed_rpm", m.max_speed_rpm)?;
+        positive("motor.rated_torque", m.rated_torque)?;
+        positive("motor.max_speed_rpm", m.max_speed_rpm)?;
         let inv = &self.inverter;
         let inverter =
             InverterParams::new(inv.dc_voltage, inv.pwm_frequency, inv.dead_time).map_err(from_param)?;
@@ -345,26 +432,76 @@ impl Config {
                 ));
             }
         };
-        let switching = match self.plant.pwm.as_str() {
-            "switching" => true,
-            "averaged" => false,
+        let pwm = match self.plant.pwm.as_str() {
+            "switching" => PwmMode::Switching,
+            "averaged" => PwmMode::Averaged,
             other => {
                 return Err(err("plant.pwm", format!("= {other:?}: must be \"switching\" or \"averaged\"")));
             }
         };
-        Ok(Validated {
-            motor,
-            inverter,
-            sampling_period,
-            max_current,
-            rated_torque,
-            max_speed_rpm,
-            detector,
-            sensor,
-            seed: s.seed,
-            magnetics,
-            switching,
-        })
+
+        let c = &self.controller;
+        let strategy = match c.strategy.as_str() {
+            "mtpa" => CurrentStrategy::Mtpa,
+            "id0" => CurrentStrategy::ZeroD,
+            other => {
+                return Err(err("controller.strategy", format!("= {other:?}: must be \"mtpa\" or \"id0\"")));
+            }
+        };
+        let tuning = Tuning { current_bandwidth: c.current_bandwidth, speed_spacing: c.speed_spacing };
+        let machine = Machine::from_params(&motor);
+        let mut foc = FocConfig::tuned(machine, inverter.dc_voltage(), sampling_period, max_current, tuning)
+            .map_err(|e| err(&controller_key(e.field), format!("= {}: must be {}", e.value, e.expected)))?
+            .with_strategy(strategy);
+        foc.angle_advance = within("controller.angle_advance", c.angle_advance, 0.0, 4.0)?;
+
+        let mut drive = DriveConfig::chbeb2009();
+        drive.motor = motor;
+        drive.inverter = inverter;
+        drive.foc = foc;
+        drive.ekf = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
+        drive.detector = detector;
+        drive.sensor = sensor;
+        drive.seed = s.seed;
+        drive.plant.magnetics = match magnetics {
+            Magnetics::Linear => sensorless_drive::Magnetics::Linear,
+            Magnetics::Saturating => sensorless_drive::Magnetics::Saturating,
+        };
+        drive.plant.pwm = pwm;
+        drive.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
+        let scenario = self.scenario()?;
+        // The EKF's model with the scenario's mismatch must itself be a valid motor.
+        drive
+            .controller(&scenario.mismatch)
+            .map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
+        Ok(Validated { motor, inverter, detector, sensor, seed: s.seed, drive, scenario })
+    }
+
+    /// The scenario: the preset with the file's overrides.
+    fn scenario(&self) -> Result<Scenario, ConfigError> {
+        let sc = &self.scenario;
+        let mut s = Scenario::preset(&sc.preset)
+            .map_err(|e| err("scenario.preset", format!("= {:?}: must be {}", sc.preset, e.expected)))?;
+        if let Some(d) = sc.duration {
+            s.duration = within("scenario.duration", d, 1e-3, 60.0)?;
+        }
+        if let Some(a) = sc.initial_angle_deg {
+            s.initial_angle = within("scenario.initial_angle_deg", a, -3600.0, 3600.0)?.to_radians();
+        }
+        if let Some(p) = &sc.speed_profile {
+            if p.is_empty() {
+                return Err(err("scenario.speed_profile", "= []: needs at least one [time, rpm] breakpoint"));
+            }
+            s.speed_profile = p.iter().map(|[t, rpm]| (*t, *rpm)).collect();
+        }
+        if let Some(l) = &sc.load_steps {
+            s.load_profile = l.iter().map(|[t, torque]| (*t, Load::constant(*torque))).collect();
+        }
+        if let Some(m) = sc.ekf_mismatch {
+            s.mismatch = Mismatch { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq };
+        }
+        s.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
+        Ok(s)
     }
 }
 
@@ -394,6 +531,11 @@ mod tests {
             ("[sensor]\nnoise_rms = -0.1", "sensor.noise_rms", ">= 0"),
             ("[derived]\nmagnet_flux = 0.1", "derived.magnet_flux", "0.061467"),
             ("[plant]\nmagnetics = \"wet\"", "plant.magnetics", "saturating"),
+            ("[controller]\nstrategy = \"fw\"", "controller.strategy", "mtpa"),
+            ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", "> 0"),
+            ("[scenario]\npreset = \"fig7\"", "scenario.preset", "paper"),
+            ("[scenario]\nduration = 1e9", "scenario.duration", "[0.001, 60]"),
+            ("[scenario]\nekf_mismatch = { rs = -1.0 }", "scenario.mismatch.rs", "(0, 10]"),
         ];
         for (text, key, hint) in cases {
             let e = Config::from_toml(text).unwrap().validate().unwrap_err();

@@ -6,6 +6,7 @@ mod config;
 mod detect;
 mod output;
 mod plot;
+mod run;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use config::{Config, Magnetics};
@@ -35,6 +36,22 @@ enum ModelArg {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a drive scenario on the simulated motor (default: the paper's experiment).
+    Run {
+        /// Scenario preset: paper, fig5, fig6, standstill, wrong_polarity, steps, load_step, reversal,
+        /// mismatch, low_speed. Overrides `scenario.preset` of the configuration file.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Output directory.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+        /// Simulated time (s), overriding the scenario's.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Seed of the sensor noise, overriding `sensor.seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
     /// Sweep the initial-position detector over rotor angle and current noise.
     Detect {
         /// Output directory.
@@ -75,9 +92,30 @@ fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
 
 fn real_main() -> Result<(), String> {
     let cli = Cli::parse();
-    let config = load_config(cli.config.as_ref())?;
+    let mut config = load_config(cli.config.as_ref())?;
+    if let Command::Run { scenario, duration, seed, .. } = &cli.command {
+        if let Some(name) = scenario {
+            config.scenario.preset = name.clone();
+        }
+        if duration.is_some() {
+            config.scenario.duration = *duration;
+        }
+        if let Some(seed) = seed {
+            config.sensor.seed = *seed;
+        }
+    }
     let validated = config.validate().map_err(|e| e.to_string())?;
     match cli.command {
+        Command::Run { out, .. } => {
+            let trace =
+                sensorless_drive::run(&validated.drive, &validated.scenario).map_err(|e| e.to_string())?;
+            let json = run::write_outputs(&out, &validated.scenario, &trace)?;
+            println!("{json}");
+            println!(
+                "wrote {}/trace.csv, angle_startup.svg, angle.svg, angle_error.svg, speed.svg, currents.svg, summary.json",
+                out.display()
+            );
+        }
         Command::Detect { out, step_deg, noise_ma, trials, model } => {
             if !(step_deg > 0.0 && step_deg <= 90.0) {
                 return Err(format!("--step-deg = {step_deg}: must be in (0, 90]"));

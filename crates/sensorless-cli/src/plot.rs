@@ -152,6 +152,13 @@ pub(crate) fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Se
         TOP + ph / 2.0,
         esc(y_label)
     );
+    // Legend box first, so the lines' labels stay readable over the data.
+    let (lx, legend_h) = (LEFT + pw - 196.0, 8.0 + 16.0 * series.len() as f64);
+    let _ = writeln!(
+        s,
+        r##"<rect x="{lx}" y="{}" width="190" height="{legend_h}" fill="white" fill-opacity="0.85" stroke="#bbb"/>"##,
+        TOP + 4.0
+    );
     for (k, ser) in series.iter().enumerate() {
         let colour = COLOURS[k % COLOURS.len()];
         let pts: Vec<(f64, f64)> = decimate(&ser.points.iter().filter(finite).copied().collect::<Vec<_>>());
@@ -161,7 +168,7 @@ pub(crate) fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Se
         }
         let _ = writeln!(s, r#"<path d="{path}" fill="none" stroke="{colour}" stroke-width="1.3"/>"#);
         let ly = TOP + 14.0 + 16.0 * k as f64;
-        let lx = LEFT + pw - 190.0;
+        let lx = lx + 6.0;
         let _ = writeln!(
             s,
             r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{colour}" stroke-width="2"/>"#,

@@ -1,0 +1,241 @@
+//! `run`: one scenario of the sensorless drive on the simulated motor, written out as a CSV time series,
+//! SVG plots (angle, speed, currents, angle error) and a JSON summary.
+
+use crate::output::write_file;
+use crate::plot::{Series, line_chart};
+use sensorless_drive::{DetectionSummary, FaultRecord, PhaseKind, Record, Scenario, Summary, Trace};
+use serde::Serialize;
+use std::path::Path;
+
+/// The JSON form of a pulse test.
+#[derive(Serialize)]
+struct DetectionJson {
+    t: f64,
+    true_angle_deg: f64,
+    angle_mod_180_deg: f64,
+    angle_deg: Option<f64>,
+    error_deg: Option<f64>,
+    polarity: String,
+    margin: f64,
+    seed_sigma_deg: Option<f64>,
+    pulses: u16,
+    test_time_ms: f64,
+    rotor_movement_mech_deg: f64,
+}
+
+impl From<&DetectionSummary> for DetectionJson {
+    fn from(d: &DetectionSummary) -> Self {
+        Self {
+            t: d.t,
+            true_angle_deg: d.true_angle.to_degrees(),
+            angle_mod_180_deg: d.angle_mod_pi.to_degrees(),
+            angle_deg: d.angle.map(f64::to_degrees),
+            error_deg: d.error_deg,
+            polarity: format!("{:?}", d.polarity),
+            margin: d.margin,
+            seed_sigma_deg: d.seed_sigma_deg,
+            pulses: d.pulses,
+            test_time_ms: d.test_time * 1e3,
+            rotor_movement_mech_deg: d.rotor_movement_mech_deg,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct FaultJson {
+    t: f64,
+    reason: String,
+}
+
+impl From<&FaultRecord> for FaultJson {
+    fn from(f: &FaultRecord) -> Self {
+        Self { t: f.t, reason: f.reason.to_string() }
+    }
+}
+
+/// The JSON summary: the drive's figures plus what the scenario was.
+#[derive(Serialize)]
+struct SummaryJson {
+    scenario: String,
+    duration_s: f64,
+    initial_angle_deg: f64,
+    sample_time_s: f64,
+    run_start_s: Option<f64>,
+    convergence_time_s: Option<f64>,
+    initial_max_error_deg: Option<f64>,
+    angle_error_mean_deg: Option<f64>,
+    angle_error_std_deg: Option<f64>,
+    angle_error_mean_abs_plus_2sigma_deg: Option<f64>,
+    speed_mean_rpm: Option<f64>,
+    speed_error_rms_rpm: Option<f64>,
+    speed_estimate_bias_rpm: Option<f64>,
+    max_backward_mech_deg: f64,
+    final_speed_rpm: f64,
+    final_speed_hat_rpm: f64,
+    nis_mean: Option<f64>,
+    final_phase: String,
+    detections: Vec<DetectionJson>,
+    faults: Vec<FaultJson>,
+}
+
+fn summary_json(s: &Summary, scenario: &Scenario, ts: f64) -> SummaryJson {
+    SummaryJson {
+        scenario: s.scenario.clone(),
+        duration_s: scenario.duration,
+        initial_angle_deg: scenario.initial_angle.to_degrees(),
+        sample_time_s: ts,
+        run_start_s: s.run_start,
+        convergence_time_s: s.convergence_time,
+        initial_max_error_deg: s.initial_max_error_deg,
+        angle_error_mean_deg: s.angle_error_mean_deg,
+        angle_error_std_deg: s.angle_error_std_deg,
+        angle_error_mean_abs_plus_2sigma_deg: s
+            .angle_error_mean_deg
+            .zip(s.angle_error_std_deg)
+            .map(|(m, sd)| m.abs() + 2.0 * sd),
+        speed_mean_rpm: s.speed_mean_rpm,
+        speed_error_rms_rpm: s.speed_error_rms_rpm,
+        speed_estimate_bias_rpm: s.speed_estimate_bias_rpm,
+        max_backward_mech_deg: s.max_backward_mech_deg,
+        final_speed_rpm: s.final_speed_rpm,
+        final_speed_hat_rpm: s.final_speed_hat_rpm,
+        nis_mean: s.nis_mean,
+        final_phase: format!("{:?}", s.final_phase),
+        detections: s.detections.iter().map(DetectionJson::from).collect(),
+        faults: s.faults.iter().map(FaultJson::from).collect(),
+    }
+}
+
+fn phase_name(p: PhaseKind) -> &'static str {
+    match p {
+        PhaseKind::Detect => "detect",
+        PhaseKind::Seed => "seed",
+        PhaseKind::Run => "run",
+        PhaseKind::Fault => "fault",
+    }
+}
+
+/// The CSV time series, one row per control period.
+fn csv(records: &[Record]) -> String {
+    let mut s = String::from(
+        "t,phase,theta_deg,theta_hat_deg,angle_error_deg,speed_rpm,speed_hat_rpm,speed_ref_rpm,\
+         i_alpha,i_beta,i_alpha_meas,i_beta_meas,i_d,i_q,i_d_meas,i_q_meas,i_d_ref,i_q_ref,\
+         v_alpha,v_beta,duty_a,duty_b,duty_c,nis,torque,load_torque\n",
+    );
+    for r in records {
+        s.push_str(&format!(
+            "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
+             {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5}\n",
+            r.t,
+            phase_name(r.phase),
+            r.theta.to_degrees(),
+            r.theta_hat.to_degrees(),
+            r.angle_error.to_degrees(),
+            r.speed_rpm,
+            r.speed_hat_rpm,
+            r.speed_ref_rpm,
+            r.i_alpha,
+            r.i_beta,
+            r.i_alpha_meas,
+            r.i_beta_meas,
+            r.i_d,
+            r.i_q,
+            r.i_d_meas,
+            r.i_q_meas,
+            r.i_d_ref,
+            r.i_q_ref,
+            r.v_alpha,
+            r.v_beta,
+            r.duty_a,
+            r.duty_b,
+            r.duty_c,
+            r.nis,
+            r.torque,
+            r.load_torque
+        ));
+    }
+    s
+}
+
+fn series<'a>(name: &'a str, records: &[Record], f: impl Fn(&Record) -> f64) -> Series<'a> {
+    Series { name, points: records.iter().map(|r| (r.t, f(r))).collect() }
+}
+
+/// Writes `trace.csv`, `angle_startup.svg`, `angle.svg`, `angle_error.svg`, `speed.svg`, `currents.svg` and `summary.json`.
+pub(crate) fn write_outputs(out: &Path, scenario: &Scenario, trace: &Trace) -> Result<String, String> {
+    let r = &trace.records;
+    write_file(&out.join("trace.csv"), &csv(r))?;
+    let title = |what: &str| format!("{} — scenario {}", what, scenario.name);
+    // The start-up in close-up: detection, seeding and the first 60 ms of closed loop.
+    let start_end = trace.summary.run_start.unwrap_or(0.0) + 0.06;
+    let startup: Vec<Record> = r.iter().filter(|x| x.t <= start_end).copied().collect();
+    let charts = [
+        (
+            "angle_startup.svg",
+            line_chart(
+                &title("Start-up: true and estimated angle"),
+                "time (s)",
+                "electrical angle (degrees)",
+                &[
+                    series("true θ", &startup, |x| x.theta.to_degrees()),
+                    series("estimated θ̂", &startup, |x| x.theta_hat.to_degrees()),
+                ],
+            ),
+        ),
+        (
+            "angle.svg",
+            line_chart(
+                &title("Rotor angle: true and estimated"),
+                "time (s)",
+                "electrical angle (degrees)",
+                &[
+                    series("true θ", r, |x| x.theta.to_degrees()),
+                    series("estimated θ̂", r, |x| x.theta_hat.to_degrees()),
+                ],
+            ),
+        ),
+        (
+            "angle_error.svg",
+            line_chart(
+                &title("Angle estimation error θ̂ − θ"),
+                "time (s)",
+                "electrical degrees",
+                &[series("θ̂ − θ", r, |x| x.angle_error.to_degrees())],
+            ),
+        ),
+        (
+            "speed.svg",
+            line_chart(
+                &title("Speed: reference, true and estimated"),
+                "time (s)",
+                "speed (rpm)",
+                &[
+                    series("reference", r, |x| x.speed_ref_rpm),
+                    series("true", r, |x| x.speed_rpm),
+                    series("estimated", r, |x| x.speed_hat_rpm),
+                ],
+            ),
+        ),
+        (
+            "currents.svg",
+            line_chart(
+                &title("Rotor-frame currents (true frame) and references"),
+                "time (s)",
+                "current (A)",
+                &[
+                    series("id", r, |x| x.i_d),
+                    series("iq", r, |x| x.i_q),
+                    series("id ref", r, |x| x.i_d_ref),
+                    series("iq ref", r, |x| x.i_q_ref),
+                ],
+            ),
+        ),
+    ];
+    for (name, svg) in &charts {
+        write_file(&out.join(name), svg)?;
+    }
+    let json = serde_json::to_string_pretty(&summary_json(&trace.summary, scenario, trace.sample_time))
+        .map_err(|e| e.to_string())?;
+    write_file(&out.join("summary.json"), &json)?;
+    Ok(json)
+}
