@@ -47,7 +47,7 @@ impl Default for PlantOptions {
     }
 }
 
-/// Everything [`crate::run`] needs besides the scenario.
+/// Everything [`crate::run()`] needs besides the scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriveConfig {
     /// The real motor (the plant). The EKF uses it too, scaled by the scenario's [`Mismatch`].

@@ -69,7 +69,7 @@ impl Default for Mismatch {
     }
 }
 
-/// A scenario. Fields are public: start from a preset and change what you need; [`crate::run`]
+/// A scenario. Fields are public: start from a preset and change what you need; [`crate::run()`]
 /// validates it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {

@@ -271,7 +271,7 @@ fn lowest_speed_held_under_rated_load() {
 }
 
 #[test]
-fn viscous_load_helper_is_rated_at_1000_rpm() {
+fn viscous_load_is_rated_at_1000_rpm() {
     let l: Load<f64> = viscous_load(RATED_TORQUE, 1000.0);
     assert!((l.torque(1000.0 * core::f64::consts::PI / 30.0) - 3.3).abs() < 1e-12);
 }

@@ -1,4 +1,4 @@
-//! Helpers shared by the scenario tests.
+//! Functions common to the scenario tests.
 #![allow(dead_code)]
 
 use sensorless_drive::{DriveConfig, Scenario, Summary, Trace, run};
