@@ -141,6 +141,11 @@ fn time_per_step(n: u64, f: impl Fn(u64)) -> f64 {
 }
 
 fn report(name: &str, ns: f64, target_ns: Option<f64>) {
+    if cfg!(debug_assertions) {
+        // `cargo test --benches` builds with the test profile: the figure only shows that the case runs.
+        println!("{name}: {ns:.0} ns per step (test build, not representative; use `cargo bench`)");
+        return;
+    }
     let target = target_ns
         .map_or(String::new(), |t| format!(", target {t:.0} ns: {}", if ns <= t { "met" } else { "MISSED" }));
     println!(
