@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ekf::Ekf;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 use pmsm_model::frames::AlphaBeta;
 use pmsm_model::params::MotorParams;
 use sensorless_drive::model::{Discretisation, PmsmModel, Scalar};
@@ -53,20 +53,8 @@ impl<T: Scalar> Replay<T> {
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
         let x0 = SVector::<T, 4>::new(c(r0.i_alpha), c(r0.i_beta), c(omega), c(r0.theta));
         let e = &cfg.ekf;
-        let p0 = SMatrix::<T, 4, 4>::from_diagonal(&SVector::<T, 4>::new(
-            e.p0_current,
-            e.p0_current,
-            e.p0_speed,
-            e.min_seed_sigma * e.min_seed_sigma,
-        ));
-        let q = SMatrix::<T, 4, 4>::from_diagonal(&SVector::<T, 4>::new(
-            e.q_current,
-            e.q_current,
-            e.q_speed,
-            e.q_angle,
-        ));
-        let r = SMatrix::<T, 2, 2>::from_diagonal_element(e.r_current);
-        let filter = Ekf::new(x0, p0, q, r).expect("valid filter");
+        let p0 = e.seed_covariance(e.min_seed_sigma);
+        let filter = Ekf::new(x0, p0, e.process_noise(), e.measurement_noise()).expect("valid filter");
         Self { z, u, filter, model }
     }
 

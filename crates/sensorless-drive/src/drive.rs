@@ -69,6 +69,24 @@ impl<T: Scalar> EkfTuning<T> {
         }
     }
 
+    /// The process noise `Q = diag(q_current, q_current, q_speed, q_angle)`.
+    pub fn process_noise(&self) -> SMatrix<T, 4, 4> {
+        let d = SVector::<T, 4>::new(self.q_current, self.q_current, self.q_speed, self.q_angle);
+        SMatrix::from_diagonal(&d)
+    }
+
+    /// The measurement noise `R = r_current · I`.
+    pub fn measurement_noise(&self) -> SMatrix<T, 2, 2> {
+        SMatrix::from_diagonal_element(self.r_current)
+    }
+
+    /// The covariance of a seed with angle standard deviation `sigma` (rad):
+    /// `diag(p0_current, p0_current, p0_speed, σ²)`.
+    pub fn seed_covariance(&self, sigma: T) -> SMatrix<T, 4, 4> {
+        let d = SVector::<T, 4>::new(self.p0_current, self.p0_current, self.p0_speed, sigma * sigma);
+        SMatrix::from_diagonal(&d)
+    }
+
     fn validate(&self) -> Result<(), ConfigError> {
         let non_negative =
             [("q_current", self.q_current), ("q_speed", self.q_speed), ("q_angle", self.q_angle)];
@@ -303,26 +321,10 @@ impl<T: Scalar> SensorlessDrive<T> {
             .map_err(|e| ConfigError::from(e).within("ekf"))?;
         let foc = FocController::new(config.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
         let e = &config.ekf;
-        let q = SMatrix::<T, 4, 4>::from_diagonal(&SVector::<T, 4>::new(
-            e.q_current,
-            e.q_current,
-            e.q_speed,
-            e.q_angle,
-        ));
-        let r = SMatrix::<T, 2, 2>::from_diagonal_element(e.r_current);
-        let p0 = Self::seed_covariance(e, e.min_seed_sigma);
-        let ekf = Ekf::new(SVector::zeros(), p0, q, r)?;
+        let p0 = e.seed_covariance(e.min_seed_sigma);
+        let ekf = Ekf::new(SVector::zeros(), p0, e.process_noise(), e.measurement_noise())?;
         let monitor = NisMonitor::new(2, T::of(0.99))?;
         Ok(Self { config, model, ekf, foc, monitor, phase: Phase::Detect, detection: None })
-    }
-
-    fn seed_covariance(e: &EkfTuning<T>, sigma: T) -> SMatrix<T, 4, 4> {
-        SMatrix::<T, 4, 4>::from_diagonal(&SVector::<T, 4>::new(
-            e.p0_current,
-            e.p0_current,
-            e.p0_speed,
-            sigma * sigma,
-        ))
     }
 
     /// The current phase.
@@ -412,7 +414,7 @@ impl<T: Scalar> SensorlessDrive<T> {
         let sigma =
             if Float::is_finite(sigma) { Float::max(sigma, e.min_seed_sigma) } else { e.min_seed_sigma };
         let x0 = SVector::<T, 4>::new(T::zero(), T::zero(), omega, pmsm_model::frames::wrap_2pi(angle));
-        self.ekf.reset(x0, Self::seed_covariance(e, sigma))?;
+        self.ekf.reset(x0, e.seed_covariance(sigma))?;
         self.foc.reset();
         self.monitor.clear();
         self.phase = Phase::Run;

@@ -6,7 +6,7 @@
 //! applies them through the inverter (switching or averaged) for `Ts` with the scenario's load. The
 //! carrier runs free, so samples fall anywhere in the carrier period that the detection left them in.
 
-use pmsm_model::frames::{Abc, AlphaBeta, angle_diff};
+use pmsm_model::frames::{Abc, angle_diff};
 use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
 use pmsm_model::mechanics::{electrical_to_rpm, rpm_to_electrical};
 use pmsm_model::params::InverterParams;
@@ -443,10 +443,5 @@ impl Trace {
     pub fn window(&self, from: f64, to: f64) -> impl Iterator<Item = &Record> {
         let t0 = self.summary.run_start.unwrap_or(0.0);
         self.records.iter().filter(move |r| r.phase == PhaseKind::Run && r.t - t0 >= from && r.t - t0 <= to)
-    }
-
-    /// Measured and true currents of a record as αβ pairs.
-    pub fn currents(r: &Record) -> (AlphaBeta<f64>, AlphaBeta<f64>) {
-        (AlphaBeta::new(r.i_alpha_meas, r.i_beta_meas), AlphaBeta::new(r.i_alpha, r.i_beta))
     }
 }
