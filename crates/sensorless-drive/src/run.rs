@@ -127,9 +127,10 @@ pub struct Summary {
     pub scenario: String,
     /// When the closed loop started (s), if it did.
     pub run_start: Option<f64>,
-    /// Time from the seed until the angle error stays within [`CONVERGENCE_BAND_DEG`] (s).
+    /// Time from the last seed (after a restart: the re-seed) until the angle error stays within
+    /// [`CONVERGENCE_BAND_DEG`] to the end (s); `None` if it is outside at the end.
     pub convergence_time: Option<f64>,
-    /// Largest |angle error| in the first 20 ms of closed loop (degrees electrical).
+    /// Largest |angle error| in the first 20 ms after the last seed (degrees electrical).
     pub initial_max_error_deg: Option<f64>,
     /// Mean angle error over the steady window (degrees electrical).
     pub angle_error_mean_deg: Option<f64>,
