@@ -27,6 +27,8 @@ fn horner<T: RealField + Copy>(coeffs: &[f64], x: T) -> T {
 /// ```
 /// assert!((ekf::normal_quantile(0.975_f64) - 1.959964).abs() < 1e-6);
 /// ```
+// The coefficients are Acklam's published values, kept digit for digit.
+#[allow(clippy::excessive_precision)]
 pub fn normal_quantile<T: RealField + Copy>(p: T) -> T {
     const A: [f64; 6] = [
         -3.969683028665376e+01,
@@ -81,7 +83,7 @@ pub fn normal_quantile<T: RealField + Copy>(p: T) -> T {
 /// assert!((ekf::chi_square_quantile(0.975_f64, 20.0) - 34.170).abs() < 0.05);
 /// ```
 pub fn chi_square_quantile<T: RealField + Copy>(p: T, dof: T) -> T {
-    if !(dof > T::zero()) {
+    if !crate::linalg::is_positive(dof) {
         return c(f64::NAN);
     }
     let a = c::<T>(2.0) / (c::<T>(9.0) * dof);

@@ -10,6 +10,9 @@
 
 use core::marker::PhantomData;
 
+/// The faer version this backend is built on, re-exported so that models use matching types.
+pub use faer;
+
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::{Llt, Solve};
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
@@ -18,7 +21,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::error::{Error, Quantity};
 use crate::filter::CovarianceForm;
-use crate::linalg::{c, check_finite_values, check_symmetric_by, report, semidefinite_ridge};
+use crate::linalg::{c, check_finite_values, check_symmetric_by, is_positive, report, semidefinite_ridge};
 use crate::model::{MeasurementModel, ProcessModel};
 
 /// Scalars the faer backend works with: `f32` and `f64` (anything that is both a nalgebra and a faer
@@ -437,7 +440,7 @@ impl<T: DynScalar> DynEkf<T> {
         symmetrise(w.p.as_mut());
         check_finite_values((0..n).map(|i| w.x[i]), Quantity::State)?;
         check_finite_values(mat_values(w.p.as_ref()), Quantity::UpdatedCovariance)?;
-        if let Some(i) = (0..n).find(|&i| !(w.p[(i, i)] > T::zero())) {
+        if let Some(i) = (0..n).find(|&i| !is_positive(w.p[(i, i)])) {
             return Err(Error::NotPositiveDefinite {
                 what: Quantity::UpdatedCovariance,
                 value: report(w.p[(i, i)]),

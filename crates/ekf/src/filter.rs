@@ -8,8 +8,7 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::error::{Error, Quantity};
 use crate::linalg::{
-    check_covariance, check_finite, check_finite_scalar, cholesky, mahalanobis_squared, report, solve_lower,
-    solve_lower_transpose, symmetrise,
+    check_covariance, check_finite, check_finite_scalar, is_positive, ldl, report, symmetrise,
 };
 use crate::model::{MeasurementModel, ProcessModel};
 
@@ -45,7 +44,7 @@ pub struct Innovation<T: RealField + Copy, const M: usize> {
 ///
 /// The filter owns the estimate, its covariance, the process noise `Q` and the measurement noise `R` of
 /// its main measurement; further sensors with other dimensions use [`update_with`](Self::update_with).
-/// Everything lives on the stack: `Ekf<f32, 4, 2>` is 168 bytes.
+/// Everything lives on the stack; nothing is allocated.
 ///
 /// ```
 /// use ekf::{Ekf, MeasurementModel, ProcessModel};
@@ -269,6 +268,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         Ok(innovation)
     }
 
+    #[inline(always)]
     fn predicted<P, const U: usize>(
         &self,
         model: &P,
@@ -281,17 +281,27 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         check_finite(u, Quantity::Input)?;
         check_finite_scalar(dt, Quantity::TimeStep)?;
         let f = model.process_jacobian(&self.x, u, dt);
-        check_finite(&f, Quantity::ProcessJacobian)?;
         let x = model.predict(&self.x, u, dt);
-        check_finite(&x, Quantity::PredictedState)?;
         let mut p = f * self.p * f.transpose() + self.q;
         symmetrise(&mut p);
-        check_finite(&p, Quantity::UpdatedCovariance)?;
+        // A non-finite Jacobian entry always reaches the diagonal of F P Fᵀ (P is positive definite), so
+        // checking the results suffices on the fast path; the cause is named on the slow one.
+        if check_finite(&x, Quantity::PredictedState).is_err()
+            || check_finite(&p, Quantity::UpdatedCovariance).is_err()
+        {
+            check_finite(&f, Quantity::ProcessJacobian)?;
+            check_finite(&x, Quantity::PredictedState)?;
+            check_finite(&p, Quantity::UpdatedCovariance)?;
+        }
         Ok((x, p))
     }
 }
 
+/// State, covariance and innovation after an update, before they are committed.
+type Posterior<T, const N: usize, const K: usize> = (SVector<T, N>, SMatrix<T, N, N>, Innovation<T, K>);
+
 /// The measurement update as a pure function of the prior, so callers commit only on success.
+#[inline(always)]
 fn updated<T, H, const N: usize, const K: usize>(
     x: &SVector<T, N>,
     p: &SMatrix<T, N, N>,
@@ -299,32 +309,35 @@ fn updated<T, H, const N: usize, const K: usize>(
     model: &H,
     z: &SVector<T, K>,
     r: &SMatrix<T, K, K>,
-) -> Result<(SVector<T, N>, SMatrix<T, N, N>, Innovation<T, K>), Error>
+) -> Result<Posterior<T, N, K>, Error>
 where
     T: RealField + Copy,
     H: MeasurementModel<T, N, K> + ?Sized,
 {
     check_finite(z, Quantity::Measurement)?;
     let zhat = model.measure(x);
-    check_finite(&zhat, Quantity::PredictedMeasurement)?;
     let h = model.measurement_jacobian(x);
-    check_finite(&h, Quantity::MeasurementJacobian)?;
-
     let y = z - zhat;
     let pht = p * h.transpose();
     let mut s = h * pht + r;
     symmetrise(&mut s);
-    let l = cholesky(&s).map_err(|pivot| Error::NotPositiveDefinite {
+    // Non-finite model outputs propagate into y or S; name their source only when that happened.
+    if check_finite(&y, Quantity::PredictedMeasurement).is_err()
+        || check_finite(&s, Quantity::InnovationCovariance).is_err()
+    {
+        check_finite(&zhat, Quantity::PredictedMeasurement)?;
+        check_finite(&h, Quantity::MeasurementJacobian)?;
+    }
+    let l = ldl(&s).map_err(|pivot| Error::NotPositiveDefinite {
         what: Quantity::InnovationCovariance,
         value: report(pivot),
     })?;
 
-    // Kᵀ = S⁻¹ (P Hᵀ)ᵀ by two triangular solves, never forming S⁻¹.
+    // Kᵀ = S⁻¹ (P Hᵀ)ᵀ by triangular solves, never forming S⁻¹.
     let mut kt = pht.transpose();
-    solve_lower(&l, &mut kt);
-    solve_lower_transpose(&l, &mut kt);
+    l.solve(&mut kt);
     let k = kt.transpose();
-    let nis = mahalanobis_squared(&l, &y);
+    let nis = l.mahalanobis_squared(&y);
 
     let x_new = x + k * y;
     let mut p_new = match form {
@@ -339,7 +352,7 @@ where
     check_finite(&p_new, Quantity::UpdatedCovariance)?;
     // A full definiteness test would cost a Cholesky of P; a non-positive diagonal entry is the cheap,
     // certain sign that round-off has destroyed P.
-    if let Some(i) = (0..N).find(|&i| !(p_new[(i, i)] > T::zero())) {
+    if let Some(i) = (0..N).find(|&i| !is_positive(p_new[(i, i)])) {
         return Err(Error::NotPositiveDefinite {
             what: Quantity::UpdatedCovariance,
             value: report(p_new[(i, i)]),

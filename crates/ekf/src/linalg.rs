@@ -1,5 +1,5 @@
 //! The small dense kernels the fixed-size filter needs and nalgebra does not give in the form wanted:
-//! checks that name the offending entry, and a Cholesky factorisation that reports the failing pivot.
+//! checks that name the offending entry, and an LDLᵀ factorisation that reports the failing pivot.
 //!
 //! Everything works on stack-allocated `SMatrix`, so it runs without an allocator.
 
@@ -17,7 +17,14 @@ pub(crate) fn c<T: RealField + Copy>(v: f64) -> T {
     nalgebra::convert(v)
 }
 
+/// `v > 0`, false for NaN: the form every definiteness test here needs.
+#[inline]
+pub(crate) fn is_positive<T: RealField + Copy>(v: T) -> bool {
+    v > T::zero()
+}
+
 /// Fails on the first entry of `values` that is NaN or infinite, naming its position.
+#[inline]
 pub(crate) fn check_finite_values<T: RealField + Copy>(
     values: impl IntoIterator<Item = T>,
     what: Quantity,
@@ -29,14 +36,18 @@ pub(crate) fn check_finite_values<T: RealField + Copy>(
 }
 
 /// Fails on the first entry (column-major) that is NaN or infinite.
+#[inline]
 pub(crate) fn check_finite<T: RealField + Copy, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     what: Quantity,
 ) -> Result<(), Error> {
-    check_finite_values(m.iter().copied(), what)
+    // `v·0` is 0 for finite `v` and NaN otherwise: one branch-free pass on the fast path.
+    let probe = m.iter().fold(T::zero(), |acc, &v| acc + v * T::zero());
+    if probe == T::zero() { Ok(()) } else { check_finite_values(m.iter().copied(), what) }
 }
 
 /// Fails on a scalar that is NaN or infinite.
+#[inline]
 pub(crate) fn check_finite_scalar<T: RealField + Copy>(v: T, what: Quantity) -> Result<(), Error> {
     check_finite_values([v], what)
 }
@@ -71,78 +82,89 @@ pub(crate) fn semidefinite_ridge<T: RealField + Copy>(scale: T, n: usize) -> T {
     scale * T::default_epsilon() * c::<T>(8.0 * n as f64)
 }
 
-/// Lower Cholesky factor `L` of a symmetric matrix (`A = L Lᵀ`, only the lower triangle of `A` is read).
-///
-/// On failure returns the first pivot that is not strictly positive (or not finite).
-pub(crate) fn cholesky<T: RealField + Copy, const N: usize>(
-    a: &SMatrix<T, N, N>,
-) -> Result<SMatrix<T, N, N>, T> {
-    let mut l = SMatrix::<T, N, N>::zeros();
+/// Square-root-free Cholesky factorisation `A = L D Lᵀ` (`L` unit lower triangular, `D` diagonal), kept
+/// with `D⁻¹` so that the solves only multiply. Avoiding square roots and divisions matters at the small
+/// sizes of a measurement update, where their latency dominates.
+pub(crate) struct Ldl<T: RealField + Copy, const N: usize> {
+    l: SMatrix<T, N, N>,
+    inv_d: SVector<T, N>,
+}
+
+/// Factors `A` (only its lower triangle is read). `A` is positive definite exactly when every pivot
+/// `d_j` is positive; on failure returns the first pivot that is not (or is not finite).
+#[inline]
+pub(crate) fn ldl<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> Result<Ldl<T, N>, T> {
+    let mut l = SMatrix::<T, N, N>::identity();
+    let mut d = SVector::<T, N>::zeros();
+    let mut inv_d = SVector::<T, N>::zeros();
     for j in 0..N {
-        let mut d = a[(j, j)];
+        let mut dj = a[(j, j)];
         for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
+            dj -= l[(j, k)] * l[(j, k)] * d[k];
         }
-        // `!(d > 0)` also catches NaN.
-        if !(d > T::zero()) || !d.is_finite() {
-            return Err(d);
+        if !is_positive(dj) || !dj.is_finite() {
+            return Err(dj);
         }
-        let ljj = d.sqrt();
-        l[(j, j)] = ljj;
-        let inv = T::one() / ljj;
+        d[j] = dj;
+        let inv = T::one() / dj;
+        inv_d[j] = inv;
         for i in (j + 1)..N {
             let mut s = a[(i, j)];
             for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
+                s -= l[(i, k)] * l[(j, k)] * d[k];
             }
             l[(i, j)] = s * inv;
         }
     }
-    Ok(l)
+    Ok(Ldl { l, inv_d })
 }
 
-/// Solves `L w = b` in place for lower-triangular `L`, for every column of `b`.
-pub(crate) fn solve_lower<T: RealField + Copy, const N: usize, const C: usize>(
-    l: &SMatrix<T, N, N>,
-    b: &mut SMatrix<T, N, C>,
-) {
-    for col in 0..C {
-        for i in 0..N {
-            let mut s = b[(i, col)];
-            for k in 0..i {
-                s -= l[(i, k)] * b[(k, col)];
+impl<T: RealField + Copy, const N: usize> Ldl<T, N> {
+    /// Solves `L w = b` in place (unit diagonal), for every column of `b`.
+    #[inline]
+    fn forward<const C: usize>(&self, b: &mut SMatrix<T, N, C>) {
+        for col in 0..C {
+            for i in 1..N {
+                let mut s = b[(i, col)];
+                for k in 0..i {
+                    s -= self.l[(i, k)] * b[(k, col)];
+                }
+                b[(i, col)] = s;
             }
-            b[(i, col)] = s / l[(i, i)];
         }
     }
-}
 
-/// Solves `Lᵀ w = b` in place for lower-triangular `L`, for every column of `b`.
-pub(crate) fn solve_lower_transpose<T: RealField + Copy, const N: usize, const C: usize>(
-    l: &SMatrix<T, N, N>,
-    b: &mut SMatrix<T, N, C>,
-) {
-    for col in 0..C {
-        for i in (0..N).rev() {
-            let mut s = b[(i, col)];
-            for k in (i + 1)..N {
-                s -= l[(k, i)] * b[(k, col)];
+    /// Solves `A w = b` in place, for every column of `b`.
+    #[inline]
+    pub(crate) fn solve<const C: usize>(&self, b: &mut SMatrix<T, N, C>) {
+        self.forward(b);
+        for col in 0..C {
+            for i in 0..N {
+                b[(i, col)] *= self.inv_d[i];
             }
-            b[(i, col)] = s / l[(i, i)];
+            for i in (0..N).rev() {
+                let mut s = b[(i, col)];
+                for k in (i + 1)..N {
+                    s -= self.l[(k, i)] * b[(k, col)];
+                }
+                b[(i, col)] = s;
+            }
         }
+    }
+
+    /// `yᵀ A⁻¹ y = Σ w_i² / d_i` with `L w = y`.
+    #[inline]
+    pub(crate) fn mahalanobis_squared(&self, y: &SVector<T, N>) -> T {
+        let mut w = *y;
+        self.forward(&mut w);
+        (0..N).fold(T::zero(), |acc, i| acc + w[i] * w[i] * self.inv_d[i])
     }
 }
 
 /// Replaces `A` by `(A + Aᵀ) / 2`, which removes the asymmetry round-off leaves after products.
+#[inline]
 pub(crate) fn symmetrise<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
-    let half = c::<T>(0.5);
-    for j in 0..N {
-        for i in (j + 1)..N {
-            let m = (a[(i, j)] + a[(j, i)]) * half;
-            a[(i, j)] = m;
-            a[(j, i)] = m;
-        }
-    }
+    *a = (*a + a.transpose()) * c::<T>(0.5);
 }
 
 /// Checks a user-supplied covariance: finite, symmetric and positive definite (or, with
@@ -166,15 +188,5 @@ pub(crate) fn check_covariance<T: RealField + Copy, const N: usize>(
             a[(i, i)] += ridge;
         }
     }
-    cholesky(&a).map(|_| ()).map_err(|pivot| Error::NotPositiveDefinite { what, value: report(pivot) })
-}
-
-/// `yᵀ S⁻¹ y` from the Cholesky factor of `S`.
-pub(crate) fn mahalanobis_squared<T: RealField + Copy, const M: usize>(
-    l: &SMatrix<T, M, M>,
-    y: &SVector<T, M>,
-) -> T {
-    let mut w = *y;
-    solve_lower(l, &mut w);
-    w.norm_squared()
+    ldl(&a).map(|_| ()).map_err(|pivot| Error::NotPositiveDefinite { what, value: report(pivot) })
 }

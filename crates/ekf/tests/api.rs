@@ -10,7 +10,8 @@ use ekf::{
 use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector4};
 
 fn ok_filter() -> Ekf<f64, 2, 1> {
-    Ekf::new(Vector2::zeros(), SMatrix::identity(), SMatrix::identity() * 0.1, SMatrix::identity()).expect("valid")
+    Ekf::new(Vector2::zeros(), SMatrix::identity(), SMatrix::identity() * 0.1, SMatrix::identity())
+        .expect("valid")
 }
 
 #[test]
@@ -24,13 +25,18 @@ fn construction_rejects_invalid_matrices_and_names_them() {
     assert!(matches!(e, Error::NotSymmetric { what: Quantity::Covariance, row: 1, col: 0, .. }), "{e}");
     assert!((matches!(e, Error::NotSymmetric { difference, .. } if (difference - 0.1).abs() < 1e-12)));
     let e = Ekf::new(Vector2::zeros(), i2, indefinite, r).unwrap_err();
-    assert!(matches!(e, Error::NotPositiveDefinite { what: Quantity::ProcessNoise, value } if value < 0.0), "{e}");
+    assert!(
+        matches!(e, Error::NotPositiveDefinite { what: Quantity::ProcessNoise, value } if value < 0.0),
+        "{e}"
+    );
     let e = Ekf::new(Vector2::zeros(), i2, nan, r).unwrap_err();
     assert_eq!(e.to_string(), "process noise covariance[3] is not finite (NaN)");
     let e = Ekf::new(Vector2::zeros(), i2, i2, SMatrix::<f64, 1, 1>::zeros()).unwrap_err();
     assert_eq!(e.quantity(), Quantity::MeasurementNoise);
     let e = Ekf::new(Vector2::new(0.0, f64::INFINITY), i2, i2, r).unwrap_err();
-    assert!(matches!(e, Error::NonFinite { what: Quantity::State, index: 1, value } if value == f64::INFINITY));
+    assert!(
+        matches!(e, Error::NonFinite { what: Quantity::State, index: 1, value } if value == f64::INFINITY)
+    );
     // A singular (semidefinite) Q is valid, a singular P or R is not.
     let singular = SMatrix::<f64, 2, 2>::new(1.0, 1.0, 1.0, 1.0);
     assert!(Ekf::new(Vector2::zeros(), i2, singular, r).is_ok());
@@ -131,7 +137,9 @@ fn a_wrong_jacobian_is_caught() {
 #[test]
 fn quantiles_match_tables() {
     // Φ⁻¹ at standard points (tables to 6 digits).
-    for (p, z) in [(0.5f64, 0.0f64), (0.975, 1.959964), (0.995, 2.575829), (0.01, -2.326348), (1e-4, -3.719016)] {
+    for (p, z) in
+        [(0.5f64, 0.0f64), (0.975, 1.959964), (0.995, 2.575829), (0.01, -2.326348), (1e-4, -3.719016)]
+    {
         assert!((normal_quantile(p) - z).abs() < 2e-6, "Φ⁻¹({p}) = {}", normal_quantile(p));
     }
     assert!(normal_quantile(0.0f64).is_nan() && normal_quantile(1.0f64).is_nan());

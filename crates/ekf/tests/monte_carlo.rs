@@ -68,12 +68,16 @@ fn average_nees_and_nis_lie_in_their_chi_square_bounds() {
     });
     // Both quantities have 2 degrees of freedom; averaged over RUNS runs, RUNS·mean is χ²(2·RUNS).
     let dof = 2.0 * RUNS as f64;
-    let (lo, hi) = (chi_square_quantile(0.025, dof) / RUNS as f64, chi_square_quantile(0.975, dof) / RUNS as f64);
+    let (lo, hi) =
+        (chi_square_quantile(0.025, dof) / RUNS as f64, chi_square_quantile(0.975, dof) / RUNS as f64);
     for (name, sums) in [("NEES", (&a.0, &b.0)), ("NIS", (&a.1, &b.1))] {
         let avg: Vec<f64> = sums.0.iter().zip(sums.1).map(|(x, y)| (x + y) / RUNS as f64).collect();
         let inside = avg.iter().filter(|v| (lo..=hi).contains(*v)).count() as f64 / STEPS as f64;
         let overall = avg.iter().sum::<f64>() / STEPS as f64;
-        println!("{name}: time-averaged {overall:.3}, per-step bounds [{lo:.3}, {hi:.3}], {:.1} % of steps inside", 100.0 * inside);
+        println!(
+            "{name}: time-averaged {overall:.3}, per-step bounds [{lo:.3}, {hi:.3}], {:.1} % of steps inside",
+            100.0 * inside
+        );
         // Per step the average is inside the 95 % bounds 95 % of the time for a consistent filter; allow
         // some slack for the linearisation and the step-to-step correlation.
         assert!(inside > 0.88, "{name}: only {:.1} % of per-step averages inside the bounds", 100.0 * inside);

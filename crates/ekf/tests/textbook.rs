@@ -36,7 +36,10 @@ impl<T: RealField + Copy> MeasurementModel<T, N, M> for Random<T> {
     }
     fn measurement_jacobian(&self, x: &SVector<T, N>) -> SMatrix<T, M, N> {
         let three = nalgebra::convert::<f64, T>(3.0);
-        self.c + SMatrix::<T, M, N>::from_fn(|i, j| if i == j { three * self.cube * x[i] * x[i] } else { T::zero() })
+        self.c
+            + SMatrix::<T, M, N>::from_fn(
+                |i, j| if i == j { three * self.cube * x[i] * x[i] } else { T::zero() },
+            )
     }
 }
 
@@ -71,7 +74,13 @@ fn compare<T: RealField + Copy>(tol: f64, seed: u64) {
     let mut worst: f64 = 0.0;
     for _ in 0..200 {
         let a = rng.matrix::<N, N>(0.15) + SMatrix::identity() * 0.6;
-        let model64 = Random { a, b: rng.matrix(1.0), c: rng.matrix(1.0), bend: rng.range(-0.5, 0.5), cube: rng.range(-0.1, 0.1) };
+        let model64 = Random {
+            a,
+            b: rng.matrix(1.0),
+            c: rng.matrix(1.0),
+            bend: rng.range(-0.5, 0.5),
+            cube: rng.range(-0.1, 0.1),
+        };
         let model = Random::<T> {
             a: cast(&model64.a),
             b: cast(&model64.b),
@@ -79,7 +88,8 @@ fn compare<T: RealField + Copy>(tol: f64, seed: u64) {
             bend: nalgebra::convert(model64.bend),
             cube: nalgebra::convert(model64.cube),
         };
-        let (q, r, p0) = (cast(&rng.spd::<N>(0.01, 0.2)), cast(&rng.spd::<M>(0.05, 0.5)), cast(&rng.spd::<N>(0.1, 1.0)));
+        let (q, r, p0) =
+            (cast(&rng.spd::<N>(0.01, 0.2)), cast(&rng.spd::<M>(0.05, 0.5)), cast(&rng.spd::<N>(0.1, 1.0)));
         let x0: SVector<T, N> = cast(&rng.matrix::<N, 1>(1.0));
         for form in [CovarianceForm::Joseph, CovarianceForm::Symmetrised] {
             let mut f = Ekf::new(x0, p0, q, r).expect("valid").with_form(form);

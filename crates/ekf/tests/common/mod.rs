@@ -1,4 +1,4 @@
-//! Support shared by the integration tests: a seeded random generator and test models.
+//! Support common to the integration tests: a seeded random generator and test models.
 #![allow(dead_code, unreachable_pub)]
 
 pub mod pmsm;
