@@ -144,55 +144,66 @@ fn nalgebra_steps<const N: usize, const M: usize>(iters: u64) -> Duration {
         .expect("bench thread")
 }
 
-ekf::__if_faer! {
-    use ekf::dynamic::{DynEkf, DynMeasurementModel, DynProcessModel};
-    use ekf::dynamic::faer::{self, Col, ColMut, ColRef, Mat, MatMut};
+use ekf::dynamic::faer::{self, Col, ColMut, ColRef, Mat, MatMut};
+use ekf::dynamic::{DynEkf, DynMeasurementModel, DynProcessModel};
 
-    /// The same dense model on faer matrices (native, not through the `Fixed` adapter, so no copies).
-    struct DynDense {
-        a: Mat<f64>,
-        c: Mat<f64>,
-    }
+/// The same dense model on faer matrices (native, not through the `Fixed` adapter, so no copies).
+struct DynDense {
+    a: Mat<f64>,
+    c: Mat<f64>,
+}
 
-    impl DynProcessModel<f64> for DynDense {
-        fn state_dim(&self) -> usize { self.a.nrows() }
-        fn input_dim(&self) -> usize { 0 }
-        fn predict(&self, x: ColRef<'_, f64>, _u: ColRef<'_, f64>, _dt: f64, mut out: ColMut<'_, f64>) {
-            out.copy_from(&self.a * x);
-        }
-        fn process_jacobian(&self, _x: ColRef<'_, f64>, _u: ColRef<'_, f64>, _dt: f64, mut out: MatMut<'_, f64>) {
-            out.copy_from(&self.a);
-        }
+impl DynProcessModel<f64> for DynDense {
+    fn state_dim(&self) -> usize {
+        self.a.nrows()
     }
+    fn input_dim(&self) -> usize {
+        0
+    }
+    fn predict(&self, x: ColRef<'_, f64>, _u: ColRef<'_, f64>, _dt: f64, mut out: ColMut<'_, f64>) {
+        out.copy_from(&self.a * x);
+    }
+    fn process_jacobian(&self, _x: ColRef<'_, f64>, _u: ColRef<'_, f64>, _dt: f64, mut out: MatMut<'_, f64>) {
+        out.copy_from(&self.a);
+    }
+}
 
-    impl DynMeasurementModel<f64> for DynDense {
-        fn state_dim(&self) -> usize { self.a.nrows() }
-        fn measurement_dim(&self) -> usize { self.c.nrows() }
-        fn measure(&self, x: ColRef<'_, f64>, mut out: ColMut<'_, f64>) {
-            out.copy_from(&self.c * x);
-        }
-        fn measurement_jacobian(&self, _x: ColRef<'_, f64>, mut out: MatMut<'_, f64>) {
-            out.copy_from(&self.c);
-        }
+impl DynMeasurementModel<f64> for DynDense {
+    fn state_dim(&self) -> usize {
+        self.a.nrows()
     }
+    fn measurement_dim(&self) -> usize {
+        self.c.nrows()
+    }
+    fn measure(&self, x: ColRef<'_, f64>, mut out: ColMut<'_, f64>) {
+        out.copy_from(&self.c * x);
+    }
+    fn measurement_jacobian(&self, _x: ColRef<'_, f64>, mut out: MatMut<'_, f64>) {
+        out.copy_from(&self.c);
+    }
+}
 
-    fn faer_steps<const N: usize, const M: usize>(iters: u64) -> Duration {
-        let fixed = Dense::<N, M>::boxed(5);
-        let model = DynDense {
-            a: Mat::from_fn(N, N, |i, j| fixed.a[(i, j)]),
-            c: Mat::from_fn(M, N, |i, j| fixed.c[(i, j)]),
-        };
-        let mut f = DynEkf::new(Col::zeros(N), Mat::identity(N, N), Mat::<f64>::identity(N, N) * faer::Scale(0.01), Mat::identity(M, M))
-            .expect("valid")
-            .with_form(CovarianceForm::Symmetrised);
-        let (u, z) = (Col::<f64>::zeros(0), Col::<f64>::from_fn(M, |_| 0.1));
-        let start = Instant::now();
-        for _ in 0..iters {
-            black_box(f.predict(&model, u.as_ref(), 1.0).is_ok());
-            black_box(f.update(&model, black_box(z.as_ref())).is_ok());
-        }
-        start.elapsed()
+fn faer_steps<const N: usize, const M: usize>(iters: u64) -> Duration {
+    let fixed = Dense::<N, M>::boxed(5);
+    let model = DynDense {
+        a: Mat::from_fn(N, N, |i, j| fixed.a[(i, j)]),
+        c: Mat::from_fn(M, N, |i, j| fixed.c[(i, j)]),
+    };
+    let mut f = DynEkf::new(
+        Col::zeros(N),
+        Mat::identity(N, N),
+        Mat::<f64>::identity(N, N) * faer::Scale(0.01),
+        Mat::identity(M, M),
+    )
+    .expect("valid")
+    .with_form(CovarianceForm::Symmetrised);
+    let (u, z) = (Col::<f64>::zeros(0), Col::<f64>::from_fn(M, |_| 0.1));
+    let start = Instant::now();
+    for _ in 0..iters {
+        black_box(f.predict(&model, u.as_ref(), 1.0).is_ok());
+        black_box(f.update(&model, black_box(z.as_ref())).is_ok());
     }
+    start.elapsed()
 }
 
 fn scaling(c: &mut Criterion) {
@@ -201,9 +212,7 @@ fn scaling(c: &mut Criterion) {
     macro_rules! sizes {
         ($($n:literal / $m:literal),*) => {$(
             g.bench_function(BenchmarkId::new("nalgebra", $n), |b| b.iter_custom(nalgebra_steps::<$n, $m>));
-            ekf::__if_faer! {
-                g.bench_function(BenchmarkId::new("faer", $n), |b| b.iter_custom(faer_steps::<$n, $m>));
-            }
+            g.bench_function(BenchmarkId::new("faer", $n), |b| b.iter_custom(faer_steps::<$n, $m>));
         )*};
     }
     sizes!(4 / 2, 8 / 4, 16 / 8, 32 / 16, 64 / 32, 128 / 64, 256 / 128);

@@ -17,19 +17,3 @@ pub use model::{
     numerical_measurement_jacobian, numerical_process_jacobian,
 };
 
-/// Expands its tokens only when this crate's `faer` feature is on. Lets a dependent bench or example
-/// use the dynamic backend whenever it is compiled in, without a feature of its own.
-#[cfg(feature = "faer")]
-#[doc(hidden)]
-#[macro_export]
-macro_rules! __if_faer {
-    ($($t:tt)*) => { $($t)* };
-}
-
-/// Expands its tokens only when this crate's `faer` feature is on (here: off, so nothing).
-#[cfg(not(feature = "faer"))]
-#[doc(hidden)]
-#[macro_export]
-macro_rules! __if_faer {
-    ($($t:tt)*) => {};
-}
