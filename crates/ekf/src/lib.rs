@@ -16,4 +16,3 @@ pub use model::{
     JacobianCheck, MeasurementModel, ProcessModel, check_measurement_jacobian, check_process_jacobian,
     numerical_measurement_jacobian, numerical_process_jacobian,
 };
-
