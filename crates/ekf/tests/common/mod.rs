@@ -4,29 +4,20 @@
 pub mod pmsm;
 
 use nalgebra::{RealField, SMatrix, SVector};
+use pmsm_model::rng::SplitMix64;
 
-/// SplitMix64 with Box–Muller normals: small, seeded and identical on every platform.
-pub struct Rng {
-    state: u64,
-    spare: Option<f64>,
-}
+/// The workspace's seeded generator (SplitMix64 with Box–Muller normals, from `pmsm-model`), with the
+/// matrix helpers the tests need.
+pub struct Rng(SplitMix64);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self { state: seed, spare: None }
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        Self(SplitMix64::new(seed))
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.uniform()
     }
 
     /// Uniform in [lo, hi).
@@ -36,15 +27,7 @@ impl Rng {
 
     /// Standard normal.
     pub fn normal(&mut self) -> f64 {
-        if let Some(v) = self.spare.take() {
-            return v;
-        }
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+        self.0.gaussian()
     }
 
     pub fn matrix<const R: usize, const C: usize>(&mut self, scale: f64) -> SMatrix<f64, R, C> {
