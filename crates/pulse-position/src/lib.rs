@@ -56,3 +56,8 @@ pub(crate) const HALF_SQRT_3: f64 = 0.866_025_403_784_438_6;
 pub(crate) fn of<T: Scalar>(x: f64) -> T {
     <T as num_traits::NumCast>::from(x).unwrap_or_else(T::nan)
 }
+
+// The README's examples run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

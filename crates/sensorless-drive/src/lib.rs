@@ -29,3 +29,8 @@ pub use drive::{ControllerConfig, EkfTuning, FaultReason, MonitorConfig, Phase, 
 pub use error::{ConfigError, DriveError};
 pub use run::{DetectionSummary, FaultRecord, Record, Summary, Trace, run};
 pub use scenario::{Mismatch, Scenario, Start};
+
+// The README's examples run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
