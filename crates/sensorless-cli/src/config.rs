@@ -9,6 +9,7 @@ use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, ParamError, chbeb2009::TABLE_III};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
+use sensorless_drive::model::{Discretisation, MAX_SUBSTEPS};
 use sensorless_drive::{DriveConfig, EkfTuning, Mismatch, Scenario};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -194,6 +195,22 @@ impl Default for ControllerSection {
     }
 }
 
+/// `[ekf]`: overrides of the filter's tuning (defaults: `EkfTuning::chbeb2009` for the sensor's noise).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct EkfSection {
+    /// RK4 sub-steps per sample (1–16), or 0 for the forward-Euler baseline.
+    pub(crate) rk4_substeps: Option<u8>,
+    /// Process noise of each current (A² per sample).
+    pub(crate) q_current: Option<f64>,
+    /// Process noise of the speed ((rad/s)² per sample).
+    pub(crate) q_speed: Option<f64>,
+    /// Process noise of the angle (rad² per sample).
+    pub(crate) q_angle: Option<f64>,
+    /// Measurement noise of iα and iβ (A²); default from `[sensor]`.
+    pub(crate) r_current: Option<f64>,
+}
+
 /// `[scenario]`: which run, and overrides of the preset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -253,6 +270,7 @@ pub(crate) struct Config {
     pub(crate) sensor: SensorSection,
     pub(crate) plant: PlantSection,
     pub(crate) controller: ControllerSection,
+    pub(crate) ekf: EkfSection,
     pub(crate) scenario: ScenarioSection,
 }
 
@@ -459,7 +477,7 @@ impl Config {
         drive.motor = motor;
         drive.inverter = inverter;
         drive.foc = foc;
-        drive.ekf = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
+        drive.ekf = self.ekf_tuning(&sensor)?;
         drive.detector = detector;
         drive.sensor = sensor;
         drive.seed = s.seed;
@@ -475,6 +493,29 @@ impl Config {
             .controller(&scenario.mismatch)
             .map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
         Ok(Validated { motor, inverter, detector, sensor, seed: s.seed, drive, scenario })
+    }
+
+    /// The filter tuning: the built-in one for the sensor, with the file's overrides.
+    fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> Result<EkfTuning<f64>, ConfigError> {
+        let e = &self.ekf;
+        let mut t = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
+        match e.rk4_substeps {
+            None => {}
+            Some(0) => t.discretisation = Discretisation::ForwardEuler,
+            Some(n) if n <= MAX_SUBSTEPS => t.discretisation = Discretisation::Rk4 { substeps: n },
+            Some(n) => return Err(err("ekf.rk4_substeps", format!("= {n}: must be in [0, {MAX_SUBSTEPS}]"))),
+        }
+        for (key, value, slot) in [
+            ("ekf.q_current", e.q_current, &mut t.q_current),
+            ("ekf.q_speed", e.q_speed, &mut t.q_speed),
+            ("ekf.q_angle", e.q_angle, &mut t.q_angle),
+            ("ekf.r_current", e.r_current, &mut t.r_current),
+        ] {
+            if let Some(v) = value {
+                *slot = positive(key, v)?;
+            }
+        }
+        Ok(t)
     }
 
     /// The scenario: the preset with the file's overrides.
@@ -532,6 +573,8 @@ mod tests {
             ("[derived]\nmagnet_flux = 0.1", "derived.magnet_flux", "0.061467"),
             ("[plant]\nmagnetics = \"wet\"", "plant.magnetics", "saturating"),
             ("[controller]\nstrategy = \"fw\"", "controller.strategy", "mtpa"),
+            ("[ekf]\nq_speed = 0.0", "ekf.q_speed", "> 0"),
+            ("[ekf]\nrk4_substeps = 40", "ekf.rk4_substeps", "[0, 16]"),
             ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", "> 0"),
             ("[scenario]\npreset = \"fig7\"", "scenario.preset", "paper"),
             ("[scenario]\nduration = 1e9", "scenario.duration", "[0.001, 60]"),
