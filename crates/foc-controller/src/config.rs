@@ -1,6 +1,7 @@
 //! Controller configuration: the controller's model of the motor, gains and limits, validated when a
 //! [`FocController`](crate::FocController) is built; plus the tuned preset for the built-in motor.
 
+use crate::deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 use crate::error::{ConfigError, check, non_negative, positive};
 use crate::pi::PiGains;
 use crate::reference::CurrentStrategy;
@@ -103,6 +104,9 @@ pub struct FocConfig<T> {
     /// Divide the command by `sinc(ω Ts / 2)` so that the mean rotor-frame voltage over the hold
     /// equals the demand.
     pub hold_compensation: bool,
+    /// Dead-time compensation of the duties ([`crate::deadtime`]); `None` (the default of every
+    /// constructor here) leaves the duties as modulated.
+    pub dead_time_compensation: Option<DeadTimeCompensation<T>>,
 }
 
 impl<T: Real> FocConfig<T> {
@@ -136,6 +140,7 @@ impl<T: Real> FocConfig<T> {
             strategy: CurrentStrategy::ZeroD,
             angle_advance: T::of(0.5),
             hold_compensation: true,
+            dead_time_compensation: None,
         }
     }
 
@@ -166,6 +171,19 @@ impl<T: Real> FocConfig<T> {
         self
     }
 
+    /// The same configuration with dead-time compensation (`None` turns it off).
+    ///
+    /// ```
+    /// use foc_controller::{DeadTimeCompensation, FocConfig, FocController};
+    /// let dt = DeadTimeCompensation { dead_time: 1e-6, pwm_frequency: 5e3, current_band: 0.2 };
+    /// let cfg = FocConfig::<f64>::chbeb2009().with_dead_time_compensation(Some(dt));
+    /// assert!(FocController::new(cfg).is_ok());
+    /// ```
+    pub fn with_dead_time_compensation(mut self, settings: Option<DeadTimeCompensation<T>>) -> Self {
+        self.dead_time_compensation = settings;
+        self
+    }
+
     /// Checks every field (the gains are checked again by the PI constructors).
     pub(crate) fn validate(&self) -> Result<(), ConfigError> {
         positive("sample_time", self.sample_time)?;
@@ -189,6 +207,9 @@ impl<T: Real> FocConfig<T> {
         ];
         for (field, g) in gains {
             non_negative(field, g)?;
+        }
+        if let Some(dt) = self.dead_time_compensation {
+            DeadTimeCompensator::new(dt)?;
         }
         Ok(())
     }

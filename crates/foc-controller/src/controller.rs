@@ -7,6 +7,7 @@
 
 use crate::config::FocConfig;
 use crate::current::{CurrentController, CurrentStep, Decoupling};
+use crate::deadtime::DeadTimeCompensator;
 use crate::error::{ConfigError, InputError, check_common, finite_input};
 use crate::reference::CurrentReference;
 use crate::seams::{AngleSource, PwmSink};
@@ -44,9 +45,10 @@ pub struct CurrentInput<T> {
 /// Outputs of one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FocOutput<T> {
-    /// Duties of the three legs, in `[0, 1]`, for the coming sample.
+    /// Duties of the three legs, in `[0, 1]`, for the coming sample (dead-time compensated if configured).
     pub duties: Abc<T>,
-    /// The limited αβ voltage command actually modulated (V) — the voltage an observer should use.
+    /// The limited αβ voltage command actually modulated (V) — the voltage an observer should use. With
+    /// dead-time compensation it is still the command: the voltage the inverter is expected to produce.
     pub v_ab: AlphaBeta<T>,
     /// Mean rotor-frame voltage over the coming sample (V).
     pub v_dq: Dq<T>,
@@ -109,6 +111,7 @@ impl<T: Real> FocController<T> {
                 v_max,
                 c.angle_advance,
                 c.hold_compensation,
+                c.dead_time_compensation.map(DeadTimeCompensator::new).transpose()?,
             )?,
             config,
         })

@@ -11,7 +11,9 @@
 //! 3. Divide by the hold gain (below) and limit to the circle `|v| ≤ m Vdc/√3`, **d axis first**:
 //!    the d voltage is kept and the q voltage gets what is left, so near the limit the drive loses
 //!    torque rather than control of the d current (whose drift would raise the voltage demand further).
-//! 4. Inverse Park with the advanced angle `θ + k_adv ω Ts`, then SVPWM.
+//! 4. Inverse Park with the advanced angle `θ + k_adv ω Ts`, then SVPWM, then (if configured) the
+//!    dead-time correction of the duties for the measured current rotated to the same advanced angle
+//!    (see [`crate::deadtime`]).
 //! 5. Both PIs track the voltage actually applied (anti-windup, see [`crate::Pi`]).
 //!
 //! **Why the advance and the hold gain.** The duties are held for the whole sample `Ts` (the αβ
@@ -23,6 +25,7 @@
 //! controller's demand. The limit in step 3 is applied to what the inverter must produce, i.e. after
 //! the division.
 
+use crate::deadtime::DeadTimeCompensator;
 use crate::error::{InputError, check_common, finite_input};
 use crate::pi::{Pi, PiGains};
 use crate::svpwm::{Modulation, Svpwm};
@@ -36,7 +39,8 @@ pub struct CurrentStep<T> {
     pub i_dq: Dq<T>,
     /// The mean rotor-frame voltage applied over the coming sample, after all limits (V).
     pub v_dq: Dq<T>,
-    /// The αβ voltage command actually modulated, held for the coming sample (V).
+    /// The αβ voltage command actually modulated, held for the coming sample (V); with dead-time
+    /// compensation, the voltage the inverter is expected to produce.
     pub v_ab: AlphaBeta<T>,
     /// Duties of the three legs, in `[0, 1]`.
     pub duties: Abc<T>,
@@ -81,6 +85,7 @@ pub struct CurrentController<T> {
     advance: T,
     half_ts: T,
     hold_compensation: bool,
+    dead_time: Option<DeadTimeCompensator<T>>,
 }
 
 impl<T: Real> CurrentController<T> {
@@ -95,6 +100,7 @@ impl<T: Real> CurrentController<T> {
         v_max: T,
         k_adv: T,
         hold_compensation: bool,
+        dead_time: Option<DeadTimeCompensator<T>>,
     ) -> Result<Self, crate::ConfigError> {
         // The PI clamps never act: the vector limit below decides and the PIs track it.
         let wide = T::of(4.0) * v_max;
@@ -107,6 +113,7 @@ impl<T: Real> CurrentController<T> {
             advance: k_adv * ts,
             half_ts: T::of(0.5) * ts,
             hold_compensation,
+            dead_time,
         })
     }
 
@@ -147,8 +154,13 @@ impl<T: Real> CurrentController<T> {
         let wanted = demand * (T::one() / g);
         let (cmd, circle_limited) = limit_d_first(wanted, self.v_max);
 
-        let v_ab = Rotation::new(theta + self.advance * omega).inverse_park(cmd);
-        let Modulation { duties, v_ab, scale } = self.modulator.modulate(v_ab);
+        let advanced = Rotation::new(theta + self.advance * omega);
+        let Modulation { duties, v_ab, scale } = self.modulator.modulate(advanced.inverse_park(cmd));
+        // The correction is for the current during the hold: the measured one, turned with the rotor.
+        let duties = match &self.dead_time {
+            Some(c) => c.compensate(duties, advanced.inverse_park(i)),
+            None => duties,
+        };
         let applied = cmd * (scale * g);
         self.pi_d.track(e.d, applied.d - ff.d);
         self.pi_q.track(e.q, applied.q - ff.q);
@@ -159,6 +171,11 @@ impl<T: Real> CurrentController<T> {
             duties,
             voltage_limited: circle_limited || scale < T::one(),
         }
+    }
+
+    /// The dead-time compensator, if configured.
+    pub fn dead_time_compensator(&self) -> Option<&DeadTimeCompensator<T>> {
+        self.dead_time.as_ref()
     }
 
     /// The radius of the voltage circle the command is limited to (V).

@@ -5,7 +5,8 @@
 //!
 //! speed PI ([`SpeedController`]) → current reference, `id = 0` or MTPA ([`CurrentReference`]) →
 //! decoupled dq current PIs with the DC-link voltage limit and sample-and-hold compensation
-//! ([`CurrentController`]) → space-vector PWM ([`Svpwm`]).
+//! ([`CurrentController`]) → space-vector PWM ([`Svpwm`]) → optional dead-time compensation of the
+//! duties ([`DeadTimeCompensator`]).
 //!
 //! [`FocController::step_current`] bypasses the speed loop (start-up, tests). The seams are two small
 //! traits, [`AngleSource`] and [`PwmSink`]. The gains follow the rules in [`tuning`]; the preset
@@ -22,6 +23,7 @@
 mod config;
 mod controller;
 pub mod current;
+pub mod deadtime;
 mod error;
 mod pi;
 mod reference;
@@ -33,6 +35,7 @@ pub mod tuning;
 pub use config::{FocConfig, Machine, Tuning};
 pub use controller::{CurrentInput, FocController, FocInput, FocOutput};
 pub use current::{CurrentController, CurrentStep};
+pub use deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 pub use error::{ConfigError, InputError};
 pub use pi::{Pi, PiGains};
 pub use reference::{CurrentReference, CurrentStrategy};
