@@ -158,7 +158,11 @@ impl<T: Real> CurrentController<T> {
         let Modulation { duties, v_ab, scale } = self.modulator.modulate(advanced.inverse_park(cmd));
         // The correction is for the current during the hold: the measured one, turned with the rotor.
         let duties = match &self.dead_time {
-            Some(c) => c.compensate(duties, advanced.inverse_park(i)),
+            Some(c) => {
+                let mid = advanced.inverse_park(i);
+                let swing = AlphaBeta::new(-mid.beta, mid.alpha) * (omega * self.half_ts);
+                c.compensate_over_hold(duties, mid, swing)
+            }
             None => duties,
         };
         let applied = cmd * (scale * g);

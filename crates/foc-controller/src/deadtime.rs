@@ -5,8 +5,9 @@
 //! current. Per carrier period a leg carrying positive current therefore loses `td·fc` of its duty and
 //! a leg carrying negative current gains it — the model of `pmsm_model::inverter` (both its
 //! `averaged_phase_voltages` and the switching `Carrier`). With `td` = 1 µs at 5 kHz that is 0.5 % of
-//! duty, 1.6 V of phase voltage from 316 V: small against the rated voltage, but as large as the
-//! resistive drop at low speed, and an observer fed with the command cannot tell it from a rotor error.
+//! duty, 1.6 V of phase voltage from 316 V: small against the rated voltage, but larger than the back-EMF
+//! of the built-in motor below about 50 rpm, and an observer fed with the command cannot tell it from a
+//! rotor error.
 //!
 //! **The correction.** Each leg's duty gets `td·fc·sat(i_k / band)`, `sat` clipping to `[−1, 1]`, then
 //! the three duties are shifted by a common offset if that keeps them inside `[0, 1]` (a common shift
@@ -15,17 +16,22 @@
 //! correction is linear, because a hard sign at zero current chatters: with measurement noise and the
 //! current ripple the sign of a current near zero is not known, and a wrong sign doubles the error.
 //!
-//! **Which current.** The correction is for the coming hold, so the phase currents are those expected at
-//! its middle: [`crate::CurrentController`] rotates the measured current with the rotor to the advanced
-//! angle it uses for the inverse Park (`θ + k_adv ω Ts`). The controller's reported αβ voltage
+//! **Which current.** The correction is for the coming hold, so [`crate::CurrentController`] uses the
+//! phase currents expected at its middle: the measured current rotated with the rotor to the advanced
+//! angle of its inverse Park (`θ + k_adv ω Ts`). During the hold the current also moves, by
+//! `±ω·Ts/2·|i|` in each direction (1.8 A over a 500 µs hold at 1000 rpm and 7 A). A phase current that
+//! crosses zero meanwhile spends only part of the hold on each side, and for a current linear in time
+//! the mean of its sign over the hold is `i_k/|swing_k|`; so each phase uses the wider of the band and
+//! its swing ([`DeadTimeCompensator::compensate_over_hold`]). The controller's reported αβ voltage
 //! (`FocOutput::v_ab`) stays the command — the voltage the compensated inverter is expected to produce,
 //! which is what an observer must be given.
 //!
-//! **The band.** It must cover what makes the sign of the current uncertain: sensor noise and
-//! quantisation (a few tens of mA on a 12-bit ±20 A channel), the current ripple between samples, and
-//! the change of the current during the hold. Too narrow and the correction jitters with the noise, too
-//! wide and it is under-compensated near every zero crossing. The drive's default is given and measured
-//! in `sensorless_drive::DriveConfig`.
+//! **The band.** It must cover what makes the sign of a current near zero uncertain at standstill and
+//! low speed, where the swing is small: sensor noise and quantisation, and on hardware the ripple and
+//! the switching transients. Too narrow and the correction jitters with the noise; too wide and every
+//! zero crossing is under-compensated, which at a few rpm, where the back-EMF is a fraction of a volt,
+//! biases an observer by tens of degrees. The drive uses 50 mA, 2.5 times the 20 mA rms noise of its
+//! current sensor (`sensorless_drive::DEAD_TIME_BAND`, where the choice is measured).
 
 use crate::error::{ConfigError, check, non_negative, positive};
 use pmsm_model::Real;
@@ -61,7 +67,7 @@ pub struct DeadTimeCompensation<T> {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeadTimeCompensator<T> {
     fraction: T,
-    inv_band: T,
+    band: T,
 }
 
 impl<T: Real> DeadTimeCompensator<T> {
@@ -84,7 +90,7 @@ impl<T: Real> DeadTimeCompensator<T> {
             "finite, >= 0 and shorter than half a PWM period",
         )?;
         let band = positive("dead_time_compensation.current_band", settings.current_band)?;
-        Ok(Self { fraction: td * fc, inv_band: T::one() / band })
+        Ok(Self { fraction: td * fc, band })
     }
 
     /// The duty lost (positive current) or gained (negative current) per leg, `td·fc`.
@@ -94,7 +100,7 @@ impl<T: Real> DeadTimeCompensator<T> {
 
     /// The current band (A).
     pub fn current_band(&self) -> T {
-        T::one() / self.inv_band
+        self.band
     }
 
     /// The compensated duties for `duties` (each in `[0, 1]`) when the stator current is `i_ab` (A, αβ):
@@ -102,10 +108,22 @@ impl<T: Real> DeadTimeCompensator<T> {
     /// then clamped to `[0, 1]`.
     #[inline]
     pub fn compensate(&self, duties: Abc<T>, i_ab: AlphaBeta<T>) -> Abc<T> {
+        self.compensate_over_hold(duties, i_ab, AlphaBeta::default())
+    }
+
+    /// [`compensate`](Self::compensate) for a current that moves during the hold: `i_ab` is the current
+    /// at the middle of the hold and `swing_ab` how far it moves from there to either end (A, αβ). A
+    /// phase current that crosses zero during the hold spends only part of it on each side, and the
+    /// mean of its sign over the hold is `i_k/|swing_k|` (the current being linear in time): the
+    /// correction uses the wider of the band and `|swing_k|`.
+    #[inline]
+    pub fn compensate_over_hold(&self, duties: Abc<T>, i_ab: AlphaBeta<T>, swing_ab: AlphaBeta<T>) -> Abc<T> {
         let i = i_ab.to_abc();
+        let s = swing_ab.to_abc();
         let one = T::one();
-        let corr = |x: T| self.fraction * (x * self.inv_band).max(-one).min(one);
-        let d = Abc::new(duties.a + corr(i.a), duties.b + corr(i.b), duties.c + corr(i.c));
+        let band = self.band;
+        let corr = |x: T, s: T| self.fraction * (x / band.max(s.abs())).max(-one).min(one);
+        let d = Abc::new(duties.a + corr(i.a, s.a), duties.b + corr(i.b, s.b), duties.c + corr(i.c, s.c));
         let max = d.a.max(d.b).max(d.c);
         let min = d.a.min(d.b).min(d.c);
         let shift = if max > one {

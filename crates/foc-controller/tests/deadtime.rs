@@ -118,6 +118,36 @@ fn correction_is_continuous_through_zero_current() {
     assert!((corr(3.0) - f).abs() < 1e-15 && (corr(-3.0) + f).abs() < 1e-15);
 }
 
+/// A current that crosses zero during the hold: averaging the plant's model over the hold (the phase
+/// currents linear in time, from `mid − swing` to `mid + swing`) gives the commanded voltage, while the
+/// correction from the mid-hold current alone (a sign in effect, the swing being much wider than the
+/// band) leaves the error of the part of the hold spent on the other side of zero.
+#[test]
+fn swing_over_the_hold_averages_the_sign() {
+    let c = DeadTimeCompensator::new(settings()).unwrap();
+    let duties = Abc::new(0.55, 0.48, 0.47);
+    let ideal = pole_to_phase(duties * VDC);
+    let n = 20_000;
+    let mean_over_hold = |d: Abc<f64>, mid: AlphaBeta<f64>, swing: AlphaBeta<f64>| {
+        let mut sum = Abc::new(0.0, 0.0, 0.0);
+        for k in 0..n {
+            let u = (f64::from(k) + 0.5) / f64::from(n) * 2.0 - 1.0;
+            sum = sum + plant_voltages(d, (mid + swing * u).to_abc());
+        }
+        sum * (1.0 / f64::from(n))
+    };
+    // Phase a goes from −0.6 A to +1.4 A; b and c stay beyond the band on their side.
+    let mid = AlphaBeta::new(0.4, -3.0);
+    let swing = AlphaBeta::new(1.0, 0.0);
+    let with_swing = mean_over_hold(c.compensate_over_hold(duties, mid, swing), mid, swing);
+    let mid_only = mean_over_hold(c.compensate(duties, mid), mid, swing);
+    let err = |v: Abc<f64>| (v.to_alpha_beta() - ideal.to_alpha_beta()).norm();
+    // 1/n of the hold at a time: the discretised mean sign is exact to about 2/n of td fc Vdc.
+    assert!(err(with_swing) < 1e-3, "{} V", err(with_swing));
+    // Phase a is negative for 30 % of the hold: 2·0.3·td fc Vdc = 0.95 V of phase-a error, 0.63 V in αβ.
+    assert!((err(mid_only) - 0.6 * TD * FC * VDC * 2.0 / 3.0).abs() < 0.02, "{} V", err(mid_only));
+}
+
 /// Near full modulation the correction is shifted in common mode rather than clipped; when the span
 /// leaves no room it is clamped to [0, 1].
 #[test]
