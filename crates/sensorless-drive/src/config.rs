@@ -3,9 +3,10 @@
 //!
 //! [`DriveConfig::chbeb2009`] is the built-in default: Table III motor, 316 V / 5 kHz inverter, the
 //! paper's `Ts` = 500 µs, a 20 mA rms 12-bit ±20 A current sensor, the saturating plant (so that the
-//! polarity test works) on the switching inverter.
+//! polarity test works) on the switching inverter, and dead-time compensation whenever the plant's inverter
+//! has a dead time (it has none by default).
 
-use foc_controller::{CurrentStrategy, FocConfig, FocController};
+use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocController};
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
@@ -14,6 +15,18 @@ use pulse_position::{Detector, DetectorConfig};
 use crate::drive::{ControllerConfig, EkfTuning, MonitorConfig};
 use crate::error::ConfigError;
 use crate::scenario::Mismatch;
+
+/// The default current band of the dead-time compensation (A); see [`DriveConfig::dead_time_compensation`].
+///
+/// 50 mA is 2.5 times the 20 mA rms noise of the built-in current sensor: outside the band a measured
+/// current has the sign of the true one with 99 % probability, inside it the correction fades linearly
+/// to zero rather than flipping on noise. The simulated inverter takes the sign of the current itself,
+/// so only noise blurs it; at speed the controller widens the band by the current's swing over the hold.
+/// Measured with 1 µs of dead time under rated load (one seed each): up to 0.1 A the band hardly matters
+/// (at 1000 rpm a bias of −0.11° to −0.19°, at 10 rpm +1.8° to +2.4°, against +2.8° without dead time);
+/// from 0.2 A on the phase currents spend so long inside the band at a few rpm, under-compensated, that
+/// the angle error at 10 rpm grows to −11° (0.2 A) and −22° (0.5 A).
+pub const DEAD_TIME_BAND: f64 = 0.05;
 
 /// The plant's flux–current map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -52,10 +65,17 @@ impl Default for PlantOptions {
 pub struct DriveConfig {
     /// The real motor (the plant). The EKF uses it too, scaled by the scenario's [`Mismatch`].
     pub motor: MotorParams<f64>,
-    /// The inverter of the plant (its dead time is the plant's; the controller does not compensate it).
+    /// The inverter of the plant. Its dead time is compensated by the controller when
+    /// [`dead_time_compensation`](Self::dead_time_compensation) is set.
     pub inverter: InverterParams<f64>,
-    /// Field-oriented controller; its `sample_time` is the control period `Ts`.
+    /// Field-oriented controller; its `sample_time` is the control period `Ts`. The drive runs it as
+    /// [`DriveConfig::foc_config`] gives it.
     pub foc: FocConfig<f64>,
+    /// Dead-time compensation with this current band (A): when set and the plant's inverter has a dead
+    /// time, the controller corrects the duties for that dead time and carrier frequency
+    /// (`foc_controller::deadtime`). `None` runs [`foc`](Self::foc) as it is. Default
+    /// [`DEAD_TIME_BAND`] (A), so that a plant without dead time — the built-in one — is unchanged.
+    pub dead_time_compensation: Option<f64>,
     /// EKF noise settings.
     pub ekf: EkfTuning<f64>,
     /// Fault limits.
@@ -95,6 +115,7 @@ impl DriveConfig {
             detector: DetectorConfig::default(),
             sensor,
             plant: PlantOptions::default(),
+            dead_time_compensation: Some(DEAD_TIME_BAND),
             seed: 1,
             max_restarts: 2,
             restart_delay: 0.2,
@@ -104,6 +125,34 @@ impl DriveConfig {
     /// The control period `Ts` (s).
     pub fn sample_time(&self) -> f64 {
         self.foc.sample_time
+    }
+
+    /// The controller configuration the drive runs: [`foc`](Self::foc), with the dead-time compensation
+    /// for the plant's inverter when [`dead_time_compensation`](Self::dead_time_compensation) is set and
+    /// the inverter has a dead time.
+    ///
+    /// ```
+    /// let cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// assert_eq!(cfg.foc_config().dead_time_compensation, None); // no dead time in the plant
+    /// let dt = cfg.clone().with_dead_time(1e-6)?.foc_config().dead_time_compensation.unwrap();
+    /// assert_eq!((dt.dead_time, dt.pwm_frequency), (1e-6, 5e3));
+    /// let mut bad = cfg.clone();
+    /// bad.dead_time_compensation = Some(-0.1);
+    /// assert_eq!(bad.validate().unwrap_err().field, "dead_time_compensation");
+    /// # Ok::<(), sensorless_drive::ConfigError>(())
+    /// ```
+    pub fn foc_config(&self) -> FocConfig<f64> {
+        let i = &self.inverter;
+        match self.dead_time_compensation {
+            Some(band) if i.dead_time() > 0.0 => {
+                self.foc.with_dead_time_compensation(Some(DeadTimeCompensation {
+                    dead_time: i.dead_time(),
+                    pwm_frequency: i.pwm_frequency(),
+                    current_band: band,
+                }))
+            }
+            _ => self.foc,
+        }
     }
 
     /// The same drive with a plant dead time of `dead_time` seconds.
@@ -127,12 +176,17 @@ impl DriveConfig {
     /// ```
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.controller(&Mismatch::NONE)?;
-        FocController::new(self.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
+        FocController::new(self.foc_config()).map_err(|e| ConfigError::from(e).within("foc"))?;
         Detector::new(self.detector).map_err(|e| ConfigError::from(e).within("detector"))?;
         CurrentSensor::new(self.sensor, self.seed).map_err(|e| ConfigError::from(e).within("sensor"))?;
         let h = self.plant.max_substep;
         if !(h.is_finite() && h > 0.0 && h <= 1e-4) {
             return Err(ConfigError::new("plant.max_substep", h, "in (0, 1e-4] s"));
+        }
+        if let Some(band) = self.dead_time_compensation
+            && !(band.is_finite() && band > 0.0)
+        {
+            return Err(ConfigError::new("dead_time_compensation", band, "finite and > 0 A"));
         }
         let d = self.restart_delay;
         if !(d.is_finite() && d >= 0.0) {
@@ -147,7 +201,7 @@ impl DriveConfig {
     /// `scenario.mismatch.*` when a scaled parameter is invalid, or the EKF settings.
     pub fn controller(&self, mismatch: &Mismatch) -> Result<ControllerConfig<f64>, ConfigError> {
         let model = mismatch.apply(&self.motor)?;
-        let c = ControllerConfig { model, ekf: self.ekf, foc: self.foc, monitor: self.monitor };
+        let c = ControllerConfig { model, ekf: self.ekf, foc: self.foc_config(), monitor: self.monitor };
         crate::drive::validate_settings(&c)?;
         Ok(c)
     }

@@ -11,8 +11,10 @@
 //!
 //! [`SensorlessDrive::step`] is the control step that runs every `Ts`: overcurrent check → EKF
 //! measurement update with the sampled currents → NIS divergence monitor → FOC (speed PI, current PIs,
-//! SVPWM) on the estimated angle and speed → EKF prediction over the coming sample with the αβ voltage
-//! the modulator will actually apply (the duties are held from the sampling instant for `Ts`). Outside
+//! SVPWM, dead-time compensation if configured) on the estimated angle and speed → EKF prediction over the
+//! coming sample with the αβ voltage the modulator will actually apply (the duties are held from the
+//! sampling instant for `Ts`; with dead-time compensation, the command, which the corrected duties make the
+//! inverter produce). Outside
 //! `Run` it returns the safe output: all three legs at 50 % (zero voltage, the winding shorted on average).
 //! The step is generic over `f32`/`f64` and does not allocate.
 

@@ -24,7 +24,7 @@ pub mod model;
 pub mod run;
 pub mod scenario;
 
-pub use config::{DriveConfig, Magnetics, PlantOptions};
+pub use config::{DEAD_TIME_BAND, DriveConfig, Magnetics, PlantOptions};
 pub use drive::{ControllerConfig, EkfTuning, FaultReason, MonitorConfig, Phase, PhaseKind, SensorlessDrive};
 pub use error::{ConfigError, DriveError};
 pub use run::{DetectionSummary, FaultRecord, Record, Summary, Trace, run};

@@ -112,11 +112,11 @@ fn standstill_starts_at_every_angle_with_and_without_load() {
 }
 
 /// Accelerates to `rpm`, applies the load for rated electromagnetic torque and measures the steady angle
-/// error over 0.15 s.
-fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
+/// error over 0.15 s, on the drive `cfg`.
+fn rated_load_on(cfg: &DriveConfig, rpm: f64, name: String) -> Summary {
     let ramp = (rpm / 4000.0 * 0.3).max(0.05);
     let sc = Scenario {
-        name: format!("{rpm} rpm rated torque ({discretisation:?})"),
+        name,
         duration: ramp + 0.45,
         initial_angle: 1.0,
         speed_profile: vec![(0.0, 0.0), (ramp, rpm)],
@@ -125,9 +125,14 @@ fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
         mismatch: Mismatch::NONE,
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
     };
+    run(cfg, &sc).unwrap().summary
+}
+
+/// [`rated_load_on`] the default drive with the EKF discretised by `discretisation`.
+fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
     let mut cfg = DriveConfig::chbeb2009();
     cfg.ekf.discretisation = discretisation;
-    run(&cfg, &sc).unwrap().summary
+    rated_load_on(&cfg, rpm, format!("{rpm} rpm rated torque ({discretisation:?})"))
 }
 
 #[test]
@@ -242,14 +247,17 @@ fn lowest_speed_held_under_rated_load() {
     let speeds = [1000.0, 700.0, 500.0, 300.0, 200.0, 150.0, 100.0, 70.0, 50.0, 30.0, 20.0, 10.0, 5.0, 2.0];
     let nominal = DriveConfig::chbeb2009();
     // 1 µs is 0.5 % of the carrier period: a 1.6 V error of the mean phase voltage, uncompensated.
-    let dead = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
-    let mut lowest = [None, None];
-    for (k, cfg) in [nominal, dead].iter().enumerate() {
+    let compensated = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let mut uncompensated = compensated.clone();
+    uncompensated.dead_time_compensation = None;
+    let cases =
+        [("no dead time", nominal), ("1 µs uncompensated", uncompensated), ("1 µs compensated", compensated)];
+    let mut lowest = [None; 3];
+    for (k, (name, cfg)) in cases.iter().enumerate() {
         for (n, s) in lowest_held(cfg, &speeds) {
             let ok = holds(n, &s);
             println!(
-                "dead time {} µs, {n} rpm: holds {ok}, speed {:?} rpm (rms error {:?}), angle {:?}° ± {:?}°, faults {}",
-                cfg.inverter.dead_time() * 1e6,
+                "{name}, {n} rpm: holds {ok}, speed {:?} rpm (rms error {:?}), angle {:?}° ± {:?}°, faults {}",
                 s.speed_mean_rpm,
                 s.speed_error_rms_rpm,
                 s.angle_error_mean_deg,
@@ -262,12 +270,44 @@ fn lowest_speed_held_under_rated_load() {
         }
     }
     println!(
-        "lowest speed held at rated torque: {:?} rpm without dead time, {:?} rpm with 1 µs",
-        lowest[0], lowest[1]
+        "lowest speed held at rated torque: {:?} rpm without dead time, {:?} rpm with 1 µs uncompensated, \
+         {:?} rpm compensated",
+        lowest[0], lowest[1], lowest[2]
     );
     assert!(lowest[0].is_some_and(|n| n <= 20.0), "{:?}", lowest[0]);
     // The uncompensated dead time costs the low-speed range: the drive needs more back-EMF.
-    assert!(lowest[1].is_none_or(|n| n > lowest[0].unwrap_or(0.0)), "{lowest:?}");
+    assert!(lowest[1].is_none_or(|n| n >= 300.0), "{lowest:?}");
+    // Compensated, the range is that of the plant without dead time.
+    assert!(lowest[2].is_some_and(|n| n <= 20.0), "{lowest:?}");
+}
+
+#[test]
+fn dead_time_compensation_removes_the_angle_bias() {
+    let speeds = [250.0, 1000.0, 4000.0];
+    let compensated = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let mut uncompensated = compensated.clone();
+    uncompensated.dead_time_compensation = None;
+    let cases: Vec<(bool, f64)> = speeds.iter().flat_map(|&n| [(false, n), (true, n)]).collect();
+    let results = parallel_map(&cases, |&(comp, n)| {
+        let cfg = if comp { &compensated } else { &uncompensated };
+        let name = format!("{n} rpm rated torque, 1 µs dead time, compensated: {comp}");
+        rated_load_on(cfg, n, name)
+    });
+    for ((comp, n), s) in cases.iter().zip(&results) {
+        print(s);
+        assert!(s.faults.is_empty(), "{n} rpm, compensated {comp}: {:?}", s.faults);
+        if *comp {
+            // The accuracy target of the plant without dead time, and a consistent filter again.
+            assert!(angle_bound(s) <= 1.0, "{n} rpm: |mean| + 2σ = {}°", angle_bound(s));
+            assert!(s.angle_error_mean_deg.unwrap().abs() < 0.5, "{n} rpm: {:?}", s.angle_error_mean_deg);
+            assert!(s.nis_mean.unwrap() < 5.0, "{n} rpm: NIS {:?}", s.nis_mean);
+            assert!((s.speed_mean_rpm.unwrap() - n).abs() < 0.01 * n, "{n} rpm: {:?}", s.speed_mean_rpm);
+        }
+    }
+    // Uncompensated at 1000 rpm: the 1.6 V error reads as a rotor lead of about 2°, and the NIS shows it.
+    let plain = &results[2];
+    assert!(plain.angle_error_mean_deg.unwrap() > 1.5, "{:?}", plain.angle_error_mean_deg);
+    assert!(plain.nis_mean.unwrap() > 10.0, "{:?}", plain.nis_mean);
 }
 
 #[test]
