@@ -1,8 +1,9 @@
-//! One full controller sample (speed loop, current loop, modulation) in f32 and f64, against a
+//! One full controller sample (speed loop, current loop, modulation) in f32 and f64, with and without
+//! dead-time compensation (1 µs at 5 kHz, 50 mA band), against a
 //! hand-written minimal FOC step (Park, two plain PIs, inverse Park, sinusoidal duties: no limits, no
 //! decoupling, no validation) that bounds what the full step could cost. Budget: Ts = 500 µs.
 use criterion::{Criterion, criterion_group, criterion_main};
-use foc_controller::{FocConfig, FocController, FocInput};
+use foc_controller::{DeadTimeCompensation, FocConfig, FocController, FocInput};
 use pmsm_model::Real;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq, Rotation};
 use std::hint::black_box;
@@ -20,8 +21,8 @@ fn inputs<T: Real>() -> Vec<FocInput<T>> {
         .collect()
 }
 
-fn full_step<T: Real>(c: &mut Criterion, name: &str) {
-    let mut foc = FocController::new(FocConfig::<T>::chbeb2009()).expect("preset is valid");
+fn full_step<T: Real>(c: &mut Criterion, name: &str, config: FocConfig<T>) {
+    let mut foc = FocController::new(config).expect("preset is valid");
     let table = inputs::<T>();
     let mut k = 0usize;
     c.bench_function(name, |b| {
@@ -48,8 +49,14 @@ impl Minimal {
 }
 
 fn benches(c: &mut Criterion) {
-    full_step::<f64>(c, "foc/step_f64");
-    full_step::<f32>(c, "foc/step_f32");
+    full_step::<f64>(c, "foc/step_f64", FocConfig::chbeb2009());
+    full_step::<f32>(c, "foc/step_f32", FocConfig::chbeb2009());
+    let dead_time = DeadTimeCompensation { dead_time: 1e-6, pwm_frequency: 5e3, current_band: 0.05 };
+    full_step::<f64>(
+        c,
+        "foc/step_f64_dead_time",
+        FocConfig::chbeb2009().with_dead_time_compensation(Some(dead_time)),
+    );
     let mut m = Minimal { x: Dq::default() };
     let table = inputs::<f64>();
     let mut k = 0usize;
