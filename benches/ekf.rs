@@ -65,7 +65,10 @@ fn pmsm_for<T: RealField + Copy>(c: &mut Criterion, name: &str) {
             b.iter(|| {
                 let (u, z) = &samples[k % TRACE_LEN];
                 k += 1;
-                black_box(f.step(&model, black_box(u), dt, &Currents, black_box(z)))
+                // By reference, like the hand-written step's state below: copying the returned
+                // innovation out again would add a store-forwarding stall that is the bench's, not
+                // the filter's.
+                black_box(&f.step(&model, black_box(u), dt, &Currents, black_box(z)));
             })
         });
     }

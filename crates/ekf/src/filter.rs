@@ -8,7 +8,8 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::error::{Error, Quantity};
 use crate::linalg::{
-    check_covariance, check_finite, check_finite_scalar, is_positive, ldl, report, symmetrise,
+    add_abt_lower, all_finite, check_covariance, check_finite, check_finite_scalar, is_positive, ldl,
+    mirror_lower, mul, report, symmetrise,
 };
 use crate::model::{MeasurementModel, ProcessModel};
 
@@ -282,13 +283,12 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         check_finite_scalar(dt, Quantity::TimeStep)?;
         let f = model.process_jacobian(&self.x, u, dt);
         let x = model.predict(&self.x, u, dt);
-        let mut p = f * self.p * f.transpose() + self.q;
-        symmetrise(&mut p);
+        let mut p = self.q;
+        add_abt_lower(&mut p, &mul(&f, &self.p), &f);
+        mirror_lower(&mut p);
         // A non-finite Jacobian entry always reaches the diagonal of F P Fᵀ (P is positive definite), so
         // checking the results suffices on the fast path; the cause is named on the slow one.
-        if check_finite(&x, Quantity::PredictedState).is_err()
-            || check_finite(&p, Quantity::UpdatedCovariance).is_err()
-        {
+        if !(all_finite(&x) & all_finite(&p)) {
             check_finite(&f, Quantity::ProcessJacobian)?;
             check_finite(&x, Quantity::PredictedState)?;
             check_finite(&p, Quantity::UpdatedCovariance)?;
@@ -318,13 +318,11 @@ where
     let zhat = model.measure(x);
     let h = model.measurement_jacobian(x);
     let y = z - zhat;
-    let pht = p * h.transpose();
-    let mut s = h * pht + r;
-    symmetrise(&mut s);
+    let pht = mul(p, &h.transpose());
+    let mut s = mul(&h, &pht) + r;
+    mirror_lower(&mut s);
     // Non-finite model outputs propagate into y or S; name their source only when that happened.
-    if check_finite(&y, Quantity::PredictedMeasurement).is_err()
-        || check_finite(&s, Quantity::InnovationCovariance).is_err()
-    {
+    if !(all_finite(&y) & all_finite(&s)) {
         check_finite(&zhat, Quantity::PredictedMeasurement)?;
         check_finite(&h, Quantity::MeasurementJacobian)?;
     }
@@ -333,23 +331,33 @@ where
         value: report(pivot),
     })?;
 
-    // Kᵀ = S⁻¹ (P Hᵀ)ᵀ by triangular solves, never forming S⁻¹.
-    let mut kt = pht.transpose();
-    l.solve(&mut kt);
-    let k = kt.transpose();
+    // K = (P Hᵀ) S⁻¹ by triangular solves, never forming S⁻¹.
+    let k = l.solve_right(&pht);
     let nis = l.mahalanobis_squared(&y);
 
-    let x_new = x + k * y;
+    let x_new = x + mul(&k, &y);
     let mut p_new = match form {
         CovarianceForm::Joseph => {
-            let a = SMatrix::<T, N, N>::identity() - k * h;
-            a * p * a.transpose() + k * r * kt
+            // (I − K H) P as P − K (H P), with H P = (P Hᵀ)ᵀ exactly because P is exactly symmetric:
+            // the same product without forming I − K H for the left factor.
+            let ap = p - mul(&k, &pht.transpose());
+            let a = SMatrix::<T, N, N>::identity() - mul(&k, &h);
+            let mut p_new = SMatrix::zeros();
+            add_abt_lower(&mut p_new, &ap, &a);
+            add_abt_lower(&mut p_new, &mul(&k, r), &k);
+            p_new
         }
-        CovarianceForm::Symmetrised => p - k * pht.transpose(),
+        CovarianceForm::Symmetrised => {
+            let mut p_new = *p;
+            add_abt_lower(&mut p_new, &(-k), &pht);
+            p_new
+        }
     };
-    symmetrise(&mut p_new);
-    check_finite(&x_new, Quantity::State)?;
-    check_finite(&p_new, Quantity::UpdatedCovariance)?;
+    mirror_lower(&mut p_new);
+    if !(all_finite(&x_new) & all_finite(&p_new)) {
+        check_finite(&x_new, Quantity::State)?;
+        check_finite(&p_new, Quantity::UpdatedCovariance)?;
+    }
     // A full definiteness test would cost a Cholesky of P; a non-positive diagonal entry is the cheap,
     // certain sign that round-off has destroyed P.
     if let Some(i) = (0..N).find(|&i| !is_positive(p_new[(i, i)])) {

@@ -35,15 +35,22 @@ pub(crate) fn check_finite_values<T: RealField + Copy>(
     }
 }
 
+/// True when every entry is finite.
+///
+/// An `&` of per-entry tests, not a short-circuiting search and not a sum: the tests are independent, so
+/// for fixed sizes the compiler evaluates them as a few vector compares, off the step's critical path.
+#[inline]
+pub(crate) fn all_finite<T: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<T, R, C>) -> bool {
+    m.iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
 /// Fails on the first entry (column-major) that is NaN or infinite.
 #[inline]
 pub(crate) fn check_finite<T: RealField + Copy, const R: usize, const C: usize>(
     m: &SMatrix<T, R, C>,
     what: Quantity,
 ) -> Result<(), Error> {
-    // `v·0` is 0 for finite `v` and NaN otherwise: one branch-free pass on the fast path.
-    let probe = m.iter().fold(T::zero(), |acc, &v| acc + v * T::zero());
-    if probe == T::zero() { Ok(()) } else { check_finite_values(m.iter().copied(), what) }
+    if all_finite(m) { Ok(()) } else { check_finite_values(m.iter().copied(), what) }
 }
 
 /// Fails on a scalar that is NaN or infinite.
@@ -94,6 +101,9 @@ pub(crate) struct Ldl<T: RealField + Copy, const N: usize> {
 /// `d_j` is positive; on failure returns the first pivot that is not (or is not finite).
 #[inline]
 pub(crate) fn ldl<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> Result<Ldl<T, N>, T> {
+    if N == 2 {
+        return ldl2(a);
+    }
     let mut l = SMatrix::<T, N, N>::identity();
     let mut d = SVector::<T, N>::zeros();
     let mut inv_d = SVector::<T, N>::zeros();
@@ -119,52 +129,128 @@ pub(crate) fn ldl<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> 
     Ok(Ldl { l, inv_d })
 }
 
-impl<T: RealField + Copy, const N: usize> Ldl<T, N> {
-    /// Solves `L w = b` in place (unit diagonal), for every column of `b`.
-    #[inline]
-    fn forward<const C: usize>(&self, b: &mut SMatrix<T, N, C>) {
-        for col in 0..C {
-            for i in 1..N {
-                let mut s = b[(i, col)];
-                for k in 0..i {
-                    s -= self.l[(i, k)] * b[(k, col)];
-                }
-                b[(i, col)] = s;
-            }
-        }
+/// The `2 × 2` case in closed form, chosen by the caller's constant `N`: the generic loop divides by
+/// `d₀` and then by `d₁ = a₁₁ − a₁₀²/a₀₀`, two divisions in one dependency chain; here `1/a₀₀` and
+/// `1/det` are independent, and `d₁ = det/a₀₀` has the sign of `det`. Only called with `N == 2`.
+#[inline]
+fn ldl2<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> Result<Ldl<T, N>, T> {
+    let (a00, a10, a11) = (a[(0, 0)], a[(1, 0)], a[(1, 1)]);
+    let det = a00 * a11 - a10 * a10;
+    let (inv0, inv_det) = (T::one() / a00, T::one() / det);
+    if !is_positive(a00) || !a00.is_finite() {
+        return Err(a00);
     }
+    let d1 = det * inv0;
+    if !is_positive(d1) || !d1.is_finite() {
+        return Err(d1);
+    }
+    let mut l = SMatrix::<T, N, N>::identity();
+    l[(1, 0)] = a10 * inv0;
+    let mut inv_d = SVector::<T, N>::zeros();
+    inv_d[0] = inv0;
+    inv_d[1] = a00 * inv_det;
+    Ok(Ldl { l, inv_d })
+}
 
-    /// Solves `A w = b` in place, for every column of `b`.
+impl<T: RealField + Copy, const N: usize> Ldl<T, N> {
+    /// `B A⁻¹` for `B` with `N` columns, column by column so that each operation is on a whole
+    /// column of `B` (contiguous, so vectorised): `W Lᵀ = B` forward, `V = W D⁻¹`, `X L = V` backward.
     #[inline]
-    pub(crate) fn solve<const C: usize>(&self, b: &mut SMatrix<T, N, C>) {
-        self.forward(b);
-        for col in 0..C {
-            for i in 0..N {
-                b[(i, col)] *= self.inv_d[i];
-            }
-            for i in (0..N).rev() {
-                let mut s = b[(i, col)];
-                for k in (i + 1)..N {
-                    s -= self.l[(k, i)] * b[(k, col)];
+    pub(crate) fn solve_right<const R: usize>(&self, b: &SMatrix<T, R, N>) -> SMatrix<T, R, N> {
+        let mut x = *b;
+        for j in 1..N {
+            for k in 0..j {
+                let ljk = self.l[(j, k)];
+                for i in 0..R {
+                    x[(i, j)] = x[(i, j)] - x[(i, k)] * ljk;
                 }
-                b[(i, col)] = s;
             }
         }
+        for j in 0..N {
+            let inv = self.inv_d[j];
+            for i in 0..R {
+                x[(i, j)] *= inv;
+            }
+        }
+        for j in (0..N).rev() {
+            for k in (j + 1)..N {
+                let lkj = self.l[(k, j)];
+                for i in 0..R {
+                    x[(i, j)] = x[(i, j)] - x[(i, k)] * lkj;
+                }
+            }
+        }
+        x
     }
 
     /// `yᵀ A⁻¹ y = Σ w_i² / d_i` with `L w = y`.
     #[inline]
     pub(crate) fn mahalanobis_squared(&self, y: &SVector<T, N>) -> T {
         let mut w = *y;
-        self.forward(&mut w);
+        for i in 1..N {
+            for k in 0..i {
+                w[i] = w[i] - self.l[(i, k)] * w[k];
+            }
+        }
         (0..N).fold(T::zero(), |acc, i| acc + w[i] * w[i] * self.inv_d[i])
     }
 }
 
-/// Replaces `A` by `(A + Aᵀ) / 2`, which removes the asymmetry round-off leaves after products.
+/// Replaces `A` by `(A + Aᵀ) / 2`, which removes the asymmetry round-off leaves in a user's matrix.
 #[inline]
 pub(crate) fn symmetrise<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
     *a = (*a + a.transpose()) * c::<T>(0.5);
+}
+
+/// Copies the strict lower triangle onto the upper one, making `A` exactly symmetric.
+///
+/// For the filter's products, which are symmetric in exact arithmetic, the two triangles differ only by
+/// round-off; keeping the computed lower one is as accurate as averaging and costs no arithmetic.
+#[inline]
+pub(crate) fn mirror_lower<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
+    for j in 1..N {
+        for i in 0..j {
+            a[(i, j)] = a[(j, i)];
+        }
+    }
+}
+
+/// `A B`, column by column as a sum of scaled columns of `A`. nalgebra's product is the same
+/// arithmetic, but it is not inlined at the filter's sizes, and at `N = 4` the call and the round trip of
+/// the result through memory cost as much as the product itself.
+#[inline]
+pub(crate) fn mul<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, K, C>,
+) -> SMatrix<T, R, C> {
+    let mut out = SMatrix::<T, R, C>::zeros();
+    for j in 0..C {
+        for k in 0..K {
+            let bkj = b[(k, j)];
+            for i in 0..R {
+                out[(i, j)] += a[(i, k)] * bkj;
+            }
+        }
+    }
+    out
+}
+
+/// Adds `A Bᵀ` to the lower triangle (diagonal included) of `C`, for a product known to be symmetric
+/// in exact arithmetic: the upper half is never formed, and [`mirror_lower`] completes the result.
+#[inline]
+pub(crate) fn add_abt_lower<T: RealField + Copy, const N: usize, const K: usize>(
+    c: &mut SMatrix<T, N, N>,
+    a: &SMatrix<T, N, K>,
+    b: &SMatrix<T, N, K>,
+) {
+    for j in 0..N {
+        for k in 0..K {
+            let bjk = b[(j, k)];
+            for i in j..N {
+                c[(i, j)] += a[(i, k)] * bjk;
+            }
+        }
+    }
 }
 
 /// Checks a user-supplied covariance: finite, symmetric and positive definite (or, with
