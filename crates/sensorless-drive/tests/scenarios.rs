@@ -227,6 +227,34 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
     assert!(angle_bound(&results[9]) < 1.0);
 }
 
+/// Why Rs +30 % fails, and what runs it. The speed loop closes through the EKF's speed estimate, which a
+/// resistance error biases in proportion to the torque current, `ω̂ − ω ≈ −c ΔRs iq / ψf`; through the speed
+/// PI that is a second loop of gain `kp c ΔRs / ψf`. From the Rs +20 % run, c ≈ 0.56, so with the preset's
+/// symmetric-optimum spacing a = 4 (kp = 0.2475 A s/rad) the gain is ≈ 0.95 at +30 %: the start-up
+/// diverges. With a = 8 (kp halved, ki quartered) it is ≈ 0.47 and the drive runs — at the price of a
+/// speed loop half as fast, which the other scenarios' settling windows do not allow, so a = 4 stays the
+/// default.
+#[test]
+fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
+    use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
+    let rs30 = Scenario::mismatch(Mismatch { rs: 1.3, ..Mismatch::NONE });
+    let default = run_default(&rs30).summary;
+    assert!(matches!(default.faults[0].reason, FaultReason::Divergence { .. }) && default.faults[0].t < 0.05);
+
+    let mut cfg = DriveConfig::chbeb2009();
+    let tuning = Tuning { speed_spacing: 8.0, ..Tuning::chbeb2009() };
+    cfg.foc = FocConfig::tuned(Machine::from_params(&cfg.motor), 316.0, 500e-6, 15.0, tuning)
+        .unwrap()
+        .with_strategy(CurrentStrategy::Mtpa);
+    let s = run(&cfg, &rs30).unwrap().summary;
+    print(&s);
+    assert!(s.faults.is_empty(), "{:?}", s.faults);
+    // Measured: −3.61° ± 0.10°, 1052 rpm held (the estimate reads 52 rpm low), mean NIS 93.
+    let bias = s.angle_error_mean_deg.unwrap();
+    assert!((-4.5..-2.5).contains(&bias), "{bias}");
+    assert!((s.speed_mean_rpm.unwrap() - 1052.0).abs() < 15.0, "{:?}", s.speed_mean_rpm);
+}
+
 /// Lowest of `speeds` (descending) held under rated torque; `None` if none.
 fn lowest_held(cfg: &DriveConfig, speeds: &[f64]) -> Vec<(f64, Summary)> {
     parallel_map(speeds, |&n| run(cfg, &Scenario::low_speed(n)).unwrap().summary)
