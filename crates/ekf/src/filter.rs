@@ -8,8 +8,8 @@ use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::error::{Error, Quantity};
 use crate::linalg::{
-    add_abt_lower, all_finite, check_covariance, check_finite, check_finite_scalar, is_positive, ldl,
-    mirror_lower, mul, report, symmetrise,
+    add_abt, add_abt_lower, all_finite, check_covariance, check_finite, check_finite_scalar, is_positive,
+    ldl, mirror_lower, mul, negative_zeros, report, symmetrise,
 };
 use crate::model::{MeasurementModel, ProcessModel};
 
@@ -24,8 +24,9 @@ pub enum CovarianceForm {
     /// About twice the work of the standard form. The default.
     #[default]
     Joseph,
-    /// Standard form `P⁺ = P − K (P Hᵀ)ᵀ`, then `(P⁺ + P⁺ᵀ)/2`. Cheapest; a difference of two terms, so it
-    /// can lose positive definiteness when a measurement is much more precise than the prior.
+    /// Standard form `P⁺ = P − K (P Hᵀ)ᵀ`, made exactly symmetric like every covariance the filter
+    /// computes (one triangle formed, then mirrored). Cheapest; a difference of two terms, so it can lose
+    /// positive definiteness when a measurement is much more precise than the prior.
     Symmetrised,
 }
 
@@ -318,7 +319,8 @@ where
     let zhat = model.measure(x);
     let h = model.measurement_jacobian(x);
     let y = z - zhat;
-    let pht = mul(p, &h.transpose());
+    let mut pht = negative_zeros::<T, N, K>();
+    add_abt(&mut pht, p, &h);
     let mut s = mul(&h, &pht) + r;
     mirror_lower(&mut s);
     // Non-finite model outputs propagate into y or S; name their source only when that happened.
@@ -340,9 +342,10 @@ where
         CovarianceForm::Joseph => {
             // (I − K H) P as P − K (H P), with H P = (P Hᵀ)ᵀ exactly because P is exactly symmetric:
             // the same product without forming I − K H for the left factor.
-            let ap = p - mul(&k, &pht.transpose());
+            let mut ap = *p;
+            add_abt(&mut ap, &(-k), &pht);
             let a = SMatrix::<T, N, N>::identity() - mul(&k, &h);
-            let mut p_new = SMatrix::zeros();
+            let mut p_new = negative_zeros();
             add_abt_lower(&mut p_new, &ap, &a);
             add_abt_lower(&mut p_new, &mul(&k, r), &k);
             p_new

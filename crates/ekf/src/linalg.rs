@@ -1,5 +1,7 @@
 //! The small dense kernels the fixed-size filter needs and nalgebra does not give in the form wanted:
-//! checks that name the offending entry, and an LDLᵀ factorisation that reports the failing pivot.
+//! checks that name the offending entry, an LDLᵀ factorisation that reports the failing pivot, and the
+//! products of a step written so that, at the sizes of a filter, the compiler inlines and vectorises them
+//! (symmetric results computed on one triangle and mirrored).
 //!
 //! Everything works on stack-allocated `SMatrix`, so it runs without an allocator.
 
@@ -215,15 +217,22 @@ pub(crate) fn mirror_lower<T: RealField + Copy, const N: usize>(a: &mut SMatrix<
     }
 }
 
+/// A matrix of `−0`, the start of a sum: `−0 + v` is `v` for every `v` (`+0 + v` is not, for `v = −0`),
+/// so the compiler drops the first addition, which it must keep when the sum starts from `+0`.
+#[inline]
+pub(crate) fn negative_zeros<T: RealField + Copy, const R: usize, const C: usize>() -> SMatrix<T, R, C> {
+    SMatrix::from_element(-T::zero())
+}
+
 /// `A B`, column by column as a sum of scaled columns of `A`. nalgebra's product is the same
 /// arithmetic, but it is not inlined at the filter's sizes, and at `N = 4` the call and the round trip of
-/// the result through memory cost as much as the product itself.
-#[inline]
+/// the operands and the result through memory cost a good part of the product itself.
+#[inline(always)]
 pub(crate) fn mul<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
     a: &SMatrix<T, R, K>,
     b: &SMatrix<T, K, C>,
 ) -> SMatrix<T, R, C> {
-    let mut out = SMatrix::<T, R, C>::zeros();
+    let mut out = negative_zeros();
     for j in 0..C {
         for k in 0..K {
             let bkj = b[(k, j)];
@@ -235,18 +244,46 @@ pub(crate) fn mul<T: RealField + Copy, const R: usize, const K: usize, const C: 
     out
 }
 
-/// Adds `A Bᵀ` to the lower triangle (diagonal included) of `C`, for a product known to be symmetric
-/// in exact arithmetic: the upper half is never formed, and [`mirror_lower`] completes the result.
+/// Adds `A Bᵀ` to `C`, as sums of scaled columns of `A`; `Bᵀ` is never formed.
+#[inline]
+pub(crate) fn add_abt<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
+    c: &mut SMatrix<T, R, C>,
+    a: &SMatrix<T, R, K>,
+    b: &SMatrix<T, C, K>,
+) {
+    for j in 0..C {
+        for k in 0..K {
+            let bjk = b[(j, k)];
+            for i in 0..R {
+                c[(i, j)] += a[(i, k)] * bjk;
+            }
+        }
+    }
+}
+
+/// Rows per block of [`add_abt_lower`]: one 128-bit vector of `T` (2 `f64`, 4 `f32`).
+const fn block<T>() -> usize {
+    let b = 16 / core::mem::size_of::<T>();
+    if b == 0 { 1 } else { b }
+}
+
+/// Adds `A Bᵀ` to the lower triangle of `C` (diagonal included), for a product known to be symmetric
+/// in exact arithmetic; [`mirror_lower`] completes the result.
+///
+/// Column `j` starts at the first row of its block of [`block`] rows rather than at row `j`: the few
+/// extra entries above the diagonal are overwritten by the mirror, and in exchange every column is a
+/// whole number of vectors (a ragged triangle would fall back to scalar code).
 #[inline]
 pub(crate) fn add_abt_lower<T: RealField + Copy, const N: usize, const K: usize>(
     c: &mut SMatrix<T, N, N>,
     a: &SMatrix<T, N, K>,
     b: &SMatrix<T, N, K>,
 ) {
+    let block = block::<T>();
     for j in 0..N {
         for k in 0..K {
             let bjk = b[(j, k)];
-            for i in j..N {
+            for i in (j - j % block)..N {
                 c[(i, j)] += a[(i, k)] * bjk;
             }
         }
