@@ -12,6 +12,7 @@ use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{Detector, DetectorConfig};
 
+use crate::commission::CommissionSettings;
 use crate::drive::{ControllerConfig, EkfTuning, MonitorConfig};
 use crate::error::ConfigError;
 use crate::scenario::Mismatch;
@@ -76,6 +77,10 @@ pub struct DriveConfig {
     /// (`foc_controller::deadtime`). `None` runs [`foc`](Self::foc) as it is. Default
     /// [`DEAD_TIME_BAND`] (A), so that a plant without dead time — the built-in one — is unchanged.
     pub dead_time_compensation: Option<f64>,
+    /// Standstill measurement of `Rs` between the pulse test and the seed ([`crate::commission`]); the
+    /// EKF then uses the measured resistance instead of the motor's (mismatched) one. `None` seeds the
+    /// EKF straight after the detection.
+    pub commission_resistance: Option<CommissionSettings<f64>>,
     /// EKF noise settings.
     pub ekf: EkfTuning<f64>,
     /// Fault limits.
@@ -116,6 +121,7 @@ impl DriveConfig {
             sensor,
             plant: PlantOptions::default(),
             dead_time_compensation: Some(DEAD_TIME_BAND),
+            commission_resistance: None,
             seed: 1,
             max_restarts: 2,
             restart_delay: 0.2,
@@ -187,6 +193,9 @@ impl DriveConfig {
             && !(band.is_finite() && band > 0.0)
         {
             return Err(ConfigError::new("dead_time_compensation", band, "finite and > 0 A"));
+        }
+        if let Some(c) = &self.commission_resistance {
+            c.validate(self.foc.max_current).map_err(|e| e.within("commission_resistance"))?;
         }
         let d = self.restart_delay;
         if !(d.is_finite() && d >= 0.0) {

@@ -23,9 +23,10 @@ use foc_controller::{FocConfig, FocController, FocInput};
 use nalgebra::{SMatrix, SVector};
 use num_traits::Float;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
-use pmsm_model::params::MotorParams;
+use pmsm_model::params::{MotorParams, MotorSpec};
 use pulse_position::{Detection, Detector, Probe};
 
+use crate::commission::{CommissionSettings, ResistanceCommissioning};
 use crate::error::{ConfigError, DriveError};
 use crate::model::{Discretisation, PmsmModel, Scalar};
 
@@ -204,6 +205,16 @@ pub enum FaultReason {
         /// What was rejected, as text.
         message: String,
     },
+    /// The standstill resistance measurement ([`crate::commission`]) failed: the d current did not follow
+    /// the command (a broken phase, a tripped inverter) or the estimate is not a positive number.
+    ResistanceMeasurement {
+        /// The estimate (Ω; may be non-finite).
+        rs: f64,
+        /// Measured d-current difference between the two levels (A).
+        current_span: f64,
+        /// Commanded difference (A); at least half of it is required.
+        commanded_span: f64,
+    },
 }
 
 impl std::fmt::Display for FaultReason {
@@ -218,6 +229,11 @@ impl std::fmt::Display for FaultReason {
             FaultReason::AmbiguousPolarity { margin } => write!(f, "ambiguous polarity (margin {margin:.4})"),
             FaultReason::DetectionFailed { message } => write!(f, "detection failed: {message}"),
             FaultReason::Numerical { message } => write!(f, "numerical fault: {message}"),
+            FaultReason::ResistanceMeasurement { rs, current_span, commanded_span } => write!(
+                f,
+                "resistance measurement failed: Rs = {rs} ohm from a d-current span of {current_span:.3} A \
+                 (commanded {commanded_span} A)"
+            ),
         }
     }
 }
@@ -284,6 +300,14 @@ pub struct StepOutput<T> {
     pub omega: T,
     /// NIS of this sample's innovation (0 outside `Run`).
     pub nis: T,
+}
+
+impl<T: Scalar> StepOutput<T> {
+    /// All legs at 50 % (zero voltage), everything else zero.
+    pub(crate) fn safe() -> Self {
+        let h = T::of(0.5);
+        Self { duties: Abc::new(h, h, h), ..Self::default() }
+    }
 }
 
 /// The sensorless drive: EKF, FOC, monitors and the start-up state machine.
@@ -434,6 +458,58 @@ impl<T: Scalar> SensorlessDrive<T> {
         }
     }
 
+    /// The standstill resistance measurement along the detected d axis, with this drive's controller
+    /// and overcurrent limit: run it (one [`ResistanceCommissioning::step`] per `Ts`) before
+    /// [`seed_detected`](Self::seed_detected), then give its estimate to
+    /// [`set_model_resistance`](Self::set_model_resistance). See [`crate::commission`].
+    ///
+    /// # Errors
+    /// [`DriveError::Phase`] outside [`Phase::Seed`]; [`DriveError::Config`] (`commission.settings.*`) for
+    /// invalid settings.
+    pub fn commissioning(
+        &self,
+        settings: CommissionSettings<T>,
+    ) -> Result<ResistanceCommissioning<T>, DriveError> {
+        let Phase::Seed { angle, .. } = self.phase else {
+            return Err(DriveError::Phase { operation: "commission", phase: self.phase.kind() });
+        };
+        let c = &self.config;
+        ResistanceCommissioning::new(c.foc, T::of(angle), settings, c.monitor.overcurrent)
+            .map_err(|e| e.within("commission").into())
+    }
+
+    /// Replaces the stator resistance of the EKF's motor model (and of [`config`](Self::config)`.model`)
+    /// by `rs` ohms, e.g. the result of [`commissioning`](Self::commissioning). Allowed before the
+    /// filter runs, in `Detect` and `Seed`.
+    ///
+    /// ```
+    /// use sensorless_drive::{ControllerConfig, SensorlessDrive};
+    /// let mut drive = SensorlessDrive::new(ControllerConfig::<f64>::chbeb2009())?;
+    /// drive.set_model_resistance(1.82)?;
+    /// assert_eq!(drive.config().model.rs(), 1.82);
+    /// let e = drive.set_model_resistance(-1.0).unwrap_err().to_string();
+    /// assert_eq!(e, "invalid setting `model.rs` = -1: expected finite and > 0");
+    /// # Ok::<(), sensorless_drive::DriveError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`DriveError::Phase`] in `Run` or `Fault`; [`DriveError::Config`] (`model.rs`) for a value the
+    /// motor parameters reject.
+    pub fn set_model_resistance(&mut self, rs: T) -> Result<(), DriveError> {
+        if !matches!(self.phase.kind(), PhaseKind::Detect | PhaseKind::Seed) {
+            return Err(DriveError::Phase {
+                operation: "set the model resistance",
+                phase: self.phase.kind(),
+            });
+        }
+        let err = |e: pmsm_model::params::ParamError| ConfigError::from(e).within("model");
+        let model = MotorParams::new(MotorSpec { rs, ..self.config.model.spec() }).map_err(err)?;
+        self.model = PmsmModel::new(&model, self.config.ekf.discretisation)
+            .map_err(|e| ConfigError::from(e).within("ekf"))?;
+        self.config.model = model;
+        Ok(())
+    }
+
     /// Leaves [`Phase::Fault`] for [`Phase::Detect`] (the machine must be at standstill again).
     ///
     /// # Errors
@@ -460,9 +536,8 @@ impl<T: Scalar> SensorlessDrive<T> {
 
     /// The output that holds the machine at zero voltage.
     fn safe_output(&self, i_ab: AlphaBeta<T>) -> StepOutput<T> {
-        let h = T::of(0.5);
         let x = self.ekf.state();
-        StepOutput { duties: Abc::new(h, h, h), i_ab, theta: x[3], omega: x[2], ..StepOutput::default() }
+        StepOutput { i_ab, theta: x[3], omega: x[2], ..StepOutput::safe() }
     }
 
     /// One control period: measured phase currents `i_abc` (A) at the sampling instant and the speed
@@ -473,13 +548,8 @@ impl<T: Scalar> SensorlessDrive<T> {
         if self.phase != Phase::Run {
             return self.safe_output(i_ab);
         }
-        let peak = Float::max(Float::max(Float::abs(i_abc.a), Float::abs(i_abc.b)), Float::abs(i_abc.c));
-        if !i_abc.to_array().iter().all(|i| Float::is_finite(*i)) {
-            return self.numerical_fault(format!("measured phase currents {i_abc:?}"), i_ab);
-        }
-        if peak > self.config.monitor.overcurrent {
-            let limit = self.config.monitor.overcurrent.to_f64();
-            self.phase = Phase::Fault(FaultReason::Overcurrent { current: peak.to_f64(), limit });
+        if let Some(reason) = current_fault(i_abc, self.config.monitor.overcurrent) {
+            self.phase = Phase::Fault(reason);
             return self.safe_output(i_ab);
         }
         let z = SVector::<T, 2>::new(i_ab.alpha, i_ab.beta);
@@ -521,6 +591,17 @@ impl<T: Scalar> SensorlessDrive<T> {
         self.phase = Phase::Fault(FaultReason::Numerical { message });
         self.safe_output(i_ab)
     }
+}
+
+/// The fault, if any, in measured phase currents `i_abc` (A): a non-finite sample, or a phase above
+/// `limit` (A).
+#[inline]
+pub(crate) fn current_fault<T: Scalar>(i_abc: Abc<T>, limit: T) -> Option<FaultReason> {
+    if !i_abc.to_array().iter().all(|i| Float::is_finite(*i)) {
+        return Some(FaultReason::Numerical { message: format!("measured phase currents {i_abc:?}") });
+    }
+    let peak = Float::max(Float::max(Float::abs(i_abc.a), Float::abs(i_abc.b)), Float::abs(i_abc.c));
+    (peak > limit).then(|| FaultReason::Overcurrent { current: peak.to_f64(), limit: limit.to_f64() })
 }
 
 /// Standard deviation (rad) of the detected angle due to sensor noise `noise_rms` (A rms per phase).

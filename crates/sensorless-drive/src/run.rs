@@ -8,15 +8,17 @@
 
 use pmsm_model::frames::{Abc, angle_diff};
 use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use pmsm_model::mechanics::Load;
 use pmsm_model::mechanics::{electrical_to_rpm, rpm_to_electrical};
-use pmsm_model::params::InverterParams;
+use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::CurrentSensor;
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::sim::SimProbe;
 use pulse_position::{Detector, Polarity};
 
+use crate::commission::ResistanceCommissioning;
 use crate::config::{DriveConfig, Magnetics};
-use crate::drive::{FaultReason, Phase, PhaseKind, SensorlessDrive};
+use crate::drive::{FaultReason, Phase, PhaseKind, SensorlessDrive, StepOutput};
 use crate::error::{ConfigError, DriveError};
 use crate::scenario::{Scenario, Start};
 
@@ -111,6 +113,21 @@ pub struct DetectionSummary {
     pub rotor_movement_mech_deg: f64,
 }
 
+/// The outcome of one standstill resistance measurement ([`crate::commission`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommissioningSummary {
+    /// When it started (s).
+    pub t: f64,
+    /// The measured resistance (Ω), `None` if the measurement faulted.
+    pub rs: Option<f64>,
+    /// The EKF's resistance before the measurement (Ω): the motor's, scaled by the scenario's mismatch.
+    pub model_rs: f64,
+    /// Time it took, discharge included (s).
+    pub duration: f64,
+    /// Largest rotor movement from the angle at its start (degrees mechanical).
+    pub rotor_movement_mech_deg: f64,
+}
+
 /// A fault during the run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FaultRecord {
@@ -153,6 +170,8 @@ pub struct Summary {
     pub nis_mean: Option<f64>,
     /// Every pulse test.
     pub detections: Vec<DetectionSummary>,
+    /// Every resistance measurement (none unless [`DriveConfig::commission_resistance`] is set).
+    pub commissionings: Vec<CommissioningSummary>,
     /// Every fault.
     pub faults: Vec<FaultRecord>,
     /// Phase at the end.
@@ -223,6 +242,10 @@ fn run_with<M: MagneticModel<f64> + Clone>(
     let n_samples = (scenario.duration / ts).round() as usize;
     let mut records = Vec::with_capacity(n_samples);
     let mut detections = Vec::new();
+    let mut commissionings: Vec<CommissioningSummary> = Vec::new();
+    // The measurement of the current detection, if one is running, and whether it has been done.
+    let mut commissioning: Option<(ResistanceCommissioning<f64>, f64)> = None;
+    let mut commissioned = false;
     let mut faults: Vec<FaultRecord> = Vec::new();
     let mut run_start: Option<f64> = None;
     let mut seed_time: Option<f64> = None;
@@ -246,6 +269,7 @@ fn run_with<M: MagneticModel<f64> + Clone>(
                 probe_seed = probe_seed.wrapping_add(1);
                 let mut probe = SimProbe::new(sim, config.inverter.dc_voltage()).with_sensor(probe_sensor);
                 drive.detect(&detector, &mut probe, config.sensor.noise_rms)?;
+                commissioned = false;
                 sim = probe.into_simulator();
                 align_to_carrier(&mut sim, &config.inverter);
                 let moved = (sim.angle_unwrapped() - before).abs().to_degrees() / motor.np();
@@ -274,9 +298,51 @@ fn run_with<M: MagneticModel<f64> + Clone>(
                     fault_since = Some(sim.time());
                 }
             }
-            Phase::Seed { .. } => {
-                drive.seed_detected()?;
-            }
+            Phase::Seed { .. } => match config.commission_resistance.filter(|_| !commissioned) {
+                None => drive.seed_detected()?,
+                Some(settings) => {
+                    let (c, start_angle) = match &mut commissioning {
+                        Some(c) => c,
+                        None => {
+                            commissionings.push(CommissioningSummary {
+                                t: sim.time(),
+                                rs: None,
+                                model_rs: drive.config().model.rs(),
+                                duration: 0.0,
+                                rotor_movement_mech_deg: 0.0,
+                            });
+                            commissioning.insert((drive.commissioning(settings)?, sim.angle_unwrapped()))
+                        }
+                    };
+                    let t = sim.time();
+                    // Before the closed loop the references of t = 0 hold, as in the fault state.
+                    let (speed_ref, load) = (scenario.speed_ref_rpm(0.0), scenario.load(0.0));
+                    sim.set_load(load);
+                    let measured = sensor.measure(sim.currents());
+                    let out = c.step(measured).unwrap_or_else(|reason| {
+                        faults.push(FaultRecord { t, reason: reason.clone() });
+                        fault_since = Some(t);
+                        drive.trip(reason);
+                        StepOutput { i_ab: measured.to_alpha_beta(), ..StepOutput::safe() }
+                    });
+                    records.push(record(t, drive.phase().kind(), &sim, &out, speed_ref, load, motor));
+                    sim.step_pwm(out.duties, &config.inverter, config.plant.pwm, ts);
+                    let moved = (sim.angle_unwrapped() - *start_angle).abs().to_degrees() / motor.np();
+                    let rs = c.estimate().filter(|_| c.is_complete()).map(|e| e.rs);
+                    if let Some(summary) = commissionings.last_mut() {
+                        summary.rotor_movement_mech_deg = summary.rotor_movement_mech_deg.max(moved);
+                        summary.duration = sim.time() - summary.t;
+                        summary.rs = rs;
+                    }
+                    if let Some(rs) = rs {
+                        drive.set_model_resistance(rs)?;
+                        commissioned = true;
+                    }
+                    if commissioned || drive.phase().kind() == PhaseKind::Fault {
+                        commissioning = None;
+                    }
+                }
+            },
             Phase::Run | Phase::Fault(_) => {
                 let t = sim.time();
                 let running = drive.phase().kind() == PhaseKind::Run;
@@ -302,37 +368,7 @@ fn run_with<M: MagneticModel<f64> + Clone>(
                     faults.push(FaultRecord { t, reason: reason.clone() });
                     fault_since = Some(t);
                 }
-                let theta = sim.angle();
-                let i_ab = i_true.to_alpha_beta();
-                let i_dq = sim.currents_dq();
-                records.push(Record {
-                    t,
-                    phase: drive.phase().kind(),
-                    theta,
-                    theta_hat: out.theta,
-                    angle_error: angle_diff(out.theta, theta),
-                    speed_rpm: electrical_to_rpm(motor, sim.speed()),
-                    speed_hat_rpm: electrical_to_rpm(motor, out.omega),
-                    speed_ref_rpm: speed_ref,
-                    i_alpha_meas: out.i_ab.alpha,
-                    i_beta_meas: out.i_ab.beta,
-                    i_alpha: i_ab.alpha,
-                    i_beta: i_ab.beta,
-                    i_d: i_dq.d,
-                    i_q: i_dq.q,
-                    i_d_meas: out.i_dq.d,
-                    i_q_meas: out.i_dq.q,
-                    i_d_ref: out.i_dq_ref.d,
-                    i_q_ref: out.i_dq_ref.q,
-                    v_alpha: out.v_ab.alpha,
-                    v_beta: out.v_ab.beta,
-                    duty_a: out.duties.a,
-                    duty_b: out.duties.b,
-                    duty_c: out.duties.c,
-                    nis: out.nis,
-                    torque: sim.torque(),
-                    load_torque: load.torque(sim.speed_mech()),
-                });
+                records.push(record(t, drive.phase().kind(), &sim, &out, speed_ref, load, motor));
                 sim.step_pwm(out.duties, &config.inverter, config.plant.pwm, ts);
                 // A restart needs a stopped machine: at zero voltage a turning rotor drives current, so
                 // wait until the measured current has stayed below STANDSTILL_CURRENT for the delay.
@@ -355,9 +391,52 @@ fn run_with<M: MagneticModel<f64> + Clone>(
         }
     }
 
-    let summary =
-        summarise(scenario, &records, run_start, seed_time, max_backward, detections, faults, drive.phase());
+    let events = Events { detections, commissionings, faults };
+    let summary = summarise(scenario, &records, run_start, seed_time, max_backward, events, drive.phase());
     Ok(Trace { sample_time: ts, records, summary })
+}
+
+/// The record of the control period at `t`: the plant's state, the controller's output `out`.
+fn record<M: MagneticModel<f64>>(
+    t: f64,
+    phase: PhaseKind,
+    sim: &Simulator<f64, M>,
+    out: &StepOutput<f64>,
+    speed_ref: f64,
+    load: Load<f64>,
+    motor: &MotorParams<f64>,
+) -> Record {
+    let theta = sim.angle();
+    let i_ab = sim.currents().to_alpha_beta();
+    let i_dq = sim.currents_dq();
+    Record {
+        t,
+        phase,
+        theta,
+        theta_hat: out.theta,
+        angle_error: angle_diff(out.theta, theta),
+        speed_rpm: electrical_to_rpm(motor, sim.speed()),
+        speed_hat_rpm: electrical_to_rpm(motor, out.omega),
+        speed_ref_rpm: speed_ref,
+        i_alpha_meas: out.i_ab.alpha,
+        i_beta_meas: out.i_ab.beta,
+        i_alpha: i_ab.alpha,
+        i_beta: i_ab.beta,
+        i_d: i_dq.d,
+        i_q: i_dq.q,
+        i_d_meas: out.i_dq.d,
+        i_q_meas: out.i_dq.q,
+        i_d_ref: out.i_dq_ref.d,
+        i_q_ref: out.i_dq_ref.q,
+        v_alpha: out.v_ab.alpha,
+        v_beta: out.v_ab.beta,
+        duty_a: out.duties.a,
+        duty_b: out.duties.b,
+        duty_c: out.duties.c,
+        nis: out.nis,
+        torque: sim.torque(),
+        load_torque: load.torque(sim.speed_mech()),
+    }
 }
 
 /// Waits at zero voltage until the next zero-vector centre of the free-running carrier (a multiple of
@@ -373,15 +452,20 @@ fn align_to_carrier<M: MagneticModel<f64>>(sim: &mut Simulator<f64, M>, inverter
     sim.set_time(next);
 }
 
-#[allow(clippy::too_many_arguments)]
+/// What happened besides the control periods.
+struct Events {
+    detections: Vec<DetectionSummary>,
+    commissionings: Vec<CommissioningSummary>,
+    faults: Vec<FaultRecord>,
+}
+
 fn summarise(
     scenario: &Scenario,
     records: &[Record],
     run_start: Option<f64>,
     seed_time: Option<f64>,
     max_backward_mech_deg: f64,
-    detections: Vec<DetectionSummary>,
-    faults: Vec<FaultRecord>,
+    events: Events,
     phase: &Phase,
 ) -> Summary {
     let band = CONVERGENCE_BAND_DEG.to_radians();
@@ -433,8 +517,9 @@ fn summarise(
         final_speed_rpm: last.map_or(0.0, |r| r.speed_rpm),
         final_speed_hat_rpm: last.map_or(0.0, |r| r.speed_hat_rpm),
         nis_mean: stat(&|r| r.nis).map(|s| s.0),
-        detections,
-        faults,
+        detections: events.detections,
+        commissionings: events.commissionings,
+        faults: events.faults,
         final_phase: phase.kind(),
     }
 }

@@ -8,7 +8,9 @@ use common::{angle_bound, parallel_map, run_default};
 use pmsm_model::mechanics::Load;
 use sensorless_drive::model::Discretisation;
 use sensorless_drive::scenario::{RATED_TORQUE, load_for_torque, viscous_load};
-use sensorless_drive::{DriveConfig, FaultReason, Mismatch, PhaseKind, Scenario, Start, Summary, run};
+use sensorless_drive::{
+    CommissionSettings, DriveConfig, FaultReason, Mismatch, PhaseKind, Scenario, Start, Summary, run,
+};
 
 fn print(s: &Summary) {
     println!(
@@ -188,33 +190,59 @@ fn speed_steps_load_step_and_reversal() {
 #[test]
 fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
     let m = Mismatch::NONE;
+    // (name, EKF error, standstill resistance measurement before the seed)
     let cases = [
-        ("Rs +30 %", Mismatch { rs: 1.3, ..m }),
-        ("Rs -30 %", Mismatch { rs: 0.7, ..m }),
-        ("Rs +20 %", Mismatch { rs: 1.2, ..m }),
-        ("psi_f +10 %", Mismatch { psi_f: 1.1, ..m }),
-        ("psi_f -10 %", Mismatch { psi_f: 0.9, ..m }),
-        ("Ld +10 %", Mismatch { ld: 1.1, ..m }),
-        ("Ld -10 %", Mismatch { ld: 0.9, ..m }),
-        ("Lq +10 %", Mismatch { lq: 1.1, ..m }),
-        ("Lq -10 %", Mismatch { lq: 0.9, ..m }),
-        ("none", m),
+        ("Rs +30 %, commissioned", Mismatch { rs: 1.3, ..m }, true),
+        ("Rs -30 %, commissioned", Mismatch { rs: 0.7, ..m }, true),
+        ("Rs +30 %", Mismatch { rs: 1.3, ..m }, false),
+        ("Rs -30 %", Mismatch { rs: 0.7, ..m }, false),
+        ("Rs +20 %", Mismatch { rs: 1.2, ..m }, false),
+        ("psi_f +10 %", Mismatch { psi_f: 1.1, ..m }, false),
+        ("psi_f -10 %", Mismatch { psi_f: 0.9, ..m }, false),
+        ("Ld +10 %", Mismatch { ld: 1.1, ..m }, false),
+        ("Ld -10 %", Mismatch { ld: 0.9, ..m }, false),
+        ("Lq +10 %", Mismatch { lq: 1.1, ..m }, false),
+        ("Lq -10 %", Mismatch { lq: 0.9, ..m }, false),
+        ("none", m, false),
     ];
-    let results = parallel_map(&cases, |(_, mm)| run_default(&Scenario::mismatch(*mm)).summary);
-    for ((name, mm), s) in cases.iter().zip(&results) {
+    let results = parallel_map(&cases, |(_, mm, commissioned)| {
+        let mut cfg = DriveConfig::chbeb2009();
+        if *commissioned {
+            cfg.commission_resistance = Some(CommissionSettings::chbeb2009());
+        }
+        run(&cfg, &Scenario::mismatch(*mm)).unwrap().summary
+    });
+    let true_rs = DriveConfig::chbeb2009().motor.rs();
+    for ((name, mm, commissioned), s) in cases.iter().zip(&results) {
         println!(
-            "mismatch {name}: angle bias {:?}°, σ {:?}°, speed {:?} rpm, estimate bias {:?} rpm, NIS {:?}, faults {:?}",
+            "mismatch {name}: angle bias {:?}°, σ {:?}°, speed {:?} rpm, estimate bias {:?} rpm, NIS {:?}, \
+             measured Rs {:?}, faults {:?}",
             s.angle_error_mean_deg,
             s.angle_error_std_deg,
             s.speed_mean_rpm,
             s.speed_estimate_bias_rpm,
             s.nis_mean,
+            s.commissionings.iter().map(|c| c.rs).collect::<Vec<_>>(),
             s.faults.iter().map(|f| f.reason.to_string()).collect::<Vec<_>>()
         );
+        if *commissioned {
+            // The EKF's nameplate Rs is 30 % off, the measured one within the measurement's noise: the
+            // drive runs as without mismatch.
+            let c = &s.commissionings[0];
+            assert!((c.model_rs / true_rs - mm.rs).abs() < 1e-12, "{name}: {c:?}");
+            let rs = c.rs.unwrap();
+            assert!((rs / true_rs - 1.0).abs() < 0.015, "{name}: measured Rs {rs}");
+            assert!(s.faults.is_empty(), "{name}: {:?}", s.faults);
+            assert!(angle_bound(s) < 1.0, "{name}: |mean| + 2σ = {}", angle_bound(s));
+            assert!((s.speed_mean_rpm.unwrap() - 1000.0).abs() < 10.0, "{name}: {:?}", s.speed_mean_rpm);
+            assert!(s.nis_mean.unwrap() < 5.0, "{name}: NIS {:?}", s.nis_mean);
+            continue;
+        }
+        assert!(s.commissionings.is_empty());
         if mm.rs > 1.25 {
-            // The limit of the method: at standstill and low speed the back-EMF is smaller than a 30 %
-            // error of the resistive drop, the filter loses the rotor in the first 30 ms of the start
-            // and the monitor stops the drive (every restart fails the same way).
+            // The limit of the uncommissioned drive: at standstill and low speed the back-EMF is smaller
+            // than a 30 % error of the resistive drop, the filter loses the rotor in the first 30 ms of the
+            // start and the monitor stops the drive (every restart fails the same way).
             assert!(matches!(s.faults[0].reason, FaultReason::Divergence { .. }) && s.faults[0].t < 0.05);
             continue;
         }
@@ -223,8 +251,10 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
         assert!((s.speed_mean_rpm.unwrap() - 1000.0).abs() < 100.0, "{name}: {:?}", s.speed_mean_rpm);
         assert!(s.angle_error_mean_deg.unwrap().abs() < 10.0, "{name}: {:?}", s.angle_error_mean_deg);
     }
+    // Uncommissioned, Rs -30 % runs with a bias of about +3° that the measurement removes.
+    assert!(results[3].angle_error_mean_deg.unwrap() > 2.0, "{:?}", results[3].angle_error_mean_deg);
     // Without mismatch the bias is what the accuracy test allows.
-    assert!(angle_bound(&results[9]) < 1.0);
+    assert!(angle_bound(&results[11]) < 1.0);
 }
 
 /// Why Rs +30 % fails, and what runs it. The speed loop closes through the EKF's speed estimate, which a
@@ -233,7 +263,8 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
 /// symmetric-optimum spacing a = 4 (kp = 0.2475 A s/rad) the gain is ≈ 0.95 at +30 %: the start-up
 /// diverges. With a = 8 (kp halved, ki quartered) it is ≈ 0.47 and the drive runs — at the price of a
 /// speed loop half as fast, which the other scenarios' settling windows do not allow, so a = 4 stays the
-/// default.
+/// default. The standstill resistance measurement is the cure (see the mismatch test above); this is the
+/// uncommissioned failure.
 #[test]
 fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
     use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
