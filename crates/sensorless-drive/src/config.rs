@@ -4,7 +4,7 @@
 //! [`DriveConfig::chbeb2009`] is the built-in default: Table III motor, 316 V / 5 kHz inverter, the
 //! paper's `Ts` = 500 µs, a 20 mA rms 12-bit ±20 A current sensor, the saturating plant (so that the
 //! polarity test works) on the switching inverter, and dead-time compensation whenever the plant's inverter
-//! has a dead time (it has none by default).
+//! has a dead time (it has none by default). The standstill resistance measurement is available but off.
 
 use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocController};
 use pmsm_model::inverter::PwmMode;
@@ -78,8 +78,14 @@ pub struct DriveConfig {
     /// [`DEAD_TIME_BAND`] (A), so that a plant without dead time — the built-in one — is unchanged.
     pub dead_time_compensation: Option<f64>,
     /// Standstill measurement of `Rs` between the pulse test and the seed ([`crate::commission`]); the
-    /// EKF then uses the measured resistance instead of the motor's (mismatched) one. `None` seeds the
-    /// EKF straight after the detection.
+    /// EKF then uses the measured resistance instead of the motor's (mismatched) one. `None` (the
+    /// default) seeds the EKF straight after the detection.
+    ///
+    /// Off by default because the built-in EKF model's `Rs` is exact, and the measurement (±0.3 % rms
+    /// with 20 mA of sensor noise, 0.8 % worst over 72 angles) can only add error: 1 % of `Rs` shifts
+    /// the speed held at rated torque by 2–2.5 rpm, which the low-speed and 1 % speed targets
+    /// notice. It also takes 40 ms. Turn it on whenever the resistance is not known to better than
+    /// about 2 % (copper changes by 0.39 %/K): with it, `Rs` ±30 % runs as if the model were exact.
     pub commission_resistance: Option<CommissionSettings<f64>>,
     /// EKF noise settings.
     pub ekf: EkfTuning<f64>,

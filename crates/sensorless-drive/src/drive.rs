@@ -9,6 +9,11 @@
 //!                                                      ◀─────────────────────────────┘
 //! ```
 //!
+//! In `Seed`, before the seed, the optional standstill resistance measurement ([`crate::commission`]):
+//! [`SensorlessDrive::commissioning`] gives the measurement to step once per `Ts`,
+//! [`SensorlessDrive::set_model_resistance`] hands its result to the EKF, and a failed measurement is
+//! the caller's [`SensorlessDrive::trip`] into `Fault`.
+//!
 //! [`SensorlessDrive::step`] is the control step that runs every `Ts`: overcurrent check → EKF
 //! measurement update with the sampled currents → NIS divergence monitor → FOC (speed PI, current PIs,
 //! SVPWM, dead-time compensation if configured) on the estimated angle and speed → EKF prediction over the

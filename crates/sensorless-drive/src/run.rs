@@ -1,7 +1,9 @@
 //! Runs a [`Scenario`] on the simulated motor and records what happened.
 //!
 //! The plant is one `pmsm_model::sim::Simulator` (free rotor) used for everything: the pulse test at
-//! standstill through `pulse_position::sim::SimProbe`, then the closed loop. Each control period: the
+//! standstill through `pulse_position::sim::SimProbe`, then, when [`DriveConfig::commission_resistance`]
+//! is set, the resistance measurement (its samples are recorded in [`PhaseKind::Seed`]), then the
+//! closed loop. Each control period: the
 //! sensor samples the phase currents, [`SensorlessDrive::step`] computes the duties, the simulator
 //! applies them through the inverter (switching or averaged) for `Ts` with the scenario's load. The
 //! carrier runs free, so samples fall anywhere in the carrier period that the detection left them in.

@@ -51,7 +51,7 @@ fn measured_resistance_over_the_rotor_angle() {
             1e3 * results[0].duration
         );
         // The noise of 16 averaged samples per level, without a systematic error: a 1 % error of Rs
-        // would shift the speed estimate by about 3 rpm at rated torque.
+        // shifts the speed held at rated torque by 2–2.5 rpm.
         assert!(mean.abs() < 0.003, "{name}: mean error {mean}");
         assert!(worst < 0.015, "{name}: worst error {worst}");
         assert!(moved < 0.6, "{name}: the rotor moved {moved}° mech");
