@@ -10,7 +10,7 @@ use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, ParamError, chb
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
 use sensorless_drive::model::{Discretisation, MAX_SUBSTEPS};
-use sensorless_drive::{DriveConfig, EkfTuning, Mismatch, Scenario};
+use sensorless_drive::{CommissionSettings, DriveConfig, EkfTuning, Mismatch, Scenario};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -181,6 +181,8 @@ pub(crate) struct ControllerSection {
     pub(crate) strategy: String,
     /// Inverse-Park angle advance in samples of ω·Ts (0.5 without computation delay).
     pub(crate) angle_advance: f64,
+    /// Measure Rs at standstill after the pulse test and give it to the EKF (`false` by default).
+    pub(crate) commission_resistance: bool,
 }
 
 impl Default for ControllerSection {
@@ -191,6 +193,7 @@ impl Default for ControllerSection {
             speed_spacing: t.speed_spacing,
             strategy: "mtpa".into(),
             angle_advance: 0.5,
+            commission_resistance: false,
         }
     }
 }
@@ -486,6 +489,7 @@ impl Config {
             Magnetics::Saturating => sensorless_drive::Magnetics::Saturating,
         };
         drive.plant.pwm = pwm;
+        drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
         drive.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
         let scenario = self.scenario()?;
         // The EKF's model with the scenario's mismatch must itself be a valid motor.

@@ -3,7 +3,9 @@
 
 use crate::output::write_file;
 use crate::plot::{Series, line_chart};
-use sensorless_drive::{DetectionSummary, FaultRecord, PhaseKind, Record, Scenario, Summary, Trace};
+use sensorless_drive::{
+    CommissioningSummary, DetectionSummary, FaultRecord, PhaseKind, Record, Scenario, Summary, Trace,
+};
 use serde::Serialize;
 use std::path::Path;
 
@@ -37,6 +39,28 @@ impl From<&DetectionSummary> for DetectionJson {
             pulses: d.pulses,
             test_time_ms: d.test_time * 1e3,
             rotor_movement_mech_deg: d.rotor_movement_mech_deg,
+        }
+    }
+}
+
+/// The JSON form of a resistance measurement.
+#[derive(Serialize)]
+struct CommissioningJson {
+    t: f64,
+    rs_ohm: Option<f64>,
+    model_rs_before_ohm: f64,
+    duration_ms: f64,
+    rotor_movement_mech_deg: f64,
+}
+
+impl From<&CommissioningSummary> for CommissioningJson {
+    fn from(c: &CommissioningSummary) -> Self {
+        Self {
+            t: c.t,
+            rs_ohm: c.rs,
+            model_rs_before_ohm: c.model_rs,
+            duration_ms: c.duration * 1e3,
+            rotor_movement_mech_deg: c.rotor_movement_mech_deg,
         }
     }
 }
@@ -75,6 +99,7 @@ struct SummaryJson {
     nis_mean: Option<f64>,
     final_phase: String,
     detections: Vec<DetectionJson>,
+    commissionings: Vec<CommissioningJson>,
     faults: Vec<FaultJson>,
 }
 
@@ -102,6 +127,7 @@ fn summary_json(s: &Summary, scenario: &Scenario, ts: f64) -> SummaryJson {
         nis_mean: s.nis_mean,
         final_phase: format!("{:?}", s.final_phase),
         detections: s.detections.iter().map(DetectionJson::from).collect(),
+        commissionings: s.commissionings.iter().map(CommissioningJson::from).collect(),
         faults: s.faults.iter().map(FaultJson::from).collect(),
     }
 }
