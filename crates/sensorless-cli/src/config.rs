@@ -183,6 +183,9 @@ pub(crate) struct ControllerSection {
     pub(crate) angle_advance: f64,
     /// Measure Rs at standstill after the pulse test and give it to the EKF (`false` by default).
     pub(crate) commission_resistance: bool,
+    /// Current band (A) of the dead-time compensation, used when `inverter.dead_time` > 0; 0 turns the
+    /// compensation off.
+    pub(crate) dead_time_band: f64,
 }
 
 impl Default for ControllerSection {
@@ -194,6 +197,7 @@ impl Default for ControllerSection {
             strategy: "mtpa".into(),
             angle_advance: 0.5,
             commission_resistance: false,
+            dead_time_band: sensorless_drive::DEAD_TIME_BAND,
         }
     }
 }
@@ -490,6 +494,11 @@ impl Config {
         };
         drive.plant.pwm = pwm;
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
+        drive.dead_time_compensation = match within("controller.dead_time_band", c.dead_time_band, 0.0, 15.0)?
+        {
+            0.0 => None,
+            band => Some(band),
+        };
         drive.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
         let scenario = self.scenario()?;
         // The EKF's model with the scenario's mismatch must itself be a valid motor.
@@ -578,6 +587,7 @@ mod tests {
             ("[plant]\nmagnetics = \"wet\"", "plant.magnetics", "saturating"),
             ("[controller]\nstrategy = \"fw\"", "controller.strategy", "mtpa"),
             ("[ekf]\nq_speed = 0.0", "ekf.q_speed", "> 0"),
+            ("[controller]\ndead_time_band = -1.0", "controller.dead_time_band", "[0, 15]"),
             ("[ekf]\nrk4_substeps = 40", "ekf.rk4_substeps", "[0, 16]"),
             ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", "> 0"),
             ("[scenario]\npreset = \"fig7\"", "scenario.preset", "paper"),
