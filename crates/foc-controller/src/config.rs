@@ -2,13 +2,13 @@
 //! [`FocController`](crate::FocController) is built; plus the tuned preset for the built-in motor.
 
 use crate::deadtime::{DeadTimeCompensation, DeadTimeCompensator};
-use crate::error::{ConfigError, check, non_negative, positive};
+use crate::error::{check, non_negative, positive};
 use crate::pi::PiGains;
 use crate::reference::CurrentStrategy;
 use crate::svpwm::FRAC_1_SQRT_3;
 use crate::tuning::{current_gains, current_loop_delay, speed_gains};
-use pmsm_model::Real;
 use pmsm_model::params::{InverterParams, MotorParams, chbeb2009::TABLE_III};
+use pmsm_model::{FieldError, Real};
 
 /// The motor as the controller believes it to be (it may differ from the real one).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,7 +45,7 @@ impl<T: Real> Machine<T> {
         T::of(1.5) * self.pole_pairs * self.pole_pairs * self.psi_f / self.inertia
     }
 
-    fn validate(&self) -> Result<(), ConfigError> {
+    fn validate(&self) -> Result<(), FieldError> {
         positive("machine.rs", self.rs)?;
         positive("machine.ld", self.ld)?;
         positive("machine.lq", self.lq)?;
@@ -118,7 +118,7 @@ impl<T: Real> FocConfig<T> {
         sample_time: T,
         max_current: T,
         tuning: Tuning<T>,
-    ) -> Result<Self, ConfigError> {
+    ) -> Result<Self, FieldError> {
         machine.validate()?;
         let ts = positive("sample_time", sample_time)?;
         let wc = positive("current_bandwidth", tuning.current_bandwidth)?;
@@ -185,7 +185,7 @@ impl<T: Real> FocConfig<T> {
     }
 
     /// Checks every field (the gains are checked again by the PI constructors).
-    pub(crate) fn validate(&self) -> Result<(), ConfigError> {
+    pub(crate) fn validate(&self) -> Result<(), FieldError> {
         positive("sample_time", self.sample_time)?;
         positive("dc_voltage", self.dc_voltage)?;
         check(

@@ -8,13 +8,13 @@
 use crate::config::FocConfig;
 use crate::current::{CurrentController, CurrentStep, Decoupling};
 use crate::deadtime::DeadTimeCompensator;
-use crate::error::{ConfigError, InputError, check_common, finite_input};
+use crate::error::{InputError, check_common, finite_input};
 use crate::reference::CurrentReference;
 use crate::seams::{AngleSource, PwmSink};
 use crate::speed::SpeedController;
 use crate::svpwm::Svpwm;
-use pmsm_model::Real;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
+use pmsm_model::{FieldError, Real};
 
 /// Inputs of one speed-controlled sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -90,9 +90,10 @@ impl<T: Real> FocController<T> {
     /// let mut cfg = FocConfig::<f64>::chbeb2009();
     /// cfg.modulation_limit = 1.5;
     /// let err = FocController::new(cfg).unwrap_err();
-    /// assert_eq!((err.field, err.value), ("modulation_limit", 1.5));
+    /// assert_eq!(err.field, "modulation_limit");
+    /// assert_eq!(err.value, 1.5);
     /// ```
-    pub fn new(config: FocConfig<T>) -> Result<Self, ConfigError> {
+    pub fn new(config: FocConfig<T>) -> Result<Self, FieldError> {
         config.validate()?;
         let c = &config;
         let m = c.machine;

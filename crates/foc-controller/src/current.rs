@@ -101,7 +101,7 @@ impl<T: Real> CurrentController<T> {
         k_adv: T,
         hold_compensation: bool,
         dead_time: Option<DeadTimeCompensator<T>>,
-    ) -> Result<Self, crate::ConfigError> {
+    ) -> Result<Self, pmsm_model::FieldError> {
         // The PI clamps never act: the vector limit below decides and the PIs track it.
         let wide = T::of(4.0) * v_max;
         Ok(Self {

@@ -33,9 +33,9 @@
 //! biases an observer by tens of degrees. The drive uses 50 mA, 2.5 times the 20 mA rms noise of its
 //! current sensor (`sensorless_drive::DEAD_TIME_BAND`, where the choice is measured).
 
-use crate::error::{ConfigError, check, non_negative, positive};
-use pmsm_model::Real;
+use crate::error::{check, non_negative, positive};
 use pmsm_model::frames::{Abc, AlphaBeta};
+use pmsm_model::{FieldError, Real};
 
 /// Settings of the dead-time compensator (all SI). Validated by [`DeadTimeCompensator::new`] (and by
 /// [`crate::FocController::new`] when set in [`crate::FocConfig::dead_time_compensation`]).
@@ -78,9 +78,10 @@ impl<T: Real> DeadTimeCompensator<T> {
     /// use foc_controller::{DeadTimeCompensation, DeadTimeCompensator};
     /// let bad = DeadTimeCompensation { dead_time: 1e-6, pwm_frequency: 5e3, current_band: 0.0 };
     /// let e = DeadTimeCompensator::new(bad).unwrap_err();
-    /// assert_eq!((e.field, e.value), ("dead_time_compensation.current_band", 0.0));
+    /// assert_eq!(e.field, "dead_time_compensation.current_band");
+    /// assert_eq!(e.value, 0.0);
     /// ```
-    pub fn new(settings: DeadTimeCompensation<T>) -> Result<Self, ConfigError> {
+    pub fn new(settings: DeadTimeCompensation<T>) -> Result<Self, FieldError> {
         let fc = positive("dead_time_compensation.pwm_frequency", settings.pwm_frequency)?;
         let td = non_negative("dead_time_compensation.dead_time", settings.dead_time)?;
         check(

@@ -16,8 +16,8 @@
 //! The same type serves the current loops (error in A, output in V) and the speed loop (error in
 //! rad/s, output in A).
 
-use crate::error::{ConfigError, check, non_negative};
-use pmsm_model::Real;
+use crate::error::{check, non_negative};
+use pmsm_model::{FieldError, Real};
 
 /// Proportional and integral gains of a [`Pi`] controller (`u = Kp e + Ki ∫e dt`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,7 +50,7 @@ impl<T: Real> Pi<T> {
     /// A controller with `gains`, sample period `ts` (s) and output limits `[min, max]`.
     ///
     /// Gains must be finite and non-negative, `ts > 0`, and `min < max` (both finite).
-    pub fn new(gains: PiGains<T>, ts: T, min: T, max: T) -> Result<Self, ConfigError> {
+    pub fn new(gains: PiGains<T>, ts: T, min: T, max: T) -> Result<Self, FieldError> {
         let kp = non_negative("kp", gains.kp)?;
         let ki = non_negative("ki", gains.ki)?;
         let ts = check("ts", ts, |v| v > T::zero(), "finite and > 0")?;

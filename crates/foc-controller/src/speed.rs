@@ -1,11 +1,10 @@
 //! The speed loop: a PI on the electrical speed error whose output, the signed current amplitude, is
 //! limited to `±Im` and split into a dq reference by the [`CurrentStrategy`](crate::CurrentStrategy).
 
-use crate::error::ConfigError;
 use crate::pi::{Pi, PiGains};
 use crate::reference::CurrentReference;
-use pmsm_model::Real;
 use pmsm_model::frames::Dq;
+use pmsm_model::{FieldError, Real};
 
 /// What one speed-loop sample produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,7 +31,7 @@ impl<T: Real> SpeedController<T> {
         ts: T,
         max_current: T,
         reference: CurrentReference<T>,
-    ) -> Result<Self, ConfigError> {
+    ) -> Result<Self, FieldError> {
         Ok(Self { pi: Pi::new(gains, ts, -max_current, max_current)?, reference, max_current })
     }
 

@@ -17,9 +17,9 @@
 //! their dwell fractions. States are named by their bits `C1 C2 C3` (bit 2 = C1 = phase a, 1 = upper
 //! switch on): (100) lies on +a, (010) on +b, (001) on +c.
 
-use crate::error::{ConfigError, positive};
-use pmsm_model::Real;
+use crate::error::positive;
 use pmsm_model::frames::{Abc, AlphaBeta};
+use pmsm_model::{FieldError, Real};
 
 /// `1/√3`: the linear range is `Vdc/√3` (a literal, because `f64::sqrt` is not available without std).
 pub(crate) const FRAC_1_SQRT_3: f64 = 0.577_350_269_189_625_8;
@@ -72,7 +72,7 @@ pub struct Edges<T> {
 
 impl<T: Real> Svpwm<T> {
     /// A modulator for DC-link voltage `vdc` (V, finite and > 0).
-    pub fn new(vdc: T) -> Result<Self, ConfigError> {
+    pub fn new(vdc: T) -> Result<Self, FieldError> {
         let vdc = positive("dc_voltage", vdc)?;
         Ok(Self { vdc, inv_vdc: T::one() / vdc })
     }

@@ -17,9 +17,9 @@
 //! `Kp = 1/(a Tσ K)`, `Ti = a² Tσ`, `Ki = Kp / Ti`; the phase margin is
 //! `atan(a) − atan(1/a)` (37° for `a = 2`, 62° for `a = 4`).
 
-use crate::error::{ConfigError, check, positive};
+use crate::error::{check, positive};
 use crate::pi::PiGains;
-use pmsm_model::Real;
+use pmsm_model::{FieldError, Real};
 
 /// PI gains for one current axis by discrete pole-zero cancellation (see the module docs).
 ///
@@ -31,7 +31,7 @@ use pmsm_model::Real;
 /// // Near the continuous rule Kp = L ωc = 7.58 Ω, Ki = R ωc = 1400 Ω/s; exactly Ki = (1 − p) R / Ts.
 /// assert!((g.kp - 6.245).abs() < 1e-3 && (g.ki - (1.0 - (-0.5_f64).exp()) * 1.4 / 500e-6).abs() < 1e-9);
 /// ```
-pub fn current_pi<T: Real>(r: T, l: T, ts: T, bandwidth: T) -> Result<PiGains<T>, ConfigError> {
+pub fn current_pi<T: Real>(r: T, l: T, ts: T, bandwidth: T) -> Result<PiGains<T>, FieldError> {
     let r = positive("rs", r)?;
     let l = positive("inductance", l)?;
     let ts = positive("sample_time", ts)?;
@@ -66,7 +66,7 @@ pub fn speed_pi_symmetric_optimum<T: Real>(
     plant_gain: T,
     t_sigma: T,
     spacing: T,
-) -> Result<PiGains<T>, ConfigError> {
+) -> Result<PiGains<T>, FieldError> {
     let k = positive("speed_plant_gain", plant_gain)?;
     let t = positive("t_sigma", t_sigma)?;
     let a = check("speed_spacing", spacing, |v| v > T::one(), "finite and > 1")?;

@@ -167,10 +167,10 @@ fn invalid_settings_are_named() {
         edit(&mut s);
         let cfg = FocConfig::chbeb2009().with_dead_time_compensation(Some(s));
         let e = FocController::new(cfg).unwrap_err();
-        (e.field, e.value)
+        (e.field.to_string(), e.value)
     };
-    assert_eq!(field(|s| s.dead_time = -1e-6), ("dead_time_compensation.dead_time", -1e-6));
-    assert_eq!(field(|s| s.dead_time = 100e-6), ("dead_time_compensation.dead_time", 100e-6));
+    assert_eq!(field(|s| s.dead_time = -1e-6), ("dead_time_compensation.dead_time".into(), -1e-6));
+    assert_eq!(field(|s| s.dead_time = 100e-6), ("dead_time_compensation.dead_time".into(), 100e-6));
     assert_eq!(field(|s| s.pwm_frequency = 0.0).0, "dead_time_compensation.pwm_frequency");
     assert!(field(|s| s.current_band = f64::NAN).0 == "dead_time_compensation.current_band");
     assert_eq!(FocConfig::<f64>::chbeb2009().dead_time_compensation, None);

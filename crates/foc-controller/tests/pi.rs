@@ -111,5 +111,6 @@ fn invalid_configuration_names_the_field() {
     assert_eq!(Pi::new(PiGains { kp: 1.0, ki: f64::NAN }, TS, -1.0, 1.0).unwrap_err().field, "ki");
     assert_eq!(Pi::new(g, 0.0, -1.0, 1.0).unwrap_err().field, "ts");
     let e = Pi::new(g, TS, 1.0, 1.0).unwrap_err();
-    assert_eq!((e.field, e.value), ("max", 1.0));
+    assert_eq!(e.field, "max");
+    assert_eq!(e.value, 1.0);
 }

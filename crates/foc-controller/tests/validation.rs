@@ -1,10 +1,10 @@
 //! Configuration errors name the field and value; non-finite inputs are rejected without touching
 //! the controller state.
 
-use foc_controller::{ConfigError, CurrentStrategy, FocConfig, FocController, FocInput, Machine, Tuning};
+use foc_controller::{CurrentStrategy, FieldError, FocConfig, FocController, FocInput, Machine, Tuning};
 use pmsm_model::frames::AlphaBeta;
 
-fn rejects(mut edit: impl FnMut(&mut FocConfig<f64>)) -> ConfigError {
+fn rejects(mut edit: impl FnMut(&mut FocConfig<f64>)) -> FieldError {
     let mut cfg = FocConfig::chbeb2009();
     edit(&mut cfg);
     FocController::new(cfg).unwrap_err()
@@ -20,7 +20,8 @@ fn invalid_configurations_are_named() {
     assert_eq!(rejects(|c| c.max_current = 0.0).field, "max_current");
     assert_eq!(rejects(|c| c.angle_advance = -0.5).field, "angle_advance");
     let e = rejects(|c| c.speed.ki = -3.0);
-    assert_eq!((e.field, e.value), ("speed.ki", -3.0));
+    assert_eq!(e.field, "speed.ki");
+    assert_eq!(e.value, -3.0);
     assert!(e.to_string().contains("speed.ki"));
 }
 

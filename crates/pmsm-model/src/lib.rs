@@ -4,6 +4,8 @@
 //!
 //! - [`frames`]: abc, αβ, dq types and the amplitude-invariant Clarke/Park transforms.
 //! - [`params`]: validated motor and inverter parameters, and the built-in Table III motor.
+//! - [`error`]: [`FieldError`], the one error shape for a rejected setting that every crate of the
+//!   workspace returns.
 //! - [`dq`], [`alpha_beta`], [`abc`]: the electrical model in three formulations that check each other.
 //! - [`magnetics`]: flux–current maps (linear, d-axis saturation with magnet bias, user-supplied).
 //! - [`mechanics`]: rotor dynamics and load torque.
@@ -18,6 +20,7 @@
 pub mod abc;
 pub mod alpha_beta;
 pub mod dq;
+pub mod error;
 pub mod frames;
 pub mod integrate;
 pub mod inverter;
@@ -29,6 +32,7 @@ pub mod rng;
 pub mod sensor;
 pub mod sim;
 
+pub use error::{FieldError, FieldPath};
 pub use real::Real;
 
 // The README's examples run as doctests.

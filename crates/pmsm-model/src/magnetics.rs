@@ -7,8 +7,9 @@
 //! on the d axis; the frame is the amplitude-invariant dq frame.
 
 use crate::Real;
+use crate::error::{FieldError, positive};
 use crate::frames::Dq;
-use crate::params::{MotorParams, ParamError, positive};
+use crate::params::MotorParams;
 
 /// A flux–current map in the rotor frame. Implementations must be invertible (`current` and `flux`
 /// inverse of each other) and conservative (`id` a function of `ψd` only and `iq` of `ψq` only, or more
@@ -78,16 +79,16 @@ pub const SATURATION_EXPONENT: i32 = 5;
 
 impl<T: Real> SaturatingD<T> {
     /// Builds the model from its coefficients `A`, `B` (A), exponent `N ≥ 2`, and the motor's `ψf`, `Lq`.
-    pub fn new(a: T, b: T, n: i32, params: &MotorParams<T>) -> Result<Self, ParamError> {
+    pub fn new(a: T, b: T, n: i32, params: &MotorParams<T>) -> Result<Self, FieldError> {
         if n < 2 {
-            return Err(ParamError { field: "n", value: f64::from(n), expected: ">= 2" });
+            return Err(FieldError::new("n", f64::from(n), ">= 2"));
         }
         Ok(Self { a: positive("a", a)?, b: positive("b", b)?, n, psi_f: params.psi_f(), lq: params.lq() })
     }
 
     /// The model with `A + N B = ψf / Ld`, i.e. the incremental d inductance at `ψd = ψf` equals the
     /// motor's `Ld`, and the given `B`.
-    pub fn with_ld_and_b(params: &MotorParams<T>, b: T, n: i32) -> Result<Self, ParamError> {
+    pub fn with_ld_and_b(params: &MotorParams<T>, b: T, n: i32) -> Result<Self, FieldError> {
         let a = params.psi_f() / params.ld() - T::of(f64::from(n)) * b;
         Self::new(a, b, n, params)
     }

@@ -4,44 +4,7 @@
 //! meaningful values: validation happens once here so the integration hot path stays lean.
 
 use crate::Real;
-use core::fmt;
-
-/// Why a parameter set was rejected: the offending field, its value and what was expected.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ParamError {
-    /// Name of the offending field (as in the struct).
-    pub field: &'static str,
-    /// The value given, converted to `f64` for the message.
-    pub value: f64,
-    /// What the value must satisfy.
-    pub expected: &'static str,
-}
-
-impl fmt::Display for ParamError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid parameter `{}` = {}: must be {}", self.field, self.value, self.expected)
-    }
-}
-
-impl core::error::Error for ParamError {}
-
-/// Checks that `value` is finite and strictly positive.
-pub(crate) fn positive<T: Real>(field: &'static str, value: T) -> Result<T, ParamError> {
-    if value.is_finite() && value > T::zero() {
-        Ok(value)
-    } else {
-        Err(ParamError { field, value: value.to_f64(), expected: "finite and > 0" })
-    }
-}
-
-/// Checks that `value` is finite and not negative.
-pub(crate) fn non_negative<T: Real>(field: &'static str, value: T) -> Result<T, ParamError> {
-    if value.is_finite() && value >= T::zero() {
-        Ok(value)
-    } else {
-        Err(ParamError { field, value: value.to_f64(), expected: "finite and >= 0" })
-    }
-}
+use crate::error::{FieldError, non_negative, positive};
 
 /// Electrical and mechanical parameters of a salient-pole PMSM in the amplitude-invariant dq frame.
 ///
@@ -91,19 +54,15 @@ impl<T: Real> MotorParams<T> {
     /// assert_eq!(err.field, "rs");
     /// assert_eq!(err.value, -1.0);
     /// ```
-    pub fn new(spec: MotorSpec<T>) -> Result<Self, ParamError> {
+    pub fn new(spec: MotorSpec<T>) -> Result<Self, FieldError> {
         if spec.pole_pairs == 0 {
-            return Err(ParamError { field: "pole_pairs", value: 0.0, expected: ">= 1" });
+            return Err(FieldError::new("pole_pairs", 0.0, ">= 1"));
         }
         let ld = positive("ld", spec.ld)?;
         let lq = positive("lq", spec.lq)?;
         let leakage = non_negative("leakage", spec.leakage)?;
         if leakage >= ld.min(lq) {
-            return Err(ParamError {
-                field: "leakage",
-                value: leakage.to_f64(),
-                expected: "smaller than min(ld, lq)",
-            });
+            return Err(FieldError::new("leakage", leakage.to_f64(), "smaller than min(ld, lq)"));
         }
         Ok(Self {
             pole_pairs: spec.pole_pairs,
@@ -226,16 +185,12 @@ impl<T: Real> InverterParams<T> {
     /// assert!(InverterParams::new(316.0, 5e3, 2e-6).is_ok());
     /// assert_eq!(InverterParams::new(316.0, 5e3, 1e-3).unwrap_err().field, "dead_time");
     /// ```
-    pub fn new(dc_voltage: T, pwm_frequency: T, dead_time: T) -> Result<Self, ParamError> {
+    pub fn new(dc_voltage: T, pwm_frequency: T, dead_time: T) -> Result<Self, FieldError> {
         let dc_voltage = positive("dc_voltage", dc_voltage)?;
         let pwm_frequency = positive("pwm_frequency", pwm_frequency)?;
         let dead_time = non_negative("dead_time", dead_time)?;
         if dead_time * pwm_frequency * T::of(2.0) >= T::one() {
-            return Err(ParamError {
-                field: "dead_time",
-                value: dead_time.to_f64(),
-                expected: "shorter than half a PWM period",
-            });
+            return Err(FieldError::new("dead_time", dead_time.to_f64(), "shorter than half a PWM period"));
         }
         Ok(Self { dc_voltage, pwm_frequency, dead_time })
     }

@@ -4,8 +4,8 @@
 //! noise sequence on every run and platform.
 
 use crate::Real;
+use crate::error::{FieldError, non_negative, positive};
 use crate::frames::Abc;
-use crate::params::{ParamError, non_negative, positive};
 use crate::rng::SplitMix64;
 
 /// Description of one phase-current channel (all three phases use the same one).
@@ -63,17 +63,17 @@ impl<T: Real> CurrentSensor<T> {
     /// assert!((m.a - 1.0).abs() <= 0.5 * 40.0 / 4096.0);
     /// assert!(m.c <= 20.0); // clipped at full scale
     /// ```
-    pub fn new(spec: CurrentSensorSpec<T>, seed: u64) -> Result<Self, ParamError> {
+    pub fn new(spec: CurrentSensorSpec<T>, seed: u64) -> Result<Self, FieldError> {
         if !spec.gain.is_finite() || spec.gain == T::zero() {
-            return Err(ParamError { field: "gain", value: spec.gain.to_f64(), expected: "finite and != 0" });
+            return Err(FieldError::new("gain", spec.gain.to_f64(), "finite and != 0"));
         }
         if !spec.offset.is_finite() {
-            return Err(ParamError { field: "offset", value: spec.offset.to_f64(), expected: "finite" });
+            return Err(FieldError::new("offset", spec.offset.to_f64(), "finite"));
         }
         non_negative("noise_rms", spec.noise_rms)?;
         positive("full_scale", spec.full_scale)?;
         if spec.adc_bits > 24 {
-            return Err(ParamError { field: "adc_bits", value: f64::from(spec.adc_bits), expected: "<= 24" });
+            return Err(FieldError::new("adc_bits", f64::from(spec.adc_bits), "<= 24"));
         }
         Ok(Self { lsb: spec.lsb(), spec, rng: SplitMix64::new(seed) })
     }

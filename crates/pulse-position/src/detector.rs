@@ -2,7 +2,7 @@
 
 use crate::polarity::Votes;
 use crate::saliency::{IdentifyError, Inductances, PeakSet, SaliencyFit, to_f64};
-use crate::{Polarity, PolarityDecision, PolarityRule, Probe, Scalar, SwitchVector, of};
+use crate::{FieldError, Polarity, PolarityDecision, PolarityRule, Probe, Scalar, SwitchVector, of};
 use core::fmt;
 
 /// How θ modulo 180° is computed from the short-pulse peaks.
@@ -84,25 +84,6 @@ impl<T: Scalar> Default for DetectorConfig<T> {
         }
     }
 }
-
-/// A configuration value out of range.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ConfigError {
-    /// The field of [`DetectorConfig`].
-    pub field: &'static str,
-    /// Its value.
-    pub value: f64,
-    /// What it must be.
-    pub expected: &'static str,
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} = {} is invalid: expected {}", self.field, self.value, self.expected)
-    }
-}
-
-impl core::error::Error for ConfigError {}
 
 /// Why a detection failed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,7 +218,7 @@ pub struct Detector<T> {
 
 impl<T: Scalar> Detector<T> {
     /// Validates the configuration.
-    pub fn new(config: DetectorConfig<T>) -> Result<Self, ConfigError> {
+    pub fn new(config: DetectorConfig<T>) -> Result<Self, FieldError> {
         positive("short_pulse", config.short_pulse)?;
         positive("long_pulse", config.long_pulse)?;
         positive("decay_timeout", config.decay_timeout)?;
@@ -247,7 +228,7 @@ impl<T: Scalar> Detector<T> {
         non_negative("ambiguity_margin", config.ambiguity_margin)?;
         for (field, n) in [("short_repeats", config.short_repeats), ("long_repeats", config.long_repeats)] {
             if n == 0 {
-                return Err(ConfigError { field, value: 0.0, expected: "at least 1" });
+                return Err(FieldError::new(field, 0.0, "at least 1"));
             }
         }
         Ok(Self { config })
@@ -339,18 +320,18 @@ struct Clock<T> {
     pulses: u16,
 }
 
-fn positive<T: Scalar>(field: &'static str, x: T) -> Result<(), ConfigError> {
+fn positive<T: Scalar>(field: &'static str, x: T) -> Result<(), FieldError> {
     if x > T::zero() && x.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError { field, value: to_f64(x), expected: "positive and finite" })
+        Err(FieldError::new(field, to_f64(x), "positive and finite"))
     }
 }
 
-fn non_negative<T: Scalar>(field: &'static str, x: T) -> Result<(), ConfigError> {
+fn non_negative<T: Scalar>(field: &'static str, x: T) -> Result<(), FieldError> {
     if x >= T::zero() && x.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError { field, value: to_f64(x), expected: "non-negative and finite" })
+        Err(FieldError::new(field, to_f64(x), "non-negative and finite"))
     }
 }

@@ -242,7 +242,8 @@ fn round_rotor_has_insufficient_saliency() {
 #[test]
 fn invalid_config_names_the_field() {
     let e = Detector::new(DetectorConfig { long_pulse: -1.0, ..DetectorConfig::default() }).unwrap_err();
-    assert_eq!((e.field, e.value), ("long_pulse", -1.0));
+    assert_eq!(e.field, "long_pulse");
+    assert_eq!(e.value, -1.0);
     let e =
         Detector::new(DetectorConfig::<f64> { short_repeats: 0, ..DetectorConfig::default() }).unwrap_err();
     assert_eq!(e.field, "short_repeats");

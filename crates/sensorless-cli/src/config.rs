@@ -4,9 +4,10 @@
 //! `data/motor-chbeb2009.toml` in the repository is itself a valid configuration (the defaults).
 
 use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
+use pmsm_model::FieldError;
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::mechanics::Load;
-use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, ParamError, chbeb2009::TABLE_III};
+use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
 use sensorless_drive::model::{Discretisation, MAX_SUBSTEPS};
@@ -302,7 +303,7 @@ pub(crate) struct Validated {
     pub(crate) scenario: Scenario,
 }
 
-/// TOML key of a [`MotorSpec`] or [`InverterParams`] field named in a [`ParamError`].
+/// TOML key of a [`MotorSpec`] or [`InverterParams`] field named in a [`FieldError`].
 fn motor_key(field: &str) -> &'static str {
     match field {
         "pole_pairs" => "motor.pole_pairs",
@@ -335,8 +336,8 @@ fn controller_key(field: &str) -> String {
     }
 }
 
-fn from_param(e: ParamError) -> ConfigError {
-    err(motor_key(e.field), format!("= {}: must be {}", e.value, e.expected))
+fn from_param(e: FieldError) -> ConfigError {
+    err(motor_key(e.field.name()), format!("= {}: must be {}", e.value, e.expected))
 }
 
 fn positive(key: &str, v: f64) -> Result<f64, ConfigError> {
@@ -476,7 +477,9 @@ impl Config {
         let tuning = Tuning { current_bandwidth: c.current_bandwidth, speed_spacing: c.speed_spacing };
         let machine = Machine::from_params(&motor);
         let mut foc = FocConfig::tuned(machine, inverter.dc_voltage(), sampling_period, max_current, tuning)
-            .map_err(|e| err(&controller_key(e.field), format!("= {}: must be {}", e.value, e.expected)))?
+            .map_err(|e| {
+                err(&controller_key(&e.field.to_string()), format!("= {}: must be {}", e.value, e.expected))
+            })?
             .with_strategy(strategy);
         foc.angle_advance = within("controller.angle_advance", c.angle_advance, 0.0, 4.0)?;
 

@@ -507,7 +507,7 @@ impl<T: Scalar> SensorlessDrive<T> {
                 phase: self.phase.kind(),
             });
         }
-        let err = |e: pmsm_model::params::ParamError| ConfigError::from(e).within("model");
+        let err = |e: pmsm_model::FieldError| ConfigError::from(e).within("model");
         let model = MotorParams::new(MotorSpec { rs, ..self.config.model.spec() }).map_err(err)?;
         self.model = PmsmModel::new(&model, self.config.ekf.discretisation)
             .map_err(|e| ConfigError::from(e).within("ekf"))?;

@@ -34,21 +34,9 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-impl From<pmsm_model::params::ParamError> for ConfigError {
-    fn from(e: pmsm_model::params::ParamError) -> Self {
-        Self::new(e.field, e.value, e.expected)
-    }
-}
-
-impl From<foc_controller::ConfigError> for ConfigError {
-    fn from(e: foc_controller::ConfigError) -> Self {
-        Self::new(e.field, e.value, e.expected)
-    }
-}
-
-impl From<pulse_position::ConfigError> for ConfigError {
-    fn from(e: pulse_position::ConfigError) -> Self {
-        Self::new(e.field, e.value, e.expected)
+impl From<pmsm_model::FieldError> for ConfigError {
+    fn from(e: pmsm_model::FieldError) -> Self {
+        Self::new(e.field.to_string(), e.value, e.expected)
     }
 }
 
