@@ -1,8 +1,11 @@
 //! The detection sequence: short pulses for θ modulo 180°, long pulses for the polarity, one result.
 
-use crate::polarity::Votes;
-use crate::saliency::{IdentifyError, Inductances, PeakSet, SaliencyFit, to_f64};
-use crate::{FieldError, Polarity, PolarityDecision, PolarityRule, Probe, Scalar, SwitchVector, of};
+use crate::saliency::{IdentifyError, Inductances, SaliencyFit, to_f64};
+use crate::{
+    DetectionSequence, FieldError, Polarity, PolarityDecision, PolarityRule, Probe, Scalar, SequenceStep,
+    SwitchVector, of,
+};
+use core::convert::Infallible;
 use core::fmt;
 
 /// How θ modulo 180° is computed from the short-pulse peaks.
@@ -123,6 +126,26 @@ pub enum Error<T, E> {
         /// [`DetectorConfig::min_saliency`].
         min: T,
     },
+    /// [`DetectionSequence::respond`] was called with no pulse pending: the test had already finished or
+    /// failed. Nothing changed; [`DetectionSequence::outcome`] still holds the result.
+    Finished,
+}
+
+impl<T> Error<T, Infallible> {
+    /// This error as an `Error<T, E>` for any probe error type `E`: the errors of a [`DetectionSequence`]
+    /// never come from a probe, so they fit into the error of a caller that also reports its hardware's.
+    pub fn widen<E>(self) -> Error<T, E> {
+        match self {
+            Error::Probe { error, .. } => match error {},
+            Error::CurrentOutOfRange { vector, current, limit } => {
+                Error::CurrentOutOfRange { vector, current, limit }
+            }
+            Error::NotFinite { vector } => Error::NotFinite { vector },
+            Error::NoResponse { mean, min } => Error::NoResponse { mean, min },
+            Error::InsufficientSaliency { ratio, min } => Error::InsufficientSaliency { ratio, min },
+            Error::Finished => Error::Finished,
+        }
+    }
 }
 
 impl<T: fmt::Debug, E: fmt::Debug> fmt::Display for Error<T, E> {
@@ -139,6 +162,7 @@ impl<T: fmt::Debug, E: fmt::Debug> fmt::Display for Error<T, E> {
             Error::InsufficientSaliency { ratio, min } => {
                 write!(f, "saliency ratio {ratio:?} is below {min:?}: the angle cannot be read")
             }
+            Error::Finished => write!(f, "the detection has already finished: no pulse is pending"),
         }
     }
 }
@@ -240,84 +264,23 @@ impl<T: Scalar> Detector<T> {
     }
 
     /// Runs the whole test: short-pulse sets, the angle modulo 180°, long-pulse sets, the polarity.
+    ///
+    /// Blocks for the whole test (about 12 ms with the defaults). [`DetectionSequence`] is the same test for
+    /// a caller that cannot block; this drives it through `probe`, one pulse and one decay per request.
     pub fn detect<P: Probe<T>>(&self, probe: &mut P) -> Result<Detection<T>, Error<T, P::Error>> {
-        let cfg = &self.config;
-        let mut clock = Clock { time: T::zero(), pulses: 0 };
-
-        let mut short = PeakSet::new();
-        for _ in 0..cfg.short_repeats {
-            for &v in cfg.vectors.vectors() {
-                short.add(v, self.pulse(probe, v, cfg.short_pulse, &mut clock)?);
+        let mut test = DetectionSequence::new(*self);
+        let mut request = test.pending().ok_or(Error::Finished)?;
+        loop {
+            let vector = request.vector;
+            let i = probe.pulse(vector, request.duration).map_err(|error| Error::Probe { vector, error })?;
+            let waited =
+                probe.decay(request.decay_timeout).map_err(|error| Error::Probe { vector, error })?;
+            match test.respond(i, waited).map_err(Error::widen)? {
+                SequenceStep::Pulse(next) => request = next,
+                SequenceStep::Done(detection) => return Ok(detection),
             }
         }
-        let fit = short.axis_peaks().map(SaliencyFit::from_axis_peaks).unwrap_or(SaliencyFit {
-            mean: T::zero(),
-            modulation: T::zero(),
-            angle_mod_pi: T::zero(),
-            deltas: [T::zero(); 3],
-        });
-        if fit.mean.is_nan() || fit.mean < cfg.min_current {
-            return Err(Error::NoResponse { mean: fit.mean, min: cfg.min_current });
-        }
-        if fit.saliency_ratio().is_nan() || fit.saliency_ratio() < cfg.min_saliency {
-            return Err(Error::InsufficientSaliency { ratio: fit.saliency_ratio(), min: cfg.min_saliency });
-        }
-        let angle_mod_pi = match cfg.angle_method {
-            AngleMethod::ClosedForm => fit.angle_mod_pi,
-            AngleMethod::Table => fit.table_angle(),
-        };
-
-        let rule = cfg.polarity_rule;
-        let mut votes = Votes::new();
-        for _ in 0..cfg.long_repeats {
-            let mut peaks = [T::zero(); 6];
-            for &v in rule.vectors() {
-                peaks[v.index()] = self.pulse(probe, v, cfg.long_pulse, &mut clock)?;
-            }
-            votes.add(rule.margin(&peaks, angle_mod_pi));
-        }
-        let polarity = votes.decide(rule, cfg.ambiguity_margin);
-
-        Ok(Detection {
-            angle_mod_pi,
-            polarity,
-            short: fit,
-            method: cfg.angle_method,
-            vectors: cfg.vectors,
-            short_pulse: cfg.short_pulse,
-            pulses: clock.pulses,
-            test_time: clock.time,
-        })
     }
-
-    /// Applies one pulse, checks the read-back, waits for the decay; returns the current along the vector.
-    fn pulse<P: Probe<T>>(
-        &self,
-        probe: &mut P,
-        vector: SwitchVector,
-        duration: T,
-        clock: &mut Clock<T>,
-    ) -> Result<T, Error<T, P::Error>> {
-        let i = probe.pulse(vector, duration).map_err(|error| Error::Probe { vector, error })?;
-        clock.time = clock.time + duration;
-        clock.pulses = clock.pulses.saturating_add(1);
-        let waited =
-            probe.decay(self.config.decay_timeout).map_err(|error| Error::Probe { vector, error })?;
-        clock.time = clock.time + waited;
-        if !i.is_finite() {
-            return Err(Error::NotFinite { vector });
-        }
-        let current = i.max_abs();
-        if current > self.config.max_current {
-            return Err(Error::CurrentOutOfRange { vector, current, limit: self.config.max_current });
-        }
-        Ok(vector.along(i))
-    }
-}
-
-struct Clock<T> {
-    time: T,
-    pulses: u16,
 }
 
 fn positive<T: Scalar>(field: &'static str, x: T) -> Result<(), FieldError> {

@@ -11,7 +11,8 @@
 //!
 //! The [`Detector`] runs the sequence through a [`Probe`], the hardware seam: anything that can apply a
 //! switch state (C1 C2 C3) for a given time and read back the phase currents. With the `sim` feature,
-//! [`sim::SimProbe`] puts the `pmsm-model` simulator behind it.
+//! [`sim::SimProbe`] puts the `pmsm-model` simulator behind it. Code that cannot block for the test (a PWM
+//! interrupt) drives the same sequence itself, one [`PulseRequest`] at a time, with [`DetectionSequence`].
 //!
 //! Conventions: θ is the electrical angle of the d axis (magnet north) from the phase-a axis; the phase axes
 //! are a 0°, b +120°, c −120°; (100) lies on +a, (010) on +b, (001) on +c. Scalars are `f32` or `f64`; the
@@ -31,6 +32,7 @@ mod detector;
 pub mod polarity;
 mod probe;
 pub mod saliency;
+mod sequence;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod table;
@@ -41,6 +43,7 @@ pub use pmsm_model::FieldError;
 pub use polarity::{Polarity, PolarityDecision, PolarityRule};
 pub use probe::{Probe, ProbeError, ProbeErrorKind};
 pub use saliency::{IdentifyError, Inductances, PeakSet, SaliencyFit};
+pub use sequence::{DetectionSequence, PulseRequest, SequenceStep};
 pub use vector::{Phase, PhaseCurrents, SwitchVector};
 
 use num_traits::{Float, FloatConst};

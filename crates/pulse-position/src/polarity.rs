@@ -128,6 +128,7 @@ impl<T: Scalar> PolarityDecision<T> {
 }
 
 /// Running tally of per-set margins.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Votes<T> {
     sum: T,
     sets: u16,

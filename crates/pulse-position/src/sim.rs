@@ -92,8 +92,14 @@ impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
 
     /// Reads the currents through `sensor` (noise, offset, gain, ADC) instead of exactly.
     pub fn with_sensor(mut self, sensor: CurrentSensor<T>) -> Self {
-        self.sensor = Some(sensor);
+        self.set_sensor(Some(sensor));
         self
+    }
+
+    /// Reads the currents through `sensor` from now on, or exactly with `None` (a new noise stream for
+    /// the next test on the same machine, for instance).
+    pub fn set_sensor(&mut self, sensor: Option<CurrentSensor<T>>) {
+        self.sensor = sensor;
     }
 
     /// Sets the current (A) below which the decay is complete; non-positive values are ignored.
