@@ -282,8 +282,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     {
         check_finite(u, Quantity::Input)?;
         check_finite_scalar(dt, Quantity::TimeStep)?;
-        let f = model.process_jacobian(&self.x, u, dt);
-        let x = model.predict(&self.x, u, dt);
+        let (x, f) = model.predict_with_jacobian(&self.x, u, dt);
         let mut p = self.q;
         add_abt_lower(&mut p, &mul(&f, &self.p), &f);
         mirror_lower(&mut p);

@@ -12,7 +12,8 @@ use nalgebra::{RealField, SMatrix, SVector};
 ///
 /// Implement [`predict`](Self::predict); override [`process_jacobian`](Self::process_jacobian) with the
 /// analytic `∂f/∂x` for speed and accuracy (and check it with [`check_process_jacobian`]), or leave the
-/// default central-difference one.
+/// default central-difference one. The filter asks for both through
+/// [`predict_with_jacobian`](Self::predict_with_jacobian), which a model may override to share work.
 ///
 /// ```
 /// use ekf::ProcessModel;
@@ -40,6 +41,20 @@ pub trait ProcessModel<T: RealField + Copy, const N: usize, const U: usize> {
     /// The Jacobian `∂f/∂x` at `(x, u, dt)`. Defaults to [`numerical_process_jacobian`].
     fn process_jacobian(&self, x: &SVector<T, N>, u: &SVector<T, U>, dt: T) -> SMatrix<T, N, N> {
         numerical_process_jacobian(self, x, u, dt)
+    }
+
+    /// The predicted state and the Jacobian at the same point, `(f(x, u, dt), ∂f/∂x)`: the one call
+    /// the filter makes per prediction. The default calls [`predict`](Self::predict) and
+    /// [`process_jacobian`](Self::process_jacobian); a model whose Jacobian is computed alongside the
+    /// prediction (forward-mode differentiation through an integrator, shared sines) overrides it to do
+    /// the work once, without caching anything between calls.
+    fn predict_with_jacobian(
+        &self,
+        x: &SVector<T, N>,
+        u: &SVector<T, U>,
+        dt: T,
+    ) -> (SVector<T, N>, SMatrix<T, N, N>) {
+        (self.predict(x, u, dt), self.process_jacobian(x, u, dt))
     }
 }
 

@@ -181,3 +181,48 @@ fn nis_monitor_flags_divergence() {
     }
     assert_eq!(m.status(), NisStatus::TooSmall);
 }
+
+/// A model that gives different answers through its separate methods and its combined one: the filter
+/// must use only the combined call, once per prediction (no hidden cache needed to keep the two
+/// consistent).
+struct Combined {
+    calls: core::cell::Cell<u32>,
+}
+impl ProcessModel<f64, 2, 0> for Combined {
+    fn predict(&self, x: &Vector2<f64>, _u: &SVector<f64, 0>, _dt: f64) -> Vector2<f64> {
+        x * 100.0
+    }
+    fn process_jacobian(&self, _x: &Vector2<f64>, _u: &SVector<f64, 0>, _dt: f64) -> SMatrix<f64, 2, 2> {
+        SMatrix::identity() * 100.0
+    }
+    fn predict_with_jacobian(
+        &self,
+        x: &Vector2<f64>,
+        _u: &SVector<f64, 0>,
+        dt: f64,
+    ) -> (Vector2<f64>, SMatrix<f64, 2, 2>) {
+        self.calls.set(self.calls.get() + 1);
+        (Vector2::new(x[0] + dt * x[1], x[1]), SMatrix::<f64, 2, 2>::new(1.0, dt, 0.0, 1.0))
+    }
+}
+
+#[test]
+fn a_prediction_is_one_call_of_the_model() {
+    let mut f: Ekf<f64, 2, 1> =
+        Ekf::new(Vector2::new(1.0, 2.0), SMatrix::identity(), SMatrix::zeros(), SMatrix::identity())
+            .expect("valid");
+    let model = Combined { calls: core::cell::Cell::new(0) };
+    f.predict(&model, &SVector::zeros(), 0.5).unwrap();
+    assert_eq!(model.calls.get(), 1);
+    assert_eq!(*f.state(), Vector2::new(2.0, 2.0));
+    // P = F I Fᵀ with F = [[1, 0.5], [0, 1]].
+    assert_eq!(*f.covariance(), SMatrix::<f64, 2, 2>::new(1.25, 0.5, 0.5, 1.0));
+}
+
+#[test]
+fn the_default_combined_call_is_the_two_separate_ones() {
+    let (m, x, u) = (Pmsm::<f64>::chbeb2009(), Vector4::new(1.0, -2.0, 300.0, 0.7), Vector2::new(20.0, -5.0));
+    let (y, j) = m.predict_with_jacobian(&x, &u, 1e-4);
+    assert_eq!(y, m.predict(&x, &u, 1e-4));
+    assert_eq!(j, m.process_jacobian(&x, &u, 1e-4));
+}
