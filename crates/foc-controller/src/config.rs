@@ -79,7 +79,9 @@ impl<T: Real> Tuning<T> {
 pub struct FocConfig<T> {
     /// Control sampling period `Ts` (s); the duties are held for one sample.
     pub sample_time: T,
-    /// DC-link voltage `Vdc` (V).
+    /// Nominal DC-link voltage `Vdc` (V). The dq PI's integrator clamps are sized for it and its
+    /// voltage limit starts from it; from the first sample on, the modulator and the limit use the
+    /// voltage measured at each sample ([`FocInput::dc_voltage`](crate::FocInput::dc_voltage)).
     pub dc_voltage: T,
     /// Radius of the voltage circle as a fraction of the linear limit `Vdc/√3`, in `(0, 2/√3]`.
     /// Up to 1 the modulator stays linear; above 1 the command may leave the inscribed circle and the

@@ -1,19 +1,27 @@
-//! The per-sample entry point: speed loop → current reference → current loop → SVPWM.
+//! The per-sample entry point: speed loop → current reference → current controller.
 //!
 //! Scheduling (the drive's choice, and the default here): the controller runs once per sample
-//! `Ts = 500 µs`; the duties computed at a sample are applied from that instant until the next one
-//! (2.5 periods of the free-running 5 kHz carrier). The rotor turns by `ω Ts` meanwhile, which the
-//! current controller compensates (see [`crate::current`]).
+//! `Ts = 500 µs`. With the default dq PI ([`CurrentController`]) the duties computed at a sample are
+//! applied from that instant until the next one (2.5 periods of the free-running 5 kHz carrier); the
+//! rotor turns by `ω Ts` meanwhile, which the current controller compensates (see [`crate::current`]).
+//! Any other [`CurrentControl`] can take its place ([`FocController::with_current_controller`]), e.g.
+//! the [`HysteresisController`](crate::HysteresisController), which switches the legs itself between
+//! samples ([`FocController::tick`]).
+//!
+//! **Errors.** The controller's error is its current controller's, `C::Error`, which must absorb
+//! the [`InputError`]s of the inputs this controller checks itself (`C::Error: From<InputError>`; for
+//! both built-in current controllers `C::Error` *is* `InputError`). Every input is checked before any
+//! state changes, and when the current controller fails for a reason of its own the speed loop is put
+//! back as it was: an error always leaves the whole controller untouched.
 
 use crate::config::FocConfig;
-use crate::current::{CurrentController, CurrentStep, Decoupling};
-use crate::deadtime::DeadTimeCompensator;
+use crate::current::CurrentController;
 use crate::error::{InputError, check_common, finite_input};
-use crate::reference::CurrentReference;
-use crate::seams::{AngleSource, PwmSink};
+use crate::reference::{CurrentReference, limit_current};
+use crate::seams::{Actuation, AngleSource, CurrentCommand, CurrentControl, CurrentSample, PwmSink};
 use crate::speed::SpeedController;
-use crate::svpwm::Svpwm;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
+use pmsm_model::inverter::SwitchState;
 use pmsm_model::{FieldError, Real};
 
 /// Inputs of one speed-controlled sample.
@@ -27,63 +35,86 @@ pub struct FocInput<T> {
     pub omega: T,
     /// Speed reference (electrical rad/s; mechanical rpm × 2π np / 60).
     pub speed_ref: T,
+    /// DC-link voltage measured at the sampling instant (V, > 0): the modulator and the voltage limit
+    /// use it.
+    pub dc_voltage: T,
 }
 
-/// Inputs of one current-controlled sample (speed loop bypassed).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct CurrentInput<T> {
-    /// Measured stator current, αβ frame (A).
-    pub i_ab: AlphaBeta<T>,
-    /// Electrical rotor angle at the sampling instant (rad).
-    pub theta: T,
-    /// Electrical speed (rad/s).
-    pub omega: T,
-    /// Current reference in the rotor frame (A); scaled down to `Im` if larger.
-    pub i_dq_ref: Dq<T>,
-}
+/// Inputs of one current-controlled sample (speed loop bypassed): exactly what the current controller
+/// is given, the reference being scaled down to `Im` first if it is larger.
+pub type CurrentInput<T> = CurrentSample<T>;
 
 /// Outputs of one sample.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FocOutput<T> {
-    /// Duties of the three legs, in `[0, 1]`, for the coming sample (dead-time compensated if configured).
-    pub duties: Abc<T>,
-    /// The limited αβ voltage command actually modulated (V) — the voltage an observer should use. With
-    /// dead-time compensation it is still the command: the voltage the inverter is expected to produce.
-    pub v_ab: AlphaBeta<T>,
-    /// Mean rotor-frame voltage over the coming sample (V).
-    pub v_dq: Dq<T>,
+    /// How the inverter is driven until the next sample: duties (dead-time compensated if configured)
+    /// or, for a switching current controller, states chosen at each [`FocController::tick`].
+    pub actuation: Actuation<T>,
+    /// The mean αβ voltage of the coming sample when it is known now (V): with duties, the limited
+    /// command actually modulated — the voltage an observer should use (with dead-time compensation
+    /// still the command: the voltage the inverter is expected to produce). `None` for a switching
+    /// controller: the observer gets [`FocController::applied_voltage`] at the end of the sample.
+    pub v_ab: Option<AlphaBeta<T>>,
+    /// Mean rotor-frame voltage over the coming sample when it is known now (V).
+    pub v_dq: Option<Dq<T>>,
     /// Measured current in the rotor frame (A).
     pub i_dq: Dq<T>,
     /// The current reference used (A).
     pub i_dq_ref: Dq<T>,
     /// Whether the current limit `Im` acted.
     pub current_limited: bool,
-    /// Whether the voltage limit acted.
+    /// Whether the DC link limited the current controller (see [`CurrentCommand::voltage_limited`]).
     pub voltage_limited: bool,
 }
 
-/// Field-oriented controller: speed PI, current reference (`id = 0` or MTPA), decoupled dq current
-/// PIs with the DC-link voltage limit, sample-and-hold compensation and SVPWM.
+impl<T: Copy> FocOutput<T> {
+    /// The duties, when the inverter is driven by duties.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController, FocInput};
+    /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// let out = foc.step(FocInput { speed_ref: 10.0, dc_voltage: 316.0, ..Default::default() }).unwrap();
+    /// let d = out.duties().unwrap();
+    /// assert!(d.b > d.c); // θ = 0: the q axis (torque) is +β, between phase b and −c
+    /// assert_eq!(out.duties(), out.actuation.duties());
+    /// ```
+    #[inline]
+    pub fn duties(&self) -> Option<Abc<T>> {
+        self.actuation.duties()
+    }
+}
+
+/// Field-oriented controller: speed PI, current reference (`id = 0` or MTPA) and a current
+/// controller `C` — by default the decoupled dq PIs with the DC-link voltage limit, sample-and-hold
+/// compensation and SVPWM ([`CurrentController`]).
 ///
 /// ```
 /// use foc_controller::{FocConfig, FocController, FocInput};
 /// use pmsm_model::frames::AlphaBeta;
 /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
 /// let out = foc
-///     .step(FocInput { i_ab: AlphaBeta::new(0.0, 0.0), theta: 0.0, omega: 0.0, speed_ref: 100.0 })
+///     .step(FocInput {
+///         i_ab: AlphaBeta::new(0.0, 0.0),
+///         theta: 0.0,
+///         omega: 0.0,
+///         speed_ref: 100.0,
+///         dc_voltage: 316.0,
+///     })
 ///     .unwrap();
 /// assert!(out.i_dq_ref.q > 0.0 && out.i_dq_ref.d == 0.0); // accelerate with id = 0
-/// assert!(out.duties.to_array().iter().all(|d| (0.0..=1.0).contains(d)));
+/// assert!(out.duties().unwrap().to_array().iter().all(|d| (0.0..=1.0).contains(d)));
+/// assert!(out.v_ab.is_some()); // known now: duties
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FocController<T> {
+pub struct FocController<T, C = CurrentController<T>> {
     config: FocConfig<T>,
     speed: SpeedController<T>,
-    current: CurrentController<T>,
+    current: C,
 }
 
 impl<T: Real> FocController<T> {
-    /// Validates `config` and builds the controller (integrators at zero).
+    /// Validates `config` and builds the controller with the dq PI current controller it describes
+    /// (integrators at zero).
     ///
     /// ```
     /// use foc_controller::{FocConfig, FocController};
@@ -95,59 +126,164 @@ impl<T: Real> FocController<T> {
     /// ```
     pub fn new(config: FocConfig<T>) -> Result<Self, FieldError> {
         config.validate()?;
+        let current = CurrentController::from_valid_config(&config)?;
+        Self::from_valid(config, current)
+    }
+}
+
+impl<T: Real, C: CurrentControl<T>> FocController<T, C> {
+    /// Validates `config` and builds the controller around the current controller `current`.
+    /// `config` supplies the speed loop, the current reference and the current limit; its current-loop
+    /// settings (gains, `modulation_limit`, `angle_advance`, hold and dead-time compensation) are
+    /// validated but are `current`'s business, not this controller's.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController, HysteresisConfig, HysteresisController};
+    /// let cfg = FocConfig::<f64>::chbeb2009();
+    /// let band = HysteresisController::new(HysteresisConfig { band: 0.5, max_current: cfg.max_current });
+    /// let foc = FocController::with_current_controller(cfg, band.unwrap()).unwrap();
+    /// assert_eq!(foc.current_controller().band(), 0.5);
+    /// ```
+    pub fn with_current_controller(config: FocConfig<T>, current: C) -> Result<Self, FieldError> {
+        config.validate()?;
+        Self::from_valid(config, current)
+    }
+
+    fn from_valid(config: FocConfig<T>, current: C) -> Result<Self, FieldError> {
         let c = &config;
         let m = c.machine;
-        let modulator = Svpwm::new(c.dc_voltage)?;
-        let v_max = c.modulation_limit * modulator.linear_limit();
         let reference = CurrentReference::new(c.strategy, m.ld, m.lq, m.psi_f);
-        let model = Decoupling::new(m.rs, m.ld, m.lq, m.psi_f, c.current_d, c.current_q, c.sample_time);
         Ok(Self {
             speed: SpeedController::new(c.speed, c.sample_time, c.max_current, reference)?,
-            current: CurrentController::from_parts(
-                c.current_d,
-                c.current_q,
-                c.sample_time,
-                model,
-                modulator,
-                v_max,
-                c.angle_advance,
-                c.hold_compensation,
-                c.dead_time_compensation.map(DeadTimeCompensator::new).transpose()?,
-            )?,
+            current,
             config,
         })
     }
 
-    /// One speed-controlled sample. Non-finite inputs are rejected and leave the state untouched.
+    /// The validated configuration.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// let foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert_eq!(foc.config().max_current, 15.0);
+    /// ```
+    pub fn config(&self) -> &FocConfig<T> {
+        &self.config
+    }
+
+    /// The speed loop (for inspection).
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// let foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert_eq!(foc.speed_controller().max_current(), 15.0);
+    /// ```
+    pub fn speed_controller(&self) -> &SpeedController<T> {
+        &self.speed
+    }
+
+    /// The current controller (for inspection).
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// let foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert!(foc.current_controller().voltage_limit() > 182.0);
+    /// ```
+    pub fn current_controller(&self) -> &C {
+        &self.current
+    }
+
+    /// The current controller, mutably (to tick it or reconfigure it directly).
+    ///
+    /// ```
+    /// use foc_controller::{CurrentControl, FocConfig, FocController};
+    /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// foc.current_controller_mut().reset();
+    /// ```
+    pub fn current_controller_mut(&mut self) -> &mut C {
+        &mut self.current
+    }
+
+    /// The mean αβ voltage the current controller's ticks applied since the last sample (V), for an
+    /// observer's prediction over that period; `None` for a duty controller, whose command carried
+    /// its voltage ([`FocOutput::v_ab`]). Read it *before* the next [`step`](Self::step), which
+    /// restarts the mean.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// let foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert_eq!(foc.applied_voltage(), None);
+    /// ```
+    pub fn applied_voltage(&self) -> Option<AlphaBeta<T>> {
+        self.current.applied_voltage()
+    }
+
+    /// Clears all integrators (and whatever state the current controller keeps).
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController, FocInput};
+    /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// foc.step(FocInput { speed_ref: 100.0, dc_voltage: 316.0, ..Default::default() }).unwrap();
+    /// foc.reset();
+    /// assert_eq!(foc.speed_controller().pi().integral(), 0.0);
+    /// ```
+    pub fn reset(&mut self) {
+        self.speed.reset();
+        self.current.reset();
+    }
+}
+
+impl<T: Real, C: CurrentControl<T>> FocController<T, C>
+where
+    C::Error: From<InputError>,
+{
+    /// One speed-controlled sample. Invalid inputs are rejected and leave the state untouched.
     #[inline]
-    pub fn step(&mut self, input: FocInput<T>) -> Result<FocOutput<T>, InputError> {
-        check_common(input.i_ab, input.theta, input.omega)?;
+    pub fn step(&mut self, input: FocInput<T>) -> Result<FocOutput<T>, C::Error> {
+        check_common(input.i_ab, input.theta, input.omega, input.dc_voltage)?;
         finite_input("speed_ref", input.speed_ref)?;
+        let before = self.speed;
         let s = self.speed.step(input.speed_ref, input.omega);
-        let c = self.current.step_valid(input.i_ab, input.theta, input.omega, s.i_dq_ref);
-        Ok(output(c, s.i_dq_ref, s.current_limited))
+        let sample = CurrentSample {
+            i_ab: input.i_ab,
+            theta: input.theta,
+            omega: input.omega,
+            i_dq_ref: s.i_dq_ref,
+            dc_voltage: input.dc_voltage,
+        };
+        match self.current.sample(&sample) {
+            Ok(c) => Ok(output(c, s.i_dq_ref, s.current_limited)),
+            Err(e) => {
+                self.speed = before;
+                Err(e)
+            }
+        }
     }
 
     /// One current-controlled sample (the speed loop is bypassed but kept bumpless: its integrator
     /// follows the commanded amplitude, so [`FocController::step`] can take over at any sample).
+    /// Invalid inputs are rejected and leave the state untouched.
+    ///
+    /// ```
+    /// use foc_controller::{CurrentInput, FocConfig, FocController};
+    /// use pmsm_model::frames::Dq;
+    /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// let input = CurrentInput { i_dq_ref: Dq::new(0.0, 40.0), dc_voltage: 316.0, ..Default::default() };
+    /// let out = foc.step_current(input).unwrap();
+    /// assert!(out.current_limited && out.i_dq_ref == Dq::new(0.0, 15.0));
+    /// ```
     #[inline]
-    pub fn step_current(&mut self, input: CurrentInput<T>) -> Result<FocOutput<T>, InputError> {
-        check_common(input.i_ab, input.theta, input.omega)?;
-        finite_input("i_d_ref", input.i_dq_ref.d)?;
-        finite_input("i_q_ref", input.i_dq_ref.q)?;
-        let r = input.i_dq_ref;
-        let norm = r.norm();
-        let im = self.config.max_current;
-        let limited = norm > im;
-        let r = if limited { r * (im / norm) } else { r };
-        let amplitude = if r.q < T::zero() { -norm.min(im) } else { norm.min(im) };
-        self.speed.preset(amplitude);
-        let c = self.current.step_valid(input.i_ab, input.theta, input.omega, r);
-        Ok(output(c, r, limited))
+    pub fn step_current(&mut self, input: CurrentInput<T>) -> Result<FocOutput<T>, C::Error> {
+        input.check()?;
+        let r = limit_current(input.i_dq_ref, self.config.max_current);
+        let c = self.current.sample(&CurrentSample { i_dq_ref: r.dq, ..input })?;
+        self.speed.preset(r.amplitude);
+        Ok(output(c, r.dq, r.limited))
     }
 
     /// One speed-controlled sample through the seams: reads the rotor state from `angle`, writes
-    /// the duties to `pwm`. On an input error nothing is written.
+    /// the duties to `pwm` when the current controller drives by duties (a switching one is driven by
+    /// [`FocController::tick`] instead, and `pwm` is left alone). On an error nothing is written.
     ///
     /// ```
     /// use foc_controller::{FocConfig, FocController, RotorState};
@@ -155,48 +291,45 @@ impl<T: Real> FocController<T> {
     /// let mut foc = FocController::new(FocConfig::<f32>::chbeb2009()).unwrap();
     /// let mut encoder = RotorState { theta: 1.0, omega: 0.0 };
     /// let mut duties = Abc::new(0.0, 0.0, 0.0);
-    /// foc.run(AlphaBeta::new(0.0, 0.0), 50.0, &mut encoder, &mut duties).unwrap();
+    /// foc.run(AlphaBeta::new(0.0, 0.0), 50.0, 316.0, &mut encoder, &mut duties).unwrap();
     /// assert!(duties.a > 0.0);
     /// ```
     pub fn run<A: AngleSource<T>, P: PwmSink<T>>(
         &mut self,
         i_ab: AlphaBeta<T>,
         speed_ref: T,
+        dc_voltage: T,
         angle: &mut A,
         pwm: &mut P,
-    ) -> Result<FocOutput<T>, InputError> {
+    ) -> Result<FocOutput<T>, C::Error> {
         let r = angle.rotor();
-        let out = self.step(FocInput { i_ab, theta: r.theta, omega: r.omega, speed_ref })?;
-        pwm.set_duties(out.duties);
+        let out = self.step(FocInput { i_ab, theta: r.theta, omega: r.omega, speed_ref, dc_voltage })?;
+        if let Some(d) = out.duties() {
+            pwm.set_duties(d);
+        }
         Ok(out)
     }
 
-    /// The validated configuration.
-    pub fn config(&self) -> &FocConfig<T> {
-        &self.config
-    }
-
-    /// The speed loop (for inspection).
-    pub fn speed_controller(&self) -> &SpeedController<T> {
-        &self.speed
-    }
-
-    /// The current loop (for inspection).
-    pub fn current_controller(&self) -> &CurrentController<T> {
-        &self.current
-    }
-
-    /// Clears all integrators.
-    pub fn reset(&mut self) {
-        self.speed.reset();
-        self.current.reset();
+    /// Between samples, at the fast rate: forwards to the current controller's
+    /// [`CurrentControl::tick`] — the phase currents now (A) and how long the returned state will be
+    /// held (s). `Ok(None)` for a duty controller.
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController};
+    /// use pmsm_model::frames::Abc;
+    /// let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert_eq!(foc.tick(Abc::new(0.0, 0.0, 0.0), 1e-6), Ok(None));
+    /// ```
+    #[inline]
+    pub fn tick(&mut self, i_abc: Abc<T>, hold: T) -> Result<Option<SwitchState>, C::Error> {
+        self.current.tick(i_abc, hold)
     }
 }
 
 #[inline]
-fn output<T: Real>(c: CurrentStep<T>, i_dq_ref: Dq<T>, current_limited: bool) -> FocOutput<T> {
+fn output<T: Real>(c: CurrentCommand<T>, i_dq_ref: Dq<T>, current_limited: bool) -> FocOutput<T> {
     FocOutput {
-        duties: c.duties,
+        actuation: c.actuation,
         v_ab: c.v_ab,
         v_dq: c.v_dq,
         i_dq: c.i_dq,

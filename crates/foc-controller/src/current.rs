@@ -8,7 +8,8 @@
 //!    the coming sample, `ī = i + κ (i* − i)`. The loop moves the current by `(1 − p)` of the error
 //!    per sample (`p` its closed-loop pole), so `κ = (1 − p)/2`; with the measured current alone
 //!    (`κ = 0`) an iq step at 2000 rpm pushes id to 1.2 A, with `κ = (1 − p)/2` to 0.13 A.
-//! 3. Divide by the hold gain (below) and limit to the circle `|v| ≤ m Vdc/√3`, **d axis first**:
+//! 3. Divide by the hold gain (below) and limit to the circle `|v| ≤ m Vdc/√3` of the DC-link
+//!    voltage measured at this sample (a sagging link shrinks the circle at once), **d axis first**:
 //!    the d voltage is kept and the q voltage gets what is left, so near the limit the drive loses
 //!    torque rather than control of the d current (whose drift would raise the voltage demand further).
 //! 4. Inverse Park with the advanced angle `θ + k_adv ω Ts`, then SVPWM, then (if configured) the
@@ -25,28 +26,14 @@
 //! controller's demand. The limit in step 3 is applied to what the inverter must produce, i.e. after
 //! the division.
 
+use crate::config::FocConfig;
 use crate::deadtime::DeadTimeCompensator;
-use crate::error::{InputError, check_common, finite_input};
+use crate::error::InputError;
 use crate::pi::{Pi, PiGains};
+use crate::seams::{Actuation, CurrentCommand, CurrentControl, CurrentSample};
 use crate::svpwm::{Modulation, Svpwm};
-use pmsm_model::Real;
-use pmsm_model::frames::{Abc, AlphaBeta, Dq, Rotation};
-
-/// What one current-controller sample produced.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CurrentStep<T> {
-    /// The measured current in the rotor frame (A).
-    pub i_dq: Dq<T>,
-    /// The mean rotor-frame voltage applied over the coming sample, after all limits (V).
-    pub v_dq: Dq<T>,
-    /// The αβ voltage command actually modulated, held for the coming sample (V); with dead-time
-    /// compensation, the voltage the inverter is expected to produce.
-    pub v_ab: AlphaBeta<T>,
-    /// Duties of the three legs, in `[0, 1]`.
-    pub duties: Abc<T>,
-    /// Whether the voltage limit (circle or hexagon) acted this sample.
-    pub voltage_limited: bool,
-}
+use pmsm_model::frames::{AlphaBeta, Dq, Rotation};
+use pmsm_model::{FieldError, Real};
 
 /// Motor constants the current controller needs (the controller's *model*, which may differ from the
 /// real motor).
@@ -70,16 +57,34 @@ impl<T: Real> Decoupling<T> {
     }
 }
 
-/// Decoupled dq current controller with voltage limit, delay compensation and SVPWM.
+/// Decoupled dq current controller with voltage limit, delay compensation and SVPWM: the
+/// [`CurrentControl`] that [`crate::FocController::new`] builds. It drives the inverter by duties
+/// ([`Actuation::Duties`]) and reports the voltage they apply with each command.
 ///
-/// Built by [`crate::FocController`] from a validated [`crate::FocConfig`]; reach it through
-/// [`crate::FocController::step_current`] or [`crate::FocController::current_controller`].
+/// ```
+/// use foc_controller::{CurrentControl, CurrentController, CurrentSample, FocConfig};
+/// use pmsm_model::frames::{AlphaBeta, Dq};
+/// let mut pi = CurrentController::new(&FocConfig::<f64>::chbeb2009()).unwrap();
+/// let s = CurrentSample {
+///     i_ab: AlphaBeta::new(0.0, 0.0),
+///     theta: 0.0,
+///     omega: 0.0,
+///     i_dq_ref: Dq::new(0.0, 100.0), // far more than the DC link can drive in one sample
+///     dc_voltage: 300.0,
+/// };
+/// let cmd = pi.sample(&s).unwrap();
+/// assert!(cmd.voltage_limited);
+/// // The circle of the sample's DC link, not the configured 316 V: 300 V / √3.
+/// assert!((cmd.v_ab.unwrap().norm() - 300.0 / 3f64.sqrt()).abs() < 1e-9);
+/// assert!((pi.voltage_limit() - 300.0 / 3f64.sqrt()).abs() < 1e-9);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurrentController<T> {
     pi_d: Pi<T>,
     pi_q: Pi<T>,
     model: Decoupling<T>,
-    modulator: Svpwm<T>,
+    modulation_limit: T,
+    /// The circle of the last sample (of the configured DC link before the first).
     v_max: T,
     /// `k_adv Ts`: the angle advance is this times ω.
     advance: T,
@@ -89,60 +94,46 @@ pub struct CurrentController<T> {
 }
 
 impl<T: Real> CurrentController<T> {
-    /// Assembles a controller from already validated parts.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn from_parts(
-        d: PiGains<T>,
-        q: PiGains<T>,
-        ts: T,
-        model: Decoupling<T>,
-        modulator: Svpwm<T>,
-        v_max: T,
-        k_adv: T,
-        hold_compensation: bool,
-        dead_time: Option<DeadTimeCompensator<T>>,
-    ) -> Result<Self, pmsm_model::FieldError> {
-        // The PI clamps never act: the vector limit below decides and the PIs track it.
+    /// Validates `config` and builds the current loop it describes (integrators at zero); the same
+    /// controller [`crate::FocController::new`] builds, for use on its own or shared through
+    /// [`crate::FocController::with_current_controller`].
+    ///
+    /// ```
+    /// use foc_controller::{CurrentController, FocConfig};
+    /// let mut cfg = FocConfig::<f32>::chbeb2009();
+    /// cfg.current_q.kp = -1.0;
+    /// assert_eq!(CurrentController::new(&cfg).unwrap_err().field, "current_q.kp");
+    /// ```
+    pub fn new(config: &FocConfig<T>) -> Result<Self, FieldError> {
+        config.validate()?;
+        Self::from_valid_config(config)
+    }
+
+    /// [`CurrentController::new`] for a configuration already validated.
+    pub(crate) fn from_valid_config(c: &FocConfig<T>) -> Result<Self, FieldError> {
+        let m = c.machine;
+        let ts = c.sample_time;
+        let v_max = c.modulation_limit * Svpwm::from_valid(c.dc_voltage).linear_limit();
+        // The PI clamps never act: the vector limit below decides and the PIs track it. Sized for the
+        // configured DC link; the limit itself follows the sampled one.
         let wide = T::of(4.0) * v_max;
         Ok(Self {
-            pi_d: Pi::new(d, ts, -wide, wide)?,
-            pi_q: Pi::new(q, ts, -wide, wide)?,
-            model,
-            modulator,
+            pi_d: Pi::new(c.current_d, ts, -wide, wide)?,
+            pi_q: Pi::new(c.current_q, ts, -wide, wide)?,
+            model: Decoupling::new(m.rs, m.ld, m.lq, m.psi_f, c.current_d, c.current_q, ts),
+            modulation_limit: c.modulation_limit,
             v_max,
-            advance: k_adv * ts,
+            advance: c.angle_advance * ts,
             half_ts: T::of(0.5) * ts,
-            hold_compensation,
-            dead_time,
+            hold_compensation: c.hold_compensation,
+            dead_time: c.dead_time_compensation.map(DeadTimeCompensator::new).transpose()?,
         })
     }
 
-    /// One sample with measured αβ current `i_ab` (A), rotor angle `theta` and electrical speed
-    /// `omega` (rad/s) at the sampling instant, and the reference `i_ref` (A, rotor frame).
-    ///
-    /// Non-finite inputs are rejected and leave the state untouched.
-    pub fn step(
-        &mut self,
-        i_ab: AlphaBeta<T>,
-        theta: T,
-        omega: T,
-        i_ref: Dq<T>,
-    ) -> Result<CurrentStep<T>, InputError> {
-        check_common(i_ab, theta, omega)?;
-        finite_input("i_d_ref", i_ref.d)?;
-        finite_input("i_q_ref", i_ref.q)?;
-        Ok(self.step_valid(i_ab, theta, omega, i_ref))
-    }
-
-    /// [`CurrentController::step`] for inputs already known to be finite.
+    /// [`CurrentControl::sample`] for inputs already known to be valid.
     #[inline]
-    pub(crate) fn step_valid(
-        &mut self,
-        i_ab: AlphaBeta<T>,
-        theta: T,
-        omega: T,
-        i_ref: Dq<T>,
-    ) -> CurrentStep<T> {
+    fn sample_valid(&mut self, s: &CurrentSample<T>) -> CurrentCommand<T> {
+        let CurrentSample { i_ab, theta, omega, i_dq_ref: i_ref, dc_voltage } = *s;
         let m = &self.model;
         let i = Rotation::new(theta).park(i_ab);
         let e = i_ref - i;
@@ -152,10 +143,12 @@ impl<T: Real> CurrentController<T> {
 
         let g = if self.hold_compensation { hold_gain(omega * self.half_ts) } else { T::one() };
         let wanted = demand * (T::one() / g);
-        let (cmd, circle_limited) = limit_d_first(wanted, self.v_max);
+        let modulator = Svpwm::from_valid(dc_voltage);
+        let v_max = self.modulation_limit * modulator.linear_limit();
+        let (cmd, circle_limited) = limit_d_first(wanted, v_max);
 
         let advanced = Rotation::new(theta + self.advance * omega);
-        let Modulation { duties, v_ab, scale } = self.modulator.modulate(advanced.inverse_park(cmd));
+        let Modulation { duties, v_ab, scale } = modulator.modulate(advanced.inverse_park(cmd));
         // The correction is for the current during the hold: the measured one, turned with the rotor.
         let duties = match &self.dead_time {
             Some(c) => {
@@ -168,32 +161,64 @@ impl<T: Real> CurrentController<T> {
         let applied = cmd * (scale * g);
         self.pi_d.track(e.d, applied.d - ff.d);
         self.pi_q.track(e.q, applied.q - ff.q);
-        CurrentStep {
+        self.v_max = v_max;
+        CurrentCommand {
+            actuation: Actuation::Duties(duties),
+            v_ab: Some(v_ab),
+            v_dq: Some(applied),
             i_dq: i,
-            v_dq: applied,
-            v_ab,
-            duties,
             voltage_limited: circle_limited || scale < T::one(),
         }
     }
 
     /// The dead-time compensator, if configured.
+    ///
+    /// ```
+    /// use foc_controller::{CurrentController, FocConfig};
+    /// let pi = CurrentController::new(&FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert!(pi.dead_time_compensator().is_none());
+    /// ```
     pub fn dead_time_compensator(&self) -> Option<&DeadTimeCompensator<T>> {
         self.dead_time.as_ref()
     }
 
-    /// The radius of the voltage circle the command is limited to (V).
+    /// The radius of the voltage circle the last command was limited to, `m Vdc/√3` at that sample's
+    /// DC-link voltage (V); before the first sample, at the configured one.
+    ///
+    /// ```
+    /// use foc_controller::{CurrentController, FocConfig};
+    /// let pi = CurrentController::new(&FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert!((pi.voltage_limit() - 316.0 / 3f64.sqrt()).abs() < 1e-9);
+    /// ```
     pub fn voltage_limit(&self) -> T {
         self.v_max
     }
 
     /// The d- and q-axis PI controllers (for inspection).
+    ///
+    /// ```
+    /// use foc_controller::{CurrentController, FocConfig};
+    /// let pi = CurrentController::new(&FocConfig::<f64>::chbeb2009()).unwrap();
+    /// assert_eq!(pi.pi().0.integral(), 0.0);
+    /// ```
     pub fn pi(&self) -> (&Pi<T>, &Pi<T>) {
         (&self.pi_d, &self.pi_q)
     }
+}
+
+/// Duties for the coming sample; the inputs are checked first ([`CurrentSample::check`]) and an
+/// [`InputError`] leaves the integrators untouched.
+impl<T: Real> CurrentControl<T> for CurrentController<T> {
+    type Error = InputError;
+
+    #[inline]
+    fn sample(&mut self, s: &CurrentSample<T>) -> Result<CurrentCommand<T>, InputError> {
+        s.check()?;
+        Ok(self.sample_valid(s))
+    }
 
     /// Clears both integrators.
-    pub fn reset(&mut self) {
+    fn reset(&mut self) {
         self.pi_d.reset();
         self.pi_q.reset();
     }

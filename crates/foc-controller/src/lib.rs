@@ -4,18 +4,22 @@
 //! One call per sample, [`FocController::step`], runs the whole chain:
 //!
 //! speed PI ([`SpeedController`]) → current reference, `id = 0` or MTPA ([`CurrentReference`]) →
-//! decoupled dq current PIs with the DC-link voltage limit and sample-and-hold compensation
-//! ([`CurrentController`]) → space-vector PWM ([`Svpwm`]) → optional dead-time compensation of the
-//! duties ([`DeadTimeCompensator`]).
+//! a current controller. The default is the dq PI ([`CurrentController`]): decoupled dq current PIs
+//! with the voltage limit of the DC link measured at each sample and sample-and-hold compensation →
+//! space-vector PWM ([`Svpwm`]) → optional dead-time compensation of the duties
+//! ([`DeadTimeCompensator`]). Any [`CurrentControl`] can take its place
+//! ([`FocController::with_current_controller`]), such as the hysteresis controller
+//! ([`HysteresisController`]), which switches the legs itself at a fast rate between samples.
 //!
-//! [`FocController::step_current`] bypasses the speed loop (start-up, tests). The seams are two small
-//! traits, [`AngleSource`] and [`PwmSink`]. The gains follow the rules in [`tuning`]; the preset
-//! [`FocConfig::chbeb2009`] is tuned for the built-in motor (Table III of Chbeb et al. 2009).
+//! [`FocController::step_current`] bypasses the speed loop (start-up, tests). The seams are three
+//! small traits in [`seams`]: [`AngleSource`], [`PwmSink`] and [`CurrentControl`]. The gains follow the
+//! rules in [`tuning`]; the preset [`FocConfig::chbeb2009`] is tuned for the built-in motor (Table III
+//! of Chbeb et al. 2009).
 //!
 //! Conventions are those of `pmsm-model`, whose frames this crate reuses: amplitude-invariant
 //! Clarke/Park, θ the electrical angle of the d axis (magnet north) from phase a, speeds in electrical
 //! rad/s. Generic over `f32`/`f64`, `no_std` without the default `std` feature (enable `libm`), no
-//! allocation; configuration is validated at construction and non-finite inputs are rejected with
+//! allocation; configuration is validated at construction and invalid inputs are rejected with
 //! typed errors.
 #![doc = include_str!("../README.md")]
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -25,21 +29,26 @@ mod controller;
 pub mod current;
 pub mod deadtime;
 mod error;
+pub mod hysteresis;
 mod pi;
 mod reference;
-mod seams;
+pub mod seams;
 mod speed;
 mod svpwm;
 pub mod tuning;
 
 pub use config::{FocConfig, Machine, Tuning};
 pub use controller::{CurrentInput, FocController, FocInput, FocOutput};
-pub use current::{CurrentController, CurrentStep};
+pub use current::CurrentController;
 pub use deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 pub use error::InputError;
+pub use hysteresis::{HysteresisConfig, HysteresisController};
 pub use pi::{Pi, PiGains};
 pub use pmsm_model::FieldError;
 pub use reference::{CurrentReference, CurrentStrategy};
-pub use seams::{AngleSource, PwmSink, RotorState};
+pub use seams::{
+    Actuation, AngleSource, CurrentCommand, CurrentControl, CurrentControlError, CurrentSample, PwmSink,
+    RotorState,
+};
 pub use speed::{SpeedController, SpeedStep};
 pub use svpwm::{Edges, Modulation, Segment, Svpwm};

@@ -78,3 +78,25 @@ impl<T: Real> CurrentReference<T> {
         }
     }
 }
+
+/// A current reference held to the current limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Limited<T> {
+    /// The reference, scaled down to the amplitude `Im` if it was longer (direction kept).
+    pub(crate) dq: Dq<T>,
+    /// Its signed amplitude, `min(|i|, Im)` with the sign of `iq` (the speed loop's output variable).
+    pub(crate) amplitude: T,
+    /// Whether it was scaled.
+    pub(crate) limited: bool,
+}
+
+/// `r` held to the amplitude `im` (A); the scaling keeps the direction, so the current angle the
+/// caller chose (MTPA, field weakening) survives the limit.
+#[inline]
+pub(crate) fn limit_current<T: Real>(r: Dq<T>, im: T) -> Limited<T> {
+    let norm = r.norm();
+    let limited = norm > im;
+    let dq = if limited { r * (im / norm) } else { r };
+    let amplitude = if dq.q < T::zero() { -norm.min(im) } else { norm.min(im) };
+    Limited { dq, amplitude, limited }
+}

@@ -24,7 +24,7 @@ use pmsm_model::{FieldError, Real};
 /// `1/√3`: the linear range is `Vdc/√3` (a literal, because `f64::sqrt` is not available without std).
 pub(crate) const FRAC_1_SQRT_3: f64 = 0.577_350_269_189_625_8;
 
-/// A space-vector modulator for a fixed DC-link voltage.
+/// A space-vector modulator for one DC-link voltage.
 ///
 /// ```
 /// use foc_controller::Svpwm;
@@ -73,8 +73,14 @@ pub struct Edges<T> {
 impl<T: Real> Svpwm<T> {
     /// A modulator for DC-link voltage `vdc` (V, finite and > 0).
     pub fn new(vdc: T) -> Result<Self, FieldError> {
-        let vdc = positive("dc_voltage", vdc)?;
-        Ok(Self { vdc, inv_vdc: T::one() / vdc })
+        positive("dc_voltage", vdc).map(Self::from_valid)
+    }
+
+    /// [`Svpwm::new`] for a voltage already known to be finite and > 0 (the current controller builds
+    /// one per sample for the measured DC link).
+    #[inline]
+    pub(crate) fn from_valid(vdc: T) -> Self {
+        Self { vdc, inv_vdc: T::one() / vdc }
     }
 
     /// DC-link voltage (V).

@@ -13,6 +13,7 @@ use pmsm_model::sim::{RotorMode, Simulator};
 
 const TS: f64 = 500e-6;
 const NP: f64 = 5.0;
+const VDC: f64 = 316.0;
 
 fn rpm(n: f64) -> f64 {
     n / 60.0 * core::f64::consts::TAU * NP
@@ -42,19 +43,29 @@ impl Rig {
 
     fn speed_sample(&mut self, speed_ref: f64) -> FocOutput<f64> {
         let s = &self.sim;
-        let input =
-            FocInput { i_ab: s.currents().to_alpha_beta(), theta: s.angle(), omega: s.speed(), speed_ref };
+        let input = FocInput {
+            i_ab: s.currents().to_alpha_beta(),
+            theta: s.angle(),
+            omega: s.speed(),
+            speed_ref,
+            dc_voltage: VDC,
+        };
         let out = self.foc.step(input).unwrap();
-        self.sim.step_pwm(out.duties, &self.inverter, self.mode, TS);
+        self.sim.step_pwm(out.duties().unwrap(), &self.inverter, self.mode, TS);
         out
     }
 
     fn current_sample(&mut self, i_dq_ref: Dq<f64>) -> FocOutput<f64> {
         let s = &self.sim;
-        let input =
-            CurrentInput { i_ab: s.currents().to_alpha_beta(), theta: s.angle(), omega: s.speed(), i_dq_ref };
+        let input = CurrentInput {
+            i_ab: s.currents().to_alpha_beta(),
+            theta: s.angle(),
+            omega: s.speed(),
+            i_dq_ref,
+            dc_voltage: VDC,
+        };
         let out = self.foc.step_current(input).unwrap();
-        self.sim.step_pwm(out.duties, &self.inverter, self.mode, TS);
+        self.sim.step_pwm(out.duties().unwrap(), &self.inverter, self.mode, TS);
         out
     }
 }
@@ -167,18 +178,19 @@ fn at_4000_rpm_rated_torque(strategy: CurrentStrategy) -> (FocOutput<f64>, f64, 
         theta: s.angle(),
         omega: s.speed(),
         speed_ref: rpm(4000.0),
+        dc_voltage: VDC,
     };
     let out = rig.foc.step(input).unwrap();
     let (mut torque, mut mean) = (0.0, Dq::new(0.0, 0.0));
     for _ in 0..20 {
-        rig.sim.step_pwm(out.duties, &rig.inverter, rig.mode, TS / 20.0);
+        rig.sim.step_pwm(out.duties().unwrap(), &rig.inverter, rig.mode, TS / 20.0);
         torque += rig.sim.torque() / 20.0;
         mean = mean + rig.sim.currents_dq() * (1.0 / 20.0);
     }
     println!(
         "4000 rpm {strategy:?}: mean torque {torque:.3} N m, |v| {:.1} V of {:.1} V, sampled i ({:.2}, {:.2}) A, \
          mean i ({:.2}, {:.2}) A",
-        out.v_ab.norm(),
+        out.v_ab.unwrap().norm(),
         rig.foc.current_controller().voltage_limit(),
         out.i_dq.d,
         out.i_dq.q,
@@ -202,7 +214,7 @@ fn reaches_4000_rpm_at_rated_torque() {
         assert!((t - TABLE_III.rated_torque).abs() < 0.01 * TABLE_III.rated_torque, "torque {t}");
     }
     assert!(!zero.voltage_limited && !mtpa.voltage_limited);
-    assert!(mtpa.v_ab.norm() < zero.v_ab.norm() - 5.0);
+    assert!(mtpa.v_ab.unwrap().norm() < zero.v_ab.unwrap().norm() - 5.0);
 }
 
 /// Torque per ampere at 15 A, locked rotor: id = 0 gives Kt · 15 = 6.915 N m; MTPA (id = −5.58 A,
@@ -264,8 +276,9 @@ fn f32_controller_tracks_like_f64() {
             theta: sim.angle() as f32,
             omega: 0.0,
             i_dq_ref: Dq::new(0.0, iq as f32),
+            dc_voltage: VDC as f32,
         };
-        let d = foc.step_current(input).unwrap().duties;
+        let d = foc.step_current(input).unwrap().duties().unwrap();
         let d = pmsm_model::frames::Abc::new(f64::from(d.a), f64::from(d.b), f64::from(d.c));
         sim.step_pwm(d, &inverter, pmsm_model::inverter::PwmMode::Averaged, TS);
     }

@@ -80,16 +80,18 @@ fn controller_output_voltage_is_what_the_plant_produces() {
             theta: 0.3,
             omega: 0.0,
             i_dq_ref: Dq::new(-1.0, 6.0),
+            dc_voltage: VDC,
         };
         let (a, b): (FocOutput<f64>, FocOutput<f64>) =
             (comp.step_current(input).unwrap(), plain.step_current(input).unwrap());
         // Same command: the compensation acts on the duties only.
         assert_eq!(a.v_ab, b.v_ab);
-        let produced = plant_voltages(a.duties, input.i_ab.to_abc()).to_alpha_beta();
-        assert!((produced.alpha - a.v_ab.alpha).abs() < 1e-9 && (produced.beta - a.v_ab.beta).abs() < 1e-9);
-        let uncompensated = plant_voltages(b.duties, input.i_ab.to_abc()).to_alpha_beta();
+        let v_ab = a.v_ab.unwrap();
+        let produced = plant_voltages(a.duties().unwrap(), input.i_ab.to_abc()).to_alpha_beta();
+        assert!((produced.alpha - v_ab.alpha).abs() < 1e-9 && (produced.beta - v_ab.beta).abs() < 1e-9);
+        let uncompensated = plant_voltages(b.duties().unwrap(), input.i_ab.to_abc()).to_alpha_beta();
         // 4/3 td fc Vdc = 2.1 V in the phase with the largest current's sign pattern; at least 1.4 V.
-        assert!((uncompensated - b.v_ab).norm() > 1.4, "{:?}", uncompensated - b.v_ab);
+        assert!((uncompensated - v_ab).norm() > 1.4, "{:?}", uncompensated - v_ab);
     }
 }
 
@@ -188,12 +190,13 @@ fn switching_plant_needs_only_the_resistive_drop_when_compensated() {
         let mut vd = 0.0;
         for k in 0..200 {
             let i_ab = sim.currents().to_alpha_beta();
-            let input = CurrentInput { i_ab, theta: 0.0, omega: 0.0, i_dq_ref: Dq::new(5.0, 0.0) };
+            let input =
+                CurrentInput { i_ab, theta: 0.0, omega: 0.0, i_dq_ref: Dq::new(5.0, 0.0), dc_voltage: VDC };
             let out = foc.step_current(input).unwrap();
             if k >= 150 {
-                vd += out.v_dq.d / 50.0;
+                vd += out.v_dq.unwrap().d / 50.0;
             }
-            sim.step_pwm(out.duties, &inverter, PwmMode::Switching, 500e-6);
+            sim.step_pwm(out.duties().unwrap(), &inverter, PwmMode::Switching, 500e-6);
         }
         vd
     };

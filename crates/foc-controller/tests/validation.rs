@@ -39,7 +39,13 @@ fn tuned_validates_its_inputs() {
 #[test]
 fn non_finite_inputs_leave_the_state_untouched() {
     let mut foc = FocController::new(FocConfig::<f64>::chbeb2009()).unwrap();
-    let good = FocInput { i_ab: AlphaBeta::new(1.0, 0.5), theta: 0.3, omega: 100.0, speed_ref: 200.0 };
+    let good = FocInput {
+        i_ab: AlphaBeta::new(1.0, 0.5),
+        theta: 0.3,
+        omega: 100.0,
+        speed_ref: 200.0,
+        dc_voltage: 316.0,
+    };
     foc.step(good).unwrap();
     let before = foc;
     for (field, bad) in [
@@ -47,6 +53,9 @@ fn non_finite_inputs_leave_the_state_untouched() {
         ("theta", FocInput { theta: f64::INFINITY, ..good }),
         ("omega", FocInput { omega: f64::NAN, ..good }),
         ("speed_ref", FocInput { speed_ref: f64::NEG_INFINITY, ..good }),
+        ("dc_voltage", FocInput { dc_voltage: f64::NAN, ..good }),
+        ("dc_voltage", FocInput { dc_voltage: 0.0, ..good }),
+        ("dc_voltage", FocInput { dc_voltage: -316.0, ..good }),
     ] {
         let e = foc.step(bad).unwrap_err();
         assert_eq!(e.field, field);
