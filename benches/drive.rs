@@ -8,8 +8,9 @@
 //! * `drive/ekf_step`: one measurement update plus one prediction of the salient EKF as the drive uses
 //!   it (RK4, 2 sub-steps, analytic Jacobian of the discrete map), and the forward-Euler baseline, in
 //!   f64 and f32. Targets: ≤ 400 ns (f64).
-//! * `drive/control_step`: the whole control step, [`SensorlessDrive::step`]: monitors, EKF update,
-//!   speed and current loops, SVPWM, EKF prediction. Target: ≤ 1 µs (f64).
+//! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
+//!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM. Target:
+//!   ≤ 1 µs (f64).
 //!
 //! After the criterion measurements each case is timed once more over whole replays and printed with
 //! its fraction of the 500 µs budget.
@@ -19,18 +20,21 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ekf::Ekf;
+use foc_controller::FocConfig;
 use nalgebra::SVector;
 use pmsm_model::frames::AlphaBeta;
 use pmsm_model::params::MotorParams;
-use sensorless_drive::model::{Discretisation, PmsmModel, Scalar};
-use sensorless_drive::{ControllerConfig, DriveConfig, Record, Scenario, SensorlessDrive, run};
+use sensorless_drive::{
+    Discretisation, Drive, DriveSettings, EkfTuning, MotorModel, PhaseKind, PmsmModel, Sample, Scalar,
+};
+use sensorless_sim::{Record, Scenario, SimConfig, run};
 
 const TS: f64 = 500e-6;
 const BUDGET_NS: f64 = 500e3;
 
 /// The last 0.2 s of the `steps` scenario: 4000 rpm at rated torque.
 fn recording() -> Vec<Record> {
-    let trace = run(&DriveConfig::chbeb2009(), &Scenario::steps()).expect("the steps preset runs");
+    let trace = run(&SimConfig::chbeb2009(), &Scenario::steps()).expect("the steps preset runs");
     let end = Scenario::steps().duration;
     trace.window(end - 0.2, end).copied().collect()
 }
@@ -44,7 +48,7 @@ struct Replay<T: Scalar> {
 
 impl<T: Scalar> Replay<T> {
     fn new(records: &[Record], discretisation: Discretisation) -> Self {
-        let cfg = ControllerConfig::<T>::chbeb2009();
+        let tuning = EkfTuning::<T>::chbeb2009(T::of(0.02), T::of(40.0 / 4096.0));
         let model = PmsmModel::new(&MotorParams::<T>::chbeb2009(), discretisation).expect("valid model");
         let c = |x: f64| T::of(x);
         let z = records.iter().map(|r| SVector::<T, 2>::new(c(r.i_alpha_meas), c(r.i_beta_meas))).collect();
@@ -52,9 +56,9 @@ impl<T: Scalar> Replay<T> {
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
         let x0 = SVector::<T, 4>::new(c(r0.i_alpha), c(r0.i_beta), c(omega), c(r0.theta));
-        let e = &cfg.ekf;
-        let p0 = e.seed_covariance(e.min_seed_sigma);
-        let filter = Ekf::new(x0, p0, e.process_noise(), e.measurement_noise()).expect("valid filter");
+        let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma);
+        let q = model.process_noise(&tuning);
+        let filter = Ekf::new(x0, p0, q, tuning.measurement_noise()).expect("valid filter");
         Self { z, u, filter, model }
     }
 
@@ -76,46 +80,48 @@ impl<T: Scalar> Replay<T> {
 }
 
 struct ControlReplay<T: Scalar> {
-    i: Vec<pmsm_model::frames::Abc<T>>,
-    speed_ref: T,
-    drive: SensorlessDrive<T>,
+    samples: Vec<Sample<T>>,
+    drive: Drive<T>,
 }
 
 impl<T: Scalar> ControlReplay<T> {
     fn new(records: &[Record]) -> Self {
         // The replayed currents answer the recorded voltages, not this drive's (its integrators start
         // at zero), so the monitors are opened: the point is the cost of the running step.
-        let mut cfg = ControllerConfig::<T>::chbeb2009();
+        // The first wave's bench configuration: id = 0 (the drive's default is MTPA).
+        let mut cfg = DriveSettings::<T> { foc: FocConfig::chbeb2009(), ..DriveSettings::chbeb2009() };
         cfg.monitor.nis_limit = T::of(1e30);
         cfg.monitor.overcurrent = T::of(1e6);
-        let mut drive = SensorlessDrive::new(cfg).expect("valid drive");
+        let mut drive = Drive::new(cfg).expect("valid drive");
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
         drive.seed_running(T::of(r0.theta), T::of(0.01), T::of(omega)).expect("seeded");
-        let i = records
+        drive.set_speed_reference(T::of(omega));
+        let samples = records
             .iter()
             .map(|r| {
                 let abc = AlphaBeta::new(r.i_alpha_meas, r.i_beta_meas).to_abc();
-                pmsm_model::frames::Abc::new(T::of(abc.a), T::of(abc.b), T::of(abc.c))
+                let currents = pmsm_model::frames::Abc::new(T::of(abc.a), T::of(abc.b), T::of(abc.c));
+                Sample { currents, dc_voltage: T::of(316.0), dt: T::of(TS), ..Sample::default() }
             })
             .collect();
-        let replay = Self { i, speed_ref: T::of(omega), drive };
+        let replay = Self { samples, drive };
         let mut d = replay.drive.clone();
-        for &i in &replay.i {
-            d.step(i, replay.speed_ref);
+        for s in &replay.samples {
+            d.step(s);
         }
-        assert_eq!(d.phase(), &sensorless_drive::Phase::Run, "the replay must keep the drive running");
+        assert_eq!(d.phase(), PhaseKind::Run, "the replay must keep the drive running");
         replay
     }
 
     fn run(&self, n: u64) {
         let mut d = self.drive.clone();
         for k in 0..n as usize {
-            let i = k % self.i.len();
+            let i = k % self.samples.len();
             if i == 0 {
                 d = self.drive.clone();
             }
-            black_box(d.step(black_box(self.i[i]), self.speed_ref));
+            black_box(d.step(black_box(&self.samples[i])));
         }
     }
 }

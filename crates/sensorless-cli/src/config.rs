@@ -11,7 +11,8 @@ use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABL
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
 use sensorless_drive::model::{Discretisation, MAX_SUBSTEPS};
-use sensorless_drive::{CommissionSettings, DriveConfig, EkfTuning, Mismatch, Scenario};
+use sensorless_drive::{CommissionSettings, EkfTuning};
+use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -198,7 +199,7 @@ impl Default for ControllerSection {
             strategy: "mtpa".into(),
             angle_advance: 0.5,
             commission_resistance: false,
-            dead_time_band: sensorless_drive::DEAD_TIME_BAND,
+            dead_time_band: sensorless_sim::DEAD_TIME_BAND,
         }
     }
 }
@@ -492,8 +493,8 @@ impl Config {
         drive.sensor = sensor;
         drive.seed = s.seed;
         drive.plant.magnetics = match magnetics {
-            Magnetics::Linear => sensorless_drive::Magnetics::Linear,
-            Magnetics::Saturating => sensorless_drive::Magnetics::Saturating,
+            Magnetics::Linear => sensorless_sim::Magnetics::Linear,
+            Magnetics::Saturating => sensorless_sim::Magnetics::Saturating,
         };
         drive.plant.pwm = pwm;
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
@@ -506,7 +507,7 @@ impl Config {
         let scenario = self.scenario()?;
         // The EKF's model with the scenario's mismatch must itself be a valid motor.
         drive
-            .controller(&scenario.mismatch)
+            .drive_settings(&scenario.mismatch)
             .map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
         Ok(Validated { motor, inverter, detector, sensor, seed: s.seed, drive, scenario })
     }

@@ -108,7 +108,7 @@ fn real_main() -> Result<(), String> {
     match cli.command {
         Command::Run { out, .. } => {
             let trace =
-                sensorless_drive::run(&validated.drive, &validated.scenario).map_err(|e| e.to_string())?;
+                sensorless_sim::run(&validated.drive, &validated.scenario).map_err(|e| e.to_string())?;
             let json = run::write_outputs(&out, &validated.scenario, &trace)?;
             println!("{json}");
             println!(

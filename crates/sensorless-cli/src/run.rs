@@ -3,9 +3,7 @@
 
 use crate::output::write_file;
 use crate::plot::{Series, line_chart};
-use sensorless_drive::{
-    CommissioningSummary, DetectionSummary, FaultRecord, PhaseKind, Record, Scenario, Summary, Trace,
-};
+use sensorless_sim::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Scenario, Summary, Trace};
 use serde::Serialize;
 use std::path::Path;
 
@@ -125,19 +123,10 @@ fn summary_json(s: &Summary, scenario: &Scenario, ts: f64) -> SummaryJson {
         final_speed_rpm: s.final_speed_rpm,
         final_speed_hat_rpm: s.final_speed_hat_rpm,
         nis_mean: s.nis_mean,
-        final_phase: format!("{:?}", s.final_phase),
+        final_phase: s.final_phase.name().to_string(),
         detections: s.detections.iter().map(DetectionJson::from).collect(),
         commissionings: s.commissionings.iter().map(CommissioningJson::from).collect(),
         faults: s.faults.iter().map(FaultJson::from).collect(),
-    }
-}
-
-fn phase_name(p: PhaseKind) -> &'static str {
-    match p {
-        PhaseKind::Detect => "detect",
-        PhaseKind::Seed => "seed",
-        PhaseKind::Run => "run",
-        PhaseKind::Fault => "fault",
     }
 }
 
@@ -153,7 +142,7 @@ fn csv(records: &[Record]) -> String {
             "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
              {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5}\n",
             r.t,
-            phase_name(r.phase),
+            r.phase.name(),
             r.theta.to_degrees(),
             r.theta_hat.to_degrees(),
             r.angle_error.to_degrees(),

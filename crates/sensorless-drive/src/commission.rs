@@ -16,20 +16,21 @@
 //! winding discharge, since the EKF is seeded at zero current. The commanded voltage is what the EKF uses
 //! as its input too; with dead-time compensation on, it is also the voltage the inverter applies.
 //!
-//! [`ResistanceCommissioning`] is driven one control period at a time, like
-//! [`SensorlessDrive::step`](crate::SensorlessDrive::step), so it runs the same on hardware;
-//! [`SensorlessDrive::commissioning`](crate::SensorlessDrive::commissioning) builds it from the drive's
-//! controller and detected angle, and
-//! [`SensorlessDrive::set_model_resistance`](crate::SensorlessDrive::set_model_resistance) gives the
-//! result to the filter.
+//! [`ResistanceMeasurement`] is driven one control period at a time with the drive's own controller, so it
+//! runs the same on hardware; the drive runs it as its commission phase when
+//! [`DriveSettings::commission`](crate::DriveSettings::commission) is set, and hands the result to its
+//! estimator ([`Estimator::set_motor`](crate::Estimator::set_motor)).
 
-use foc_controller::{CurrentInput, FocConfig, FocController};
+use foc_controller::seams::CurrentControlError;
+use foc_controller::{CurrentControl, CurrentInput, FocController, FocOutput, InputError};
 use num_traits::Float;
-use pmsm_model::frames::{Abc, Dq};
+use pmsm_model::FieldError;
+use pmsm_model::error::check;
+use pmsm_model::frames::{Abc, Dq, Rotation};
 
-use crate::drive::{FaultReason, StepOutput, current_fault};
-use crate::error::ConfigError;
+use crate::fault::FaultReason;
 use crate::model::Scalar;
+use crate::protection::current_fault;
 
 /// How the resistance is measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,20 +82,10 @@ impl<T: Scalar> CommissionSettings<T> {
     /// # Errors
     /// `current` outside `(0, max_current]`, `settle` negative or above 1 s, `average` outside
     /// `(0, 1]` s.
-    pub fn validate(&self, max_current: T) -> Result<(), ConfigError> {
-        let i = self.current;
-        if !(Float::is_finite(i) && i > T::zero() && i <= max_current) {
-            let expected = format!("in (0, {}] A (the current limit)", max_current.to_f64());
-            return Err(ConfigError::new("current", i.to_f64(), expected));
-        }
-        let s = self.settle;
-        if !(Float::is_finite(s) && s >= T::zero() && s <= T::one()) {
-            return Err(ConfigError::new("settle", s.to_f64(), "in [0, 1] s"));
-        }
-        let a = self.average;
-        if !(Float::is_finite(a) && a > T::zero() && a <= T::one()) {
-            return Err(ConfigError::new("average", a.to_f64(), "in (0, 1] s"));
-        }
+    pub fn validate(&self, max_current: T) -> Result<(), FieldError> {
+        check("current", self.current, |i| i > T::zero() && i <= max_current, "in (0, max_current] A")?;
+        check("settle", self.settle, |s| s >= T::zero() && s <= T::one(), "in [0, 1] s")?;
+        check("average", self.average, |a| a > T::zero() && a <= T::one(), "in (0, 1] s")?;
         Ok(())
     }
 }
@@ -104,7 +95,7 @@ impl<T: Scalar> CommissionSettings<T> {
 pub struct ResistanceEstimate<T> {
     /// The stator resistance (Ω).
     pub rs: T,
-    /// Mean commanded d voltage at `−I` and at `+I` (V).
+    /// Mean d voltage at `−I` and at `+I` (V).
     pub v_d: [T; 2],
     /// Mean measured d current at `−I` and at `+I` (A).
     pub i_d: [T; 2],
@@ -113,68 +104,67 @@ pub struct ResistanceEstimate<T> {
 }
 
 /// A resistance measurement in progress (see the module documentation): call
-/// [`step`](Self::step) once per control period until it [`is_complete`](Self::is_complete) (after
-/// [`CommissionSettings::duration`]), then read the [`estimate`](Self::estimate).
+/// [`step`](Self::step) once per control period with the drive's controller until it
+/// [`is_complete`](Self::is_complete) (after [`CommissionSettings::duration`]), then read the
+/// [`estimate`](Self::estimate).
 ///
 /// ```
-/// use foc_controller::FocConfig;
+/// use foc_controller::{FocConfig, FocController};
 /// use pmsm_model::inverter::PwmMode;
 /// use pmsm_model::magnetics::Linear;
 /// use pmsm_model::params::{InverterParams, MotorParams};
 /// use pmsm_model::sim::{RotorMode, Simulator};
-/// use sensorless_drive::{CommissionSettings, ResistanceCommissioning};
+/// use sensorless_drive::{CommissionSettings, ResistanceMeasurement};
 ///
 /// // Noise-free currents, averaged inverter: the estimate is exact but for the loop's transient.
 /// let p = MotorParams::<f64>::chbeb2009();
 /// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
 /// sim.set_angle(1.0);
-/// let settings = CommissionSettings::chbeb2009();
-/// let mut c = ResistanceCommissioning::new(FocConfig::chbeb2009(), 1.0, settings, 18.0)?;
-/// while !c.is_complete() {
-///     let out = c.step(sim.currents()).expect("no fault");
-///     sim.step_pwm(out.duties, &InverterParams::chbeb2009(), PwmMode::Averaged, 500e-6);
+/// let mut foc = FocController::new(FocConfig::chbeb2009())?;
+/// let mut m = ResistanceMeasurement::new(1.0, CommissionSettings::chbeb2009(), 500e-6, 18.0)?;
+/// while !m.is_complete() {
+///     let out = m.step(&mut foc, sim.currents(), 316.0).expect("no fault");
+///     let duties = out.and_then(|o| o.duties()).expect("a duty controller");
+///     sim.step_pwm(duties, &InverterParams::chbeb2009(), PwmMode::Averaged, 500e-6);
 /// }
-/// let rs = c.estimate().unwrap().rs;
+/// let rs = m.estimate().unwrap().rs;
 /// assert!((rs / p.rs() - 1.0).abs() < 2e-3, "{rs}");
-/// # Ok::<(), sensorless_drive::ConfigError>(())
+/// # Ok::<(), pmsm_model::FieldError>(())
 /// ```
-#[derive(Debug, Clone)]
-pub struct ResistanceCommissioning<T: Scalar> {
-    foc: FocController<T>,
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResistanceMeasurement<T> {
     angle: T,
     current: T,
     overcurrent: T,
     settle: usize,
     average: usize,
     k: usize,
-    /// Sums of commanded `vd` and measured `id` over the averaging window of each level.
+    /// Sums of the d voltage and the measured `id` over the averaging window of each level.
     sums: [(T, T); 2],
     estimate: Option<ResistanceEstimate<T>>,
 }
 
-impl<T: Scalar> ResistanceCommissioning<T> {
-    /// A measurement with the current controller of `foc` along the electrical angle `angle` (rad, the
-    /// detected d axis), tripping above `overcurrent` amperes of phase current.
+impl<T: Scalar> ResistanceMeasurement<T> {
+    /// A measurement along the electrical angle `angle` (rad, the detected d axis) at control period
+    /// `sample_time` (s), tripping above `overcurrent` amperes of phase current. The level `I` is checked
+    /// against the controller's current limit when the drive is built
+    /// ([`CommissionSettings::validate`]).
     ///
     /// # Errors
-    /// `settings.*` as [`CommissionSettings::validate`] (against `foc.max_current`), `foc.*` as the
-    /// controller's constructor, `angle` or `overcurrent` not finite (and positive).
+    /// `settings.*` (against an unlimited current), `angle` not finite, `sample_time` or `overcurrent`
+    /// not finite and positive.
     pub fn new(
-        foc: FocConfig<T>,
         angle: T,
         settings: CommissionSettings<T>,
+        sample_time: T,
         overcurrent: T,
-    ) -> Result<Self, ConfigError> {
-        settings.validate(foc.max_current).map_err(|e| e.within("settings"))?;
-        if !Float::is_finite(angle) {
-            return Err(ConfigError::new("angle", angle.to_f64(), "finite (rad)"));
-        }
-        if !(Float::is_finite(overcurrent) && overcurrent > T::zero()) {
-            return Err(ConfigError::new("overcurrent", overcurrent.to_f64(), "finite and > 0 A"));
-        }
-        let (settle, average) = settings.samples(foc.sample_time);
+    ) -> Result<Self, FieldError> {
+        settings.validate(T::infinity()).map_err(|e| e.within("settings"))?;
+        check("angle", angle, |_| true, "finite (rad)")?;
+        check("sample_time", sample_time, |t| t > T::zero(), "finite and > 0 s")?;
+        check("overcurrent", overcurrent, |i| i > T::zero(), "finite and > 0 A")?;
+        let (settle, average) = settings.samples(sample_time);
         Ok(Self {
-            foc: FocController::new(foc).map_err(|e| ConfigError::from(e).within("foc"))?,
             angle,
             current: settings.current,
             overcurrent,
@@ -201,53 +191,68 @@ impl<T: Scalar> ResistanceCommissioning<T> {
         self.estimate.as_ref()
     }
 
-    /// One control period with the measured phase currents `i_abc` (A): returns the duties to hold until
-    /// the next sample (all legs at 50 % once the measurement is complete).
+    /// One control period with the measured phase currents `i_abc` (A) and DC-link voltage
+    /// `dc_voltage` (V), through the current loop of `foc`: the controller's output for the coming
+    /// period, or `None` once the measurement is complete (hold zero voltage).
+    ///
+    /// The d voltage averaged is the controller's mean voltage for the coming period when it knows it
+    /// (duty controllers), otherwise the mean the controller applied over the period that just ended.
     ///
     /// # Errors
-    /// [`FaultReason::Overcurrent`] or [`FaultReason::Numerical`] for the measured currents, and
+    /// [`FaultReason::Overcurrent`] or [`FaultReason::InvalidSample`] for the measured currents,
+    /// [`FaultReason::Controller`] for an input the controller refuses, and
     /// [`FaultReason::ResistanceMeasurement`] at the end of the second level when the current did not
     /// follow the command (less than half the commanded span) or the estimate is not a positive number.
     /// After an error the machine should be held at zero voltage.
-    pub fn step(&mut self, i_abc: Abc<T>) -> Result<StepOutput<T>, FaultReason> {
-        let i_ab = i_abc.to_alpha_beta();
-        let level_len = self.settle + self.average;
-        let hold = StepOutput { theta: self.angle, i_ab, ..StepOutput::safe() };
+    pub fn step<C>(
+        &mut self,
+        foc: &mut FocController<T, C>,
+        i_abc: Abc<T>,
+        dc_voltage: T,
+    ) -> Result<Option<FocOutput<T>>, FaultReason<T>>
+    where
+        C: CurrentControl<T>,
+        C::Error: From<InputError>,
+    {
         if self.is_complete() {
-            return Ok(hold);
+            return Ok(None);
         }
         if let Some(reason) = current_fault(i_abc, self.overcurrent) {
             return Err(reason);
         }
+        let level_len = self.settle + self.average;
         let level = self.k / level_len;
         let i_d_ref = match level {
             0 => -self.current,
             1 => self.current,
             _ => T::zero(),
         };
-        let input =
-            CurrentInput { i_ab, theta: self.angle, omega: T::zero(), i_dq_ref: Dq::new(i_d_ref, T::zero()) };
-        let out =
-            self.foc.step_current(input).map_err(|e| FaultReason::Numerical { message: e.to_string() })?;
+        let applied_before = foc.current_controller().applied_voltage();
+        let input = CurrentInput {
+            i_ab: i_abc.to_alpha_beta(),
+            theta: self.angle,
+            omega: T::zero(),
+            i_dq_ref: Dq::new(i_d_ref, T::zero()),
+            dc_voltage,
+        };
+        let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
         if level < 2 && self.k % level_len >= self.settle {
+            let v_d = match (out.v_dq, applied_before) {
+                (Some(v), _) => v.d,
+                (None, Some(v)) => Rotation::new(self.angle).park(v).d,
+                (None, None) => T::nan(),
+            };
             let s = &mut self.sums[level];
-            *s = (s.0 + out.v_dq.d, s.1 + out.i_dq.d);
+            *s = (s.0 + v_d, s.1 + out.i_dq.d);
         }
         self.k += 1;
         if self.k == 2 * level_len {
             self.estimate = Some(self.finish()?);
         }
-        Ok(StepOutput {
-            duties: out.duties,
-            v_ab: out.v_ab,
-            i_ab,
-            i_dq: out.i_dq,
-            i_dq_ref: out.i_dq_ref,
-            ..hold
-        })
+        Ok(Some(out))
     }
 
-    fn finish(&self) -> Result<ResistanceEstimate<T>, FaultReason> {
+    fn finish(&self) -> Result<ResistanceEstimate<T>, FaultReason<T>> {
         let n = T::of(self.average as f64);
         let v_d = [self.sums[0].0 / n, self.sums[1].0 / n];
         let i_d = [self.sums[0].1 / n, self.sums[1].1 / n];
@@ -256,9 +261,9 @@ impl<T: Scalar> ResistanceCommissioning<T> {
         let commanded = T::of(2.0) * self.current;
         if !(span > T::of(0.5) * commanded && Float::is_finite(rs) && rs > T::zero()) {
             return Err(FaultReason::ResistanceMeasurement {
-                rs: rs.to_f64(),
-                current_span: span.to_f64(),
-                commanded_span: commanded.to_f64(),
+                rs,
+                current_span: span,
+                commanded_span: commanded,
             });
         }
         Ok(ResistanceEstimate { rs, v_d, i_d, samples: self.average })

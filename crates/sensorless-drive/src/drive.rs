@@ -1,612 +1,619 @@
-//! The sensorless drive as an explicit state machine, and its per-sample control step.
+//! The drive's state machine and its per-sample step: board measurements in, a command for the power
+//! stage and a status out.
 //!
 //! ```text
-//!            detect() ok, polarity decided          seed()               step() …
-//!  Detect ──────────────────────────────────▶ Seed ───────▶ Run ──────────────────────┐
-//!    ▲  └── detection failed / ambiguous ──┐                 │ overcurrent, NIS        │
-//!    │                                     ▼                 ▼ divergence, bad number │
-//!    └──────────── restart() ─────────── Fault{reason} ◀─────┘                         │
-//!                                                      ◀─────────────────────────────┘
+//!            last pulse answered,                      measured           seed, then the
+//!            polarity decided      [commission set]    (or not set)       first loop step
+//!  Detect ─────────────────────▶ Commission ──────────────────▶ Seed ─────────────────▶ Run
+//!    ▲  │ detection failed,          │ measurement failed                                  │
+//!    │  │ polarity ambiguous         ▼                                                     │
+//!    │  └──────────────────────▶ Fault{reason} ◀──── overcurrent, divergence, bad sample ──┘
+//!    │                               │
+//!    └─ at standstill for the ───────┘
+//!       restart delay (policy)
 //! ```
 //!
-//! In `Seed`, before the seed, the optional standstill resistance measurement ([`crate::commission`]):
-//! [`SensorlessDrive::commissioning`] gives the measurement to step once per `Ts`,
-//! [`SensorlessDrive::set_model_resistance`] hands its result to the EKF, and a failed measurement is
-//! the caller's [`SensorlessDrive::trip`] into `Fault`.
+//! Every phase is one arm of [`Drive::step`]; what each phase holds lives in the private `Phase` enum
+//! below, so a transition can only carry the data the next phase needs.
 //!
-//! [`SensorlessDrive::step`] is the control step that runs every `Ts`: overcurrent check → EKF
-//! measurement update with the sampled currents → NIS divergence monitor → FOC (speed PI, current PIs,
-//! SVPWM, dead-time compensation if configured) on the estimated angle and speed → EKF prediction over the
-//! coming sample with the αβ voltage the modulator will actually apply (the duties are held from the
-//! sampling instant for `Ts`; with dead-time compensation, the command, which the corrected duties make the
-//! inverter produce). Outside
-//! `Run` it returns the safe output: all three legs at 50 % (zero voltage, the winding shorted on average).
-//! The step is generic over `f32`/`f64` and does not allocate.
+//! - **Detect** issues the pulse test one pulse at a time ([`Command::Pulse`]); each answer comes back
+//!   in the next [`Sample::pulse`]. When the test ends the drive asks the board to
+//!   [`resync`](Command::Resync) its PWM carrier, since the pulses left it anywhere in its period.
+//! - **Commission** (if configured) holds ±I along the detected d axis and measures `Rs`
+//!   ([`crate::commission`]), then hands it to the estimator.
+//! - **Seed** starts the estimator at the detected angle; the same call already runs the loop.
+//! - **Run**, every `Ts`: sample checks and overcurrent → estimator update with the voltage applied over
+//!   the period that just ended → divergence monitor → FOC on the estimated angle and speed →
+//!   [`Command::Duties`] (or [`Command::Switching`] for a controller that decides switch states itself,
+//!   driven by [`Drive::tick`] between samples).
+//! - **Fault** holds zero voltage (all legs at 50 %, the winding shorted on average); once the rotor has
+//!   stood still for the policy's delay, the next step starts a new pulse test.
+//!
+//! The step is generic over `f32`/`f64`, allocation-free, and reads nothing a board cannot measure.
 
-use ekf::{Ekf, NisMonitor};
-use foc_controller::{FocConfig, FocController, FocInput};
-use nalgebra::{SMatrix, SVector};
+use foc_controller::seams::CurrentControlError;
+use foc_controller::{
+    Actuation, CurrentControl, CurrentController, FocController, FocInput, FocOutput, InputError,
+};
 use num_traits::Float;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
-use pmsm_model::params::{MotorParams, MotorSpec};
-use pulse_position::{Detection, Detector, Probe};
+use pmsm_model::inverter::SwitchState;
+use pmsm_model::params::MotorSpec;
+use pulse_position::{Detection, DetectionSequence, Detector, PhaseCurrents, ProbeErrorKind, SequenceStep};
 
-use crate::commission::{CommissionSettings, ResistanceCommissioning};
-use crate::error::{ConfigError, DriveError};
-use crate::model::{Discretisation, PmsmModel, Scalar};
+use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
+use crate::error::DriveError;
+use crate::estimator::{EkfEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
+use crate::fault::{FaultReason, PhaseKind};
+use crate::model::{PmsmModel, Scalar};
+use crate::protection::{Divergence, StandstillWait, current_fault, sample_fault};
+use crate::settings::DriveSettings;
 
-/// Samples in the NIS divergence window (20 ms at `Ts` = 500 µs).
-pub const NIS_WINDOW: usize = 40;
+/// The drive's default estimator: the 4-state salient-PMSM EKF.
+pub type DefaultEstimator<T> = EkfEstimator<T, PmsmModel<T>, 4>;
 
-/// Noise and initial-uncertainty settings of the EKF (per sample; variances).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EkfTuning<T> {
-    /// How the motor model is discretised.
-    pub discretisation: Discretisation,
-    /// Process noise of each current, A² per sample (covers voltage errors: dead time, PWM, Vdc).
-    pub q_current: T,
-    /// Process noise of the speed, (rad/s)² per sample: the random walk that stands for the unknown load.
-    pub q_speed: T,
-    /// Process noise of the angle, rad² per sample.
-    pub q_angle: T,
-    /// Measurement noise of each of iα, iβ, A².
-    pub r_current: T,
-    /// Initial variance of the currents, A².
-    pub p0_current: T,
-    /// Initial variance of the speed, (rad/s)² (the drive starts from standstill).
-    pub p0_speed: T,
-    /// Smallest standard deviation given to a seeded angle, rad (covers the detector's systematic error).
-    pub min_seed_sigma: T,
-}
-
-impl<T: Scalar> EkfTuning<T> {
-    /// The tuning used throughout the project for the built-in motor, with measurement noise for a sensor
-    /// of `noise_rms` amperes rms per phase and ADC step `lsb` amperes. The Clarke transform of three
-    /// independent phase errors gives iα and iβ a variance of 2/3 of the phase variance each.
-    pub fn chbeb2009(noise_rms: T, lsb: T) -> Self {
-        let phase_var = noise_rms * noise_rms + lsb * lsb / T::of(12.0);
-        Self {
-            discretisation: Discretisation::default(),
-            q_current: T::of(4e-4),
-            q_speed: T::of(4.0),
-            q_angle: T::of(1e-6),
-            r_current: Float::max(phase_var * T::of(2.0 / 3.0), T::of(1e-8)),
-            p0_current: T::of(1e-2),
-            p0_speed: T::of(1.0),
-            min_seed_sigma: T::of(5f64.to_radians()),
-        }
-    }
-
-    /// The process noise `Q = diag(q_current, q_current, q_speed, q_angle)`.
-    pub fn process_noise(&self) -> SMatrix<T, 4, 4> {
-        let d = SVector::<T, 4>::new(self.q_current, self.q_current, self.q_speed, self.q_angle);
-        SMatrix::from_diagonal(&d)
-    }
-
-    /// The measurement noise `R = r_current · I`.
-    pub fn measurement_noise(&self) -> SMatrix<T, 2, 2> {
-        SMatrix::from_diagonal_element(self.r_current)
-    }
-
-    /// The covariance of a seed with angle standard deviation `sigma` (rad):
-    /// `diag(p0_current, p0_current, p0_speed, σ²)`.
-    pub fn seed_covariance(&self, sigma: T) -> SMatrix<T, 4, 4> {
-        let d = SVector::<T, 4>::new(self.p0_current, self.p0_current, self.p0_speed, sigma * sigma);
-        SMatrix::from_diagonal(&d)
-    }
-
-    fn validate(&self) -> Result<(), ConfigError> {
-        let non_negative =
-            [("q_current", self.q_current), ("q_speed", self.q_speed), ("q_angle", self.q_angle)];
-        for (field, v) in non_negative {
-            if !(v.is_finite() && v >= T::zero()) {
-                return Err(ConfigError::new(field, v.to_f64(), "finite and >= 0"));
-            }
-        }
-        let positive = [
-            ("r_current", self.r_current),
-            ("p0_current", self.p0_current),
-            ("p0_speed", self.p0_speed),
-            ("min_seed_sigma", self.min_seed_sigma),
-        ];
-        for (field, v) in positive {
-            if !(v.is_finite() && v > T::zero()) {
-                return Err(ConfigError::new(field, v.to_f64(), "finite and > 0"));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Limits that move the drive to [`Phase::Fault`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MonitorConfig<T> {
-    /// Largest mean NIS over the last [`NIS_WINDOW`] samples (a consistent filter averages 2, the
-    /// number of measured currents).
-    pub nis_limit: T,
-    /// Largest measured phase current, A.
-    pub overcurrent: T,
-}
-
-impl<T: Scalar> MonitorConfig<T> {
-    /// `nis_limit` = 200 (100 times the consistent mean: above the 10–135 that the ±10 % parameter
-    /// mismatch scenarios settle at, far below the thousands of a filter that has lost the rotor),
-    /// `overcurrent` = 18 A (1.2 × Im, inside the ±20 A sensor range).
-    pub fn chbeb2009() -> Self {
-        Self { nis_limit: T::of(200.0), overcurrent: T::of(18.0) }
-    }
-
-    fn validate(&self) -> Result<(), ConfigError> {
-        for (field, v) in [("nis_limit", self.nis_limit), ("overcurrent", self.overcurrent)] {
-            if !(v.is_finite() && v > T::zero()) {
-                return Err(ConfigError::new(field, v.to_f64(), "finite and > 0"));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Everything the control step needs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControllerConfig<T> {
-    /// The motor as the EKF believes it to be (may differ from the real one).
-    pub model: MotorParams<T>,
-    /// EKF noise settings.
-    pub ekf: EkfTuning<T>,
-    /// The field-oriented controller (its `sample_time` is the control period `Ts`).
-    pub foc: FocConfig<T>,
-    /// Fault limits.
-    pub monitor: MonitorConfig<T>,
-}
-
-impl<T: Scalar> ControllerConfig<T> {
-    /// The built-in motor with the project's tuning and a 20 mA rms, 12-bit ±20 A current sensor.
-    pub fn chbeb2009() -> Self {
-        Self {
-            model: MotorParams::chbeb2009(),
-            ekf: EkfTuning::chbeb2009(T::of(0.02), T::of(40.0 / 4096.0)),
-            foc: FocConfig::chbeb2009(),
-            monitor: MonitorConfig::chbeb2009(),
-        }
-    }
-}
-
-/// Checks the filter and monitor settings of `c` (the FOC settings are checked by its constructor).
-pub(crate) fn validate_settings<T: Scalar>(c: &ControllerConfig<T>) -> Result<(), ConfigError> {
-    c.ekf.validate().map_err(|e| e.within("ekf"))?;
-    c.monitor.validate().map_err(|e| e.within("monitor"))
-}
-
-/// Why the drive stopped.
-#[derive(Debug, Clone, PartialEq)]
-pub enum FaultReason {
-    /// A measured phase current exceeded [`MonitorConfig::overcurrent`].
-    Overcurrent {
-        /// The largest absolute phase current (A).
-        current: f64,
-        /// The limit (A).
-        limit: f64,
-    },
-    /// The windowed mean NIS exceeded [`MonitorConfig::nis_limit`]: the estimate no longer explains the
-    /// currents.
-    Divergence {
-        /// Mean NIS over the window.
-        mean_nis: f64,
-        /// The limit.
-        limit: f64,
-    },
-    /// The detector could not decide the magnet polarity.
-    AmbiguousPolarity {
-        /// Its mean polarity margin.
-        margin: f64,
-    },
-    /// The detector failed (no response, too little saliency, overcurrent, probe failure).
-    DetectionFailed {
-        /// The detector's error, as text.
-        message: String,
-    },
-    /// The filter or the controller rejected a number (NaN sample, covariance lost definiteness).
-    Numerical {
-        /// What was rejected, as text.
-        message: String,
-    },
-    /// The standstill resistance measurement ([`crate::commission`]) failed: the d current did not follow
-    /// the command (a broken phase, a tripped inverter) or the estimate is not a positive number.
-    ResistanceMeasurement {
-        /// The estimate (Ω; may be non-finite).
-        rs: f64,
-        /// Measured d-current difference between the two levels (A).
-        current_span: f64,
-        /// Commanded difference (A); at least half of it is required.
-        commanded_span: f64,
-    },
-}
-
-impl std::fmt::Display for FaultReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            FaultReason::Overcurrent { current, limit } => {
-                write!(f, "overcurrent: {current:.2} A > {limit} A")
-            }
-            FaultReason::Divergence { mean_nis, limit } => {
-                write!(f, "estimator divergence: mean NIS {mean_nis:.1} > {limit}")
-            }
-            FaultReason::AmbiguousPolarity { margin } => write!(f, "ambiguous polarity (margin {margin:.4})"),
-            FaultReason::DetectionFailed { message } => write!(f, "detection failed: {message}"),
-            FaultReason::Numerical { message } => write!(f, "numerical fault: {message}"),
-            FaultReason::ResistanceMeasurement { rs, current_span, commanded_span } => write!(
-                f,
-                "resistance measurement failed: Rs = {rs} ohm from a d-current span of {current_span:.3} A \
-                 (commanded {commanded_span} A)"
-            ),
-        }
-    }
-}
-
-/// The drive's state.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Phase {
-    /// Standstill, waiting for the initial-position test.
-    Detect,
-    /// The rotor angle is known; the filter is to be seeded.
-    Seed {
-        /// Detected electrical angle (rad, `[0, 2π)`).
-        angle: f64,
-        /// Its standard deviation used for the seed (rad).
-        sigma: f64,
-    },
-    /// Closed-loop sensorless speed control.
-    Run,
-    /// Stopped (zero voltage); [`SensorlessDrive::restart`] returns to [`Phase::Detect`].
-    Fault(FaultReason),
-}
-
-/// [`Phase`] without its data, for per-sample records.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PhaseKind {
-    /// [`Phase::Detect`].
-    Detect,
-    /// [`Phase::Seed`].
-    Seed,
-    /// [`Phase::Run`].
-    Run,
-    /// [`Phase::Fault`].
-    Fault,
-}
-
-impl Phase {
-    /// The phase without its data.
-    pub fn kind(&self) -> PhaseKind {
-        match self {
-            Phase::Detect => PhaseKind::Detect,
-            Phase::Seed { .. } => PhaseKind::Seed,
-            Phase::Run => PhaseKind::Run,
-            Phase::Fault(_) => PhaseKind::Fault,
-        }
-    }
-}
-
-/// What one control step produced.
+/// What the board measured at a sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct StepOutput<T> {
-    /// Duties of the three legs for the coming sample, in `[0, 1]`.
-    pub duties: Abc<T>,
-    /// The αβ voltage they produce on average (V): the EKF's input for the coming sample.
-    pub v_ab: AlphaBeta<T>,
-    /// The measured current in αβ (A).
+pub struct Sample<T> {
+    /// Phase currents (A).
+    pub currents: Abc<T>,
+    /// DC-link voltage (V).
+    pub dc_voltage: T,
+    /// Time since the previous call (s): `Ts` in normal operation, the pulse and its decay after a
+    /// [`Command::Pulse`].
+    pub dt: T,
+    /// The answer to the last [`Command::Pulse`]; `None` otherwise.
+    pub pulse: Option<PulseResponse<T>>,
+    /// Whether the power stage's fault input (gate-driver trip) is active.
+    pub fault_input: bool,
+}
+
+/// How the board answered a [`Command::Pulse`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PulseResponse<T> {
+    /// The pulse was applied: the phase currents at its end, and how long the decay took (s).
+    Applied {
+        /// Phase currents at the end of the pulse (A).
+        peak: Abc<T>,
+        /// Time the current took to return to zero (s).
+        decay_time: T,
+    },
+    /// The board could not apply the pulse or bring the current back to zero.
+    Failed(ProbeErrorKind),
+}
+
+/// A pulse the board is asked to apply (see [`Command::Pulse`]).
+pub type PulseRequest<T> = pulse_position::PulseRequest<T>;
+
+/// What the power stage must do until the next call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command<T> {
+    /// Hold these upper-switch duties (each in `[0, 1]`) for the coming period `Ts`.
+    Duties(Abc<T>),
+    /// The current controller decides switch states itself: call [`Drive::tick`] at the fast rate until
+    /// the next sample and apply the states it returns.
+    Switching,
+    /// Apply `vector` for `duration` from zero current, read the phase currents at its end, bring the
+    /// current back to zero within `decay_timeout`, then call [`Drive::step`] with the
+    /// [`PulseResponse`]. A call without the response repeats the request.
+    Pulse(PulseRequest<T>),
+    /// The pulse test is over: hold zero voltage and call again at the next sampling instant of the
+    /// restarted PWM carrier (the pulses left it anywhere in its period).
+    Resync,
+    /// Turn the gates off (the power stage's fault input is active).
+    Disable,
+}
+
+impl<T: Scalar> Command<T> {
+    /// All three legs at 50 %: zero voltage, the winding shorted on average.
+    pub fn zero_voltage() -> Self {
+        let h = T::of(0.5);
+        Command::Duties(Abc::new(h, h, h))
+    }
+
+    /// The duties, if this command holds duties.
+    pub fn duties(&self) -> Option<Abc<T>> {
+        match self {
+            Command::Duties(d) => Some(*d),
+            _ => None,
+        }
+    }
+}
+
+/// Something that happened at this step (at most one per step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event<T> {
+    /// The pulse test finished (whatever its verdict).
+    Detected(Detection<T>),
+    /// The resistance measurement finished.
+    Commissioned(ResistanceEstimate<T>),
+    /// The estimator was seeded.
+    Seeded(Seed<T>),
+    /// The drive left the fault phase for a new pulse test.
+    Restarted,
+}
+
+/// What the loop did at this step, for logging and scope traces.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Telemetry<T> {
+    /// The estimate at the sampling instant (after this sample's update).
+    pub estimate: Estimate<T>,
+    /// The measured current, αβ (A).
     pub i_ab: AlphaBeta<T>,
-    /// The measured current parked with the estimated angle (A).
+    /// The measured current in the estimated rotor frame (A).
     pub i_dq: Dq<T>,
     /// The current reference (A).
     pub i_dq_ref: Dq<T>,
-    /// Estimated electrical angle at the sampling instant (rad, `[0, 2π)`), after the update.
-    pub theta: T,
-    /// Estimated electrical speed (rad/s), after the update.
-    pub omega: T,
-    /// NIS of this sample's innovation (0 outside `Run`).
-    pub nis: T,
+    /// The mean αβ voltage commanded for the coming period, when known now (V).
+    pub v_ab: Option<AlphaBeta<T>>,
 }
 
-impl<T: Scalar> StepOutput<T> {
-    /// All legs at 50 % (zero voltage), everything else zero.
-    pub(crate) fn safe() -> Self {
-        let h = T::of(0.5);
-        Self { duties: Abc::new(h, h, h), ..Self::default() }
+/// The result of one [`Drive::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output<T> {
+    /// What the power stage must do until the next call.
+    pub command: Command<T>,
+    /// The phase after this step.
+    pub phase: PhaseKind,
+    /// What happened at this step.
+    pub event: Option<Event<T>>,
+    /// Why the drive stopped, at the step that stopped it (entered the fault phase, or tripped again
+    /// in it); `None` at every other step, when [`Drive::fault`] still tells.
+    pub fault: Option<FaultReason<T>>,
+    /// What the loop computed.
+    pub telemetry: Telemetry<T>,
+}
+
+/// The state of each phase: only what that phase needs.
+#[derive(Debug, Clone, Copy)]
+enum Phase<T: Scalar> {
+    Detect { test: DetectionSequence<T>, issued: bool },
+    Commission(ResistanceMeasurement<T>),
+    Seed(Seed<T>),
+    Run,
+    Fault { reason: FaultReason<T>, wait: StandstillWait<T> },
+}
+
+impl<T: Scalar> Phase<T> {
+    fn kind(&self) -> PhaseKind {
+        match self {
+            Phase::Detect { .. } => PhaseKind::Detect,
+            Phase::Commission(_) => PhaseKind::Commission,
+            Phase::Seed(_) => PhaseKind::Seed,
+            Phase::Run => PhaseKind::Run,
+            Phase::Fault { .. } => PhaseKind::Fault,
+        }
     }
 }
 
-/// The sensorless drive: EKF, FOC, monitors and the start-up state machine.
+/// The sensorless drive core: the start-up state machine, the estimator `E`, the field-oriented
+/// controller with its current controller `C`, and the protection.
 ///
 /// ```
 /// use pmsm_model::frames::Abc;
-/// use sensorless_drive::drive::{ControllerConfig, PhaseKind, SensorlessDrive};
+/// use sensorless_drive::{Command, Drive, DriveSettings, PhaseKind, Sample};
 ///
-/// let mut drive = SensorlessDrive::new(ControllerConfig::<f64>::chbeb2009())?;
-/// assert_eq!(drive.phase().kind(), PhaseKind::Detect);
-/// drive.seed(0.3, 0.05)?; // angle known from elsewhere (e.g. the pulse test)
-/// let out = drive.step(Abc::new(0.0, 0.0, 0.0), 100.0);
-/// assert_eq!(drive.phase().kind(), PhaseKind::Run);
-/// assert!(out.v_ab.norm() > 0.0); // it accelerates
+/// let mut drive = Drive::new(DriveSettings::<f64>::chbeb2009())?;
+/// assert_eq!(drive.phase(), PhaseKind::Detect);
+/// drive.seed(0.3, 0.05)?; // angle known from elsewhere (the pulse test, an encoder)
+/// drive.set_speed_reference(100.0);
+/// let sample = Sample { currents: Abc::new(0.0, 0.0, 0.0), dc_voltage: 316.0, dt: 500e-6, ..Sample::default() };
+/// let out = drive.step(&sample);
+/// assert_eq!(out.phase, PhaseKind::Run);
+/// assert!(matches!(out.command, Command::Duties(_)));
+/// assert!(out.telemetry.v_ab.unwrap().norm() > 0.0); // it accelerates
 /// # Ok::<(), sensorless_drive::DriveError>(())
 /// ```
 #[derive(Debug, Clone)]
-pub struct SensorlessDrive<T: Scalar> {
-    config: ControllerConfig<T>,
-    model: PmsmModel<T>,
-    ekf: Ekf<T, 4, 2>,
-    foc: FocController<T>,
-    monitor: NisMonitor<T, NIS_WINDOW>,
-    phase: Phase,
+pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
+    settings: DriveSettings<T>,
+    detector: Detector<T>,
+    estimator: E,
+    foc: FocController<T, C>,
+    divergence: Divergence<T>,
+    phase: Phase<T>,
+    speed_ref: T,
+    /// The mean voltage of the period being driven, when the command fixed it in advance.
+    commanded: Option<AlphaBeta<T>>,
+    /// Whether a period with a voltage has been driven since the seed (the estimator predicts over it).
+    driving: bool,
+    restarts: u32,
     detection: Option<Detection<T>>,
 }
 
-impl<T: Scalar> SensorlessDrive<T> {
-    /// Validates `config` and builds the drive in [`Phase::Detect`].
+impl<T: Scalar> Drive<T> {
+    /// The drive with the default estimator (the EKF on the 4-state model of `settings.motor`) and the
+    /// dq PI current controller, in the detect phase.
     ///
     /// # Errors
-    /// [`DriveError::Config`] naming the field (`ekf.*`, `monitor.*`, `foc.*`), or
+    /// [`DriveError::Config`] naming the setting (`ekf.*`, `foc.*`, `monitor.*`, `detector.*`, ...), or
     /// [`DriveError::Filter`] when the noise matrices are rejected.
-    pub fn new(config: ControllerConfig<T>) -> Result<Self, DriveError> {
-        validate_settings(&config)?;
-        let model = PmsmModel::new(&config.model, config.ekf.discretisation)
-            .map_err(|e| ConfigError::from(e).within("ekf"))?;
-        let foc = FocController::new(config.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
-        let e = &config.ekf;
-        let p0 = e.seed_covariance(e.min_seed_sigma);
-        let ekf = Ekf::new(SVector::zeros(), p0, e.process_noise(), e.measurement_noise())?;
-        let monitor = NisMonitor::new(2, T::of(0.99))?;
-        Ok(Self { config, model, ekf, foc, monitor, phase: Phase::Detect, detection: None })
+    pub fn new(settings: DriveSettings<T>) -> Result<Self, DriveError> {
+        let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+        let foc = FocController::new(settings.foc).map_err(|e| e.within("foc"))?;
+        Self::with_parts(settings, estimator, foc)
+    }
+}
+
+impl<T: Scalar, E: Estimator<T>, C: CurrentControl<T>> Drive<T, E, C>
+where
+    C::Error: From<InputError>,
+{
+    /// A drive from its parts: `settings`, any estimator and a controller with any current controller.
+    ///
+    /// # Errors
+    /// [`DriveError::Config`] naming the setting.
+    pub fn with_parts(
+        settings: DriveSettings<T>,
+        estimator: E,
+        foc: FocController<T, C>,
+    ) -> Result<Self, DriveError> {
+        settings.validate()?;
+        let detector = Detector::new(settings.detector).map_err(|e| e.within("detector"))?;
+        let divergence = Divergence::new(settings.monitor.nis_limit)?;
+        Ok(Self {
+            settings,
+            detector,
+            estimator,
+            foc,
+            divergence,
+            phase: Phase::Detect { test: DetectionSequence::new(detector), issued: false },
+            speed_ref: T::zero(),
+            commanded: None,
+            driving: false,
+            restarts: 0,
+            detection: None,
+        })
     }
 
     /// The current phase.
-    pub fn phase(&self) -> &Phase {
-        &self.phase
+    pub fn phase(&self) -> PhaseKind {
+        self.phase.kind()
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &ControllerConfig<T> {
-        &self.config
+    /// Why the drive is in the fault phase, if it is.
+    pub fn fault(&self) -> Option<&FaultReason<T>> {
+        match &self.phase {
+            Phase::Fault { reason, .. } => Some(reason),
+            _ => None,
+        }
     }
 
-    /// The filter (state `[iα, iβ, ω, θ]`, covariance, last innovation).
-    pub fn filter(&self) -> &Ekf<T, 4, 2> {
-        &self.ekf
+    /// The settings the drive was built with (the motor updated by a commissioned resistance).
+    pub fn settings(&self) -> &DriveSettings<T> {
+        &self.settings
     }
 
-    /// The EKF's motor model.
-    pub fn model(&self) -> &PmsmModel<T> {
-        &self.model
+    /// The estimator.
+    pub fn estimator(&self) -> &E {
+        &self.estimator
     }
 
     /// The field-oriented controller.
-    pub fn controller(&self) -> &FocController<T> {
+    pub fn controller(&self) -> &FocController<T, C> {
         &self.foc
     }
 
-    /// The last detection, if one succeeded.
+    /// The last pulse test's result, if one finished.
     pub fn detection(&self) -> Option<&Detection<T>> {
         self.detection.as_ref()
     }
 
-    /// Runs the initial-position test through `probe` (the stopped machine). Moves `Detect` to `Seed`
-    /// when the polarity is decided, to `Fault` otherwise. `noise_rms` is the current sensor's noise (A
-    /// rms per phase), from which the angle's standard deviation is estimated.
-    ///
-    /// # Errors
-    /// [`DriveError::Phase`] outside [`Phase::Detect`].
-    pub fn detect<P: Probe<T>>(
-        &mut self,
-        detector: &Detector<T>,
-        probe: &mut P,
-        noise_rms: T,
-    ) -> Result<&Phase, DriveError> {
-        self.expect(PhaseKind::Detect, "detect")?;
-        self.phase = match detector.detect(probe) {
-            Err(e) => Phase::Fault(FaultReason::DetectionFailed { message: format!("{e:?}") }),
-            Ok(d) => {
-                self.detection = Some(d);
-                match d.angle() {
-                    None => {
-                        Phase::Fault(FaultReason::AmbiguousPolarity { margin: d.polarity.margin.to_f64() })
-                    }
-                    Some(angle) => {
-                        let sigma = Float::max(
-                            detection_sigma(&d, detector, noise_rms),
-                            self.config.ekf.min_seed_sigma,
-                        );
-                        Phase::Seed { angle: angle.to_f64(), sigma: sigma.to_f64() }
-                    }
-                }
-            }
-        };
-        Ok(&self.phase)
+    /// Restarts used so far.
+    pub fn restarts(&self) -> u32 {
+        self.restarts
     }
 
-    /// Seeds the filter with electrical angle `angle` (rad) of standard deviation `sigma` (rad; raised to
-    /// at least [`EkfTuning::min_seed_sigma`]), zero current and zero speed, clears the controller and
-    /// enters [`Phase::Run`]. Allowed from `Detect` (an angle known by other means) and `Seed`.
+    /// The speed reference (electrical rad/s) for the following steps.
+    pub fn set_speed_reference(&mut self, omega: T) {
+        self.speed_ref = omega;
+    }
+
+    /// Seeds the estimator with electrical angle `angle` (rad) of standard deviation `sigma` (rad) at
+    /// standstill and enters the run phase: the angle is known by other means (an encoder, a previous
+    /// run), so the pulse test is skipped. Allowed in the detect phase, before any pulse.
     ///
     /// # Errors
-    /// [`DriveError::Phase`] from `Run` or `Fault`; [`DriveError::Filter`] for a non-finite angle.
+    /// [`DriveError::Phase`] in any other phase or once the pulse test has begun;
+    /// [`DriveError::Filter`]-like refusals of the estimator are reported as
+    /// [`DriveError::Config`] on `seed.angle`.
     pub fn seed(&mut self, angle: T, sigma: T) -> Result<(), DriveError> {
         self.seed_running(angle, sigma, T::zero())
     }
 
-    /// [`seed`](Self::seed) with a known electrical speed `omega` (rad/s): a flying start, e.g. after a
-    /// speed measurement by other means, or to replay recorded data.
+    /// [`seed`](Self::seed) with a known electrical speed `omega` (rad/s): a flying start from a speed
+    /// measured by other means, or a replay of recorded data.
     ///
     /// # Errors
-    /// As [`seed`](Self::seed); a non-finite `omega` is rejected by the filter.
+    /// As [`seed`](Self::seed).
     pub fn seed_running(&mut self, angle: T, sigma: T, omega: T) -> Result<(), DriveError> {
-        if !matches!(self.phase.kind(), PhaseKind::Detect | PhaseKind::Seed) {
-            return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() });
+        match self.phase {
+            Phase::Detect { issued: false, .. } => {}
+            _ => return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() }),
         }
-        let e = &self.config.ekf;
-        let sigma =
-            if Float::is_finite(sigma) { Float::max(sigma, e.min_seed_sigma) } else { e.min_seed_sigma };
-        let x0 = SVector::<T, 4>::new(T::zero(), T::zero(), omega, pmsm_model::frames::wrap_2pi(angle));
-        self.ekf.reset(x0, e.seed_covariance(sigma))?;
+        self.start(Seed { angle, sigma, omega }).map_err(|_| {
+            DriveError::Config(pmsm_model::FieldError::new("seed.angle", angle.to_f64(), "finite"))
+        })
+    }
+
+    /// Leaves the fault phase for a new pulse test now, whatever the restart policy says (the caller
+    /// knows the rotor is at standstill).
+    ///
+    /// # Errors
+    /// [`DriveError::Phase`] outside the fault phase.
+    pub fn restart(&mut self) -> Result<(), DriveError> {
+        if self.phase.kind() != PhaseKind::Fault {
+            return Err(DriveError::Phase { operation: "restart", phase: self.phase.kind() });
+        }
+        self.begin_detection();
+        Ok(())
+    }
+
+    /// Forces the fault phase with `reason` (an external trip).
+    pub fn trip(&mut self, reason: FaultReason<T>) {
+        self.phase = Phase::Fault { reason, wait: StandstillWait::new() };
+    }
+
+    /// One call per sampling instant (see the module documentation): the board's measurements in, what
+    /// the power stage must do until the next call out. Never panics; a bad input is a fault.
+    pub fn step(&mut self, s: &Sample<T>) -> Output<T> {
+        let before = self.fault().copied();
+        let mut out = self.phase_step(s);
+        if self.fault().is_some_and(|now| Some(*now) != before) {
+            out.fault = self.fault().copied();
+        }
+        out
+    }
+
+    /// The step of the current phase.
+    #[inline]
+    fn phase_step(&mut self, s: &Sample<T>) -> Output<T> {
+        let i_ab = s.currents.to_alpha_beta();
+        if s.fault_input {
+            self.trip(FaultReason::HardwareTrip);
+            return self.output(Command::Disable, None, self.idle_telemetry(i_ab));
+        }
+        match self.phase {
+            Phase::Detect { .. } => self.detect_step(s),
+            Phase::Commission(_) => self.commission_step(s, i_ab),
+            Phase::Seed(seed) => match self.start(seed) {
+                Ok(()) => self.run_step(s, i_ab, Some(Event::Seeded(seed))),
+                Err(kind) => self.fault_now(FaultReason::Estimator(kind), i_ab),
+            },
+            Phase::Run => self.run_step(s, i_ab, None),
+            Phase::Fault { .. } => self.fault_step(s, i_ab),
+        }
+    }
+
+    /// One tick of a current controller that decides switch states itself ([`Command::Switching`]):
+    /// the phase currents now and how long the returned state will be held (s). `None` when the
+    /// controller sets duties, or outside the run phase.
+    ///
+    /// A current the controller refuses (not finite) trips the drive into the fault phase; the tick
+    /// then returns the zero vector (000), which holds the winding shorted until the next step.
+    #[inline]
+    pub fn tick(&mut self, currents: Abc<T>, hold: T) -> Option<SwitchState> {
+        if self.phase.kind() != PhaseKind::Run {
+            return None;
+        }
+        match self.foc.tick(currents, hold) {
+            Ok(state) => state,
+            Err(e) => {
+                self.trip(FaultReason::Controller(e.kind()));
+                Some(SwitchState::S000)
+            }
+        }
+    }
+
+    /// A new pulse test: the previous one's result is forgotten.
+    fn begin_detection(&mut self) {
+        self.phase = Phase::Detect { test: DetectionSequence::new(self.detector), issued: false };
+        self.detection = None;
+    }
+
+    fn detect_step(&mut self, s: &Sample<T>) -> Output<T> {
+        let Phase::Detect { test, issued } = &mut self.phase else { unreachable!() };
+        let telemetry = Telemetry { i_ab: s.currents.to_alpha_beta(), ..Telemetry::default() };
+        let answer = match (s.pulse, *issued) {
+            (Some(PulseResponse::Applied { peak, decay_time }), true) => test
+                .respond(PhaseCurrents::new(peak.a, peak.b, peak.c), decay_time)
+                .map_err(pulse_position::Error::widen),
+            (Some(PulseResponse::Failed(error)), true) => match test.pending() {
+                Some(p) => Err(pulse_position::Error::Probe { vector: p.vector, error }),
+                None => Err(pulse_position::Error::Finished),
+            },
+            _ => {
+                // Nothing answered yet: (re)issue the pending pulse.
+                let Some(request) = test.pending() else { unreachable!() };
+                *issued = true;
+                return self.output(Command::Pulse(request), None, telemetry);
+            }
+        };
+        let (next, event) = match answer {
+            Ok(SequenceStep::Pulse(request)) => return self.output(Command::Pulse(request), None, telemetry),
+            Ok(SequenceStep::Done(d)) => {
+                self.detection = Some(d);
+                (self.after_detection(&d), Some(Event::Detected(d)))
+            }
+            Err(e) => (Phase::Fault { reason: FaultReason::Detection(e), wait: StandstillWait::new() }, None),
+        };
+        self.phase = next;
+        self.output(Command::Resync, event, telemetry)
+    }
+
+    /// The phase that follows a finished pulse test.
+    fn after_detection(&self, d: &Detection<T>) -> Phase<T> {
+        let Some(angle) = d.angle() else {
+            let reason = FaultReason::AmbiguousPolarity { margin: d.polarity.margin };
+            return Phase::Fault { reason, wait: StandstillWait::new() };
+        };
+        let floor = self.settings.ekf.min_seed_sigma;
+        let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor_noise), floor);
+        let seed = Seed { angle, sigma, omega: T::zero() };
+        match self.settings.commission {
+            None => Phase::Seed(seed),
+            Some(c) => {
+                let ts = self.settings.sample_time();
+                match ResistanceMeasurement::new(angle, c, ts, self.settings.monitor.overcurrent) {
+                    Ok(m) => Phase::Commission(m),
+                    // Settings were validated at construction; a detected angle is finite.
+                    Err(_) => Phase::Seed(seed),
+                }
+            }
+        }
+    }
+
+    fn commission_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        let Phase::Commission(m) = &mut self.phase else { unreachable!() };
+        if let Some(reason) = sample_fault(s.dc_voltage, s.dt) {
+            return self.fault_now(reason, i_ab);
+        }
+        let angle = m.angle();
+        let out = match m.step(&mut self.foc, s.currents, s.dc_voltage) {
+            Ok(out) => out,
+            Err(reason) => return self.fault_now(reason, i_ab),
+        };
+        let estimate = Estimate { theta: angle, omega: T::zero(), nis: None };
+        let (command, telemetry) = match out {
+            Some(o) => (command_of(&o), telemetry_of(&o, estimate, i_ab)),
+            None => (Command::zero_voltage(), Telemetry { estimate, i_ab, ..Telemetry::default() }),
+        };
+        let Some(done) = m.estimate().copied().filter(|_| m.is_complete()) else {
+            return self.output(command, None, telemetry);
+        };
+        let sigma = self.detection.map_or(self.settings.ekf.min_seed_sigma, |d| {
+            Float::max(
+                detection_sigma(&d, &self.detector, self.settings.sensor_noise),
+                self.settings.ekf.min_seed_sigma,
+            )
+        });
+        let motor =
+            pmsm_model::params::MotorParams::new(MotorSpec { rs: done.rs, ..self.settings.motor.spec() });
+        let accepted = motor.ok().filter(|p| self.estimator.set_motor(p).is_ok());
+        let Some(motor) = accepted else {
+            let reason = FaultReason::ResistanceMeasurement {
+                rs: done.rs,
+                current_span: done.i_d[1] - done.i_d[0],
+                commanded_span: T::of(2.0) * (done.i_d[1] - done.i_d[0]),
+            };
+            return self.fault_now(reason, i_ab);
+        };
+        self.settings.motor = motor;
+        self.phase = Phase::Seed(Seed { angle, sigma, omega: T::zero() });
+        self.output(command, Some(Event::Commissioned(done)), telemetry)
+    }
+
+    /// Seeds the estimator, clears the loops and enters the run phase.
+    fn start(&mut self, seed: Seed<T>) -> Result<(), crate::estimator::EstimatorErrorKind> {
+        self.estimator.seed(seed).map_err(|e| e.kind())?;
         self.foc.reset();
-        self.monitor.clear();
+        self.divergence.clear();
+        self.commanded = None;
+        self.driving = false;
         self.phase = Phase::Run;
         Ok(())
     }
 
-    /// Seeds the filter from [`Phase::Seed`] with the detected angle and its standard deviation.
-    ///
-    /// # Errors
-    /// [`DriveError::Phase`] outside [`Phase::Seed`].
-    pub fn seed_detected(&mut self) -> Result<(), DriveError> {
-        match self.phase {
-            Phase::Seed { angle, sigma } => self.seed(T::of(angle), T::of(sigma)),
-            _ => Err(DriveError::Phase { operation: "seed from the detection", phase: self.phase.kind() }),
-        }
-    }
-
-    /// The standstill resistance measurement along the detected d axis, with this drive's controller
-    /// and overcurrent limit: run it (one [`ResistanceCommissioning::step`] per `Ts`) before
-    /// [`seed_detected`](Self::seed_detected), then give its estimate to
-    /// [`set_model_resistance`](Self::set_model_resistance). See [`crate::commission`].
-    ///
-    /// # Errors
-    /// [`DriveError::Phase`] outside [`Phase::Seed`]; [`DriveError::Config`] (`commission.settings.*`) for
-    /// invalid settings.
-    pub fn commissioning(
-        &self,
-        settings: CommissionSettings<T>,
-    ) -> Result<ResistanceCommissioning<T>, DriveError> {
-        let Phase::Seed { angle, .. } = self.phase else {
-            return Err(DriveError::Phase { operation: "commission", phase: self.phase.kind() });
-        };
-        let c = &self.config;
-        ResistanceCommissioning::new(c.foc, T::of(angle), settings, c.monitor.overcurrent)
-            .map_err(|e| e.within("commission").into())
-    }
-
-    /// Replaces the stator resistance of the EKF's motor model (and of [`config`](Self::config)`.model`)
-    /// by `rs` ohms, e.g. the result of [`commissioning`](Self::commissioning). Allowed before the
-    /// filter runs, in `Detect` and `Seed`.
-    ///
-    /// ```
-    /// use sensorless_drive::{ControllerConfig, SensorlessDrive};
-    /// let mut drive = SensorlessDrive::new(ControllerConfig::<f64>::chbeb2009())?;
-    /// drive.set_model_resistance(1.82)?;
-    /// assert_eq!(drive.config().model.rs(), 1.82);
-    /// let e = drive.set_model_resistance(-1.0).unwrap_err().to_string();
-    /// assert_eq!(e, "invalid setting `model.rs` = -1: expected finite and > 0");
-    /// # Ok::<(), sensorless_drive::DriveError>(())
-    /// ```
-    ///
-    /// # Errors
-    /// [`DriveError::Phase`] in `Run` or `Fault`; [`DriveError::Config`] (`model.rs`) for a value the
-    /// motor parameters reject.
-    pub fn set_model_resistance(&mut self, rs: T) -> Result<(), DriveError> {
-        if !matches!(self.phase.kind(), PhaseKind::Detect | PhaseKind::Seed) {
-            return Err(DriveError::Phase {
-                operation: "set the model resistance",
-                phase: self.phase.kind(),
-            });
-        }
-        let err = |e: pmsm_model::FieldError| ConfigError::from(e).within("model");
-        let model = MotorParams::new(MotorSpec { rs, ..self.config.model.spec() }).map_err(err)?;
-        self.model = PmsmModel::new(&model, self.config.ekf.discretisation)
-            .map_err(|e| ConfigError::from(e).within("ekf"))?;
-        self.config.model = model;
-        Ok(())
-    }
-
-    /// Leaves [`Phase::Fault`] for [`Phase::Detect`] (the machine must be at standstill again).
-    ///
-    /// # Errors
-    /// [`DriveError::Phase`] outside [`Phase::Fault`].
-    pub fn restart(&mut self) -> Result<(), DriveError> {
-        self.expect(PhaseKind::Fault, "restart")?;
-        self.phase = Phase::Detect;
-        self.detection = None;
-        Ok(())
-    }
-
-    /// Forces [`Phase::Fault`] with `reason` (an external trip).
-    pub fn trip(&mut self, reason: FaultReason) {
-        self.phase = Phase::Fault(reason);
-    }
-
-    fn expect(&self, kind: PhaseKind, operation: &'static str) -> Result<(), DriveError> {
-        if self.phase.kind() == kind {
-            Ok(())
-        } else {
-            Err(DriveError::Phase { operation, phase: self.phase.kind() })
-        }
-    }
-
-    /// The output that holds the machine at zero voltage.
-    fn safe_output(&self, i_ab: AlphaBeta<T>) -> StepOutput<T> {
-        let x = self.ekf.state();
-        StepOutput { i_ab, theta: x[3], omega: x[2], ..StepOutput::safe() }
-    }
-
-    /// One control period: measured phase currents `i_abc` (A) at the sampling instant and the speed
-    /// reference `speed_ref` (electrical rad/s). Returns the duties to hold until the next sample. A
-    /// fault detected here moves the drive to [`Phase::Fault`] and returns the safe output.
-    pub fn step(&mut self, i_abc: Abc<T>, speed_ref: T) -> StepOutput<T> {
-        let i_ab = i_abc.to_alpha_beta();
-        if self.phase != Phase::Run {
-            return self.safe_output(i_ab);
-        }
-        if let Some(reason) = current_fault(i_abc, self.config.monitor.overcurrent) {
-            self.phase = Phase::Fault(reason);
-            return self.safe_output(i_ab);
-        }
-        let z = SVector::<T, 2>::new(i_ab.alpha, i_ab.beta);
-        let innovation = match self.ekf.update(&self.model, &z) {
-            Ok(inn) => inn,
-            Err(e) => return self.numerical_fault(e.to_string(), i_ab),
-        };
-        self.monitor.push(innovation.nis);
-        if let Some(mean) = self.monitor.mean()
-            && mean > self.config.monitor.nis_limit
+    #[inline]
+    fn run_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>, event: Option<Event<T>>) -> Output<T> {
+        if let Some(reason) = current_fault(s.currents, self.settings.monitor.overcurrent)
+            .or_else(|| sample_fault(s.dc_voltage, s.dt))
         {
-            let limit = self.config.monitor.nis_limit.to_f64();
-            self.phase = Phase::Fault(FaultReason::Divergence { mean_nis: mean.to_f64(), limit });
-            return self.safe_output(i_ab);
+            return self.fault_now(reason, i_ab);
         }
-        let x = *self.ekf.state();
-        let (theta, omega) = (x[3], x[2]);
-        let foc = match self.foc.step(FocInput { i_ab, theta, omega, speed_ref }) {
-            Ok(out) => out,
-            Err(e) => return self.numerical_fault(e.to_string(), i_ab),
+        // The voltage of the period that just ended: the command's, or what the ticks applied.
+        let v_ab = if self.driving {
+            self.commanded.or_else(|| self.foc.current_controller().applied_voltage())
+        } else {
+            None
         };
-        let u = SVector::<T, 2>::new(foc.v_ab.alpha, foc.v_ab.beta);
-        if let Err(e) = self.ekf.predict(&self.model, &u, self.config.foc.sample_time) {
-            return self.numerical_fault(e.to_string(), i_ab);
+        let estimate = match self.estimator.update(&EstimatorInput { i_ab, v_ab, dt: s.dt }) {
+            Ok(e) => e,
+            Err(e) => return self.fault_now(FaultReason::Estimator(e.kind()), i_ab),
+        };
+        if let Some(reason) = estimate.nis.and_then(|nis| self.divergence.push(nis)) {
+            return self.fault_now(reason, i_ab);
         }
-        StepOutput {
-            duties: foc.duties,
-            v_ab: foc.v_ab,
+        let input = FocInput {
             i_ab,
-            i_dq: foc.i_dq,
-            i_dq_ref: foc.i_dq_ref,
-            theta,
-            omega,
-            nis: innovation.nis,
-        }
+            theta: estimate.theta,
+            omega: estimate.omega,
+            speed_ref: self.speed_ref,
+            dc_voltage: s.dc_voltage,
+        };
+        let out = match self.foc.step(input) {
+            Ok(out) => out,
+            Err(e) => return self.fault_now(FaultReason::Controller(e.kind()), i_ab),
+        };
+        self.commanded = out.v_ab;
+        self.driving = true;
+        self.output(command_of(&out), event, telemetry_of(&out, estimate, i_ab))
     }
 
-    fn numerical_fault(&mut self, message: String, i_ab: AlphaBeta<T>) -> StepOutput<T> {
-        self.phase = Phase::Fault(FaultReason::Numerical { message });
-        self.safe_output(i_ab)
+    fn fault_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        let policy = self.settings.restart;
+        let Phase::Fault { wait, .. } = &mut self.phase else { unreachable!() };
+        if wait.ready(&policy) && self.restarts < policy.max_restarts {
+            self.restarts += 1;
+            self.begin_detection();
+            let out = self.detect_step(s);
+            return Output { event: Some(Event::Restarted), ..out };
+        }
+        wait.sample(&policy, s.currents, self.settings.sample_time());
+        self.output(Command::zero_voltage(), None, self.idle_telemetry(i_ab))
+    }
+
+    /// Enters the fault phase with `reason` at this step: zero voltage, and the standstill wait starts
+    /// with this step's currents.
+    fn fault_now(&mut self, reason: FaultReason<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        let mut wait = StandstillWait::new();
+        wait.sample(&self.settings.restart, i_ab.to_abc(), self.settings.sample_time());
+        self.phase = Phase::Fault { reason, wait };
+        self.output(Command::zero_voltage(), None, self.idle_telemetry(i_ab))
+    }
+
+    fn idle_telemetry(&self, i_ab: AlphaBeta<T>) -> Telemetry<T> {
+        let estimate = Estimate { nis: None, ..self.estimator.estimate() };
+        Telemetry { estimate, i_ab, ..Telemetry::default() }
+    }
+
+    fn output(&self, command: Command<T>, event: Option<Event<T>>, telemetry: Telemetry<T>) -> Output<T> {
+        Output { command, phase: self.phase.kind(), event, fault: None, telemetry }
     }
 }
 
-/// The fault, if any, in measured phase currents `i_abc` (A): a non-finite sample, or a phase above
-/// `limit` (A).
-#[inline]
-pub(crate) fn current_fault<T: Scalar>(i_abc: Abc<T>, limit: T) -> Option<FaultReason> {
-    if !i_abc.to_array().iter().all(|i| Float::is_finite(*i)) {
-        return Some(FaultReason::Numerical { message: format!("measured phase currents {i_abc:?}") });
+impl<T: Scalar, E: Estimator<T>, C: CurrentControl<T>> Drive<T, E, C> {
+    /// Replaces the motor the estimator believes in, before it runs (a commissioning result obtained
+    /// elsewhere). Allowed in the detect phase.
+    ///
+    /// # Errors
+    /// [`DriveError::Phase`] outside the detect phase; [`DriveError::Config`] (`motor.*`) for parameters
+    /// the estimator refuses.
+    pub fn set_motor(&mut self, motor: pmsm_model::params::MotorParams<T>) -> Result<(), DriveError> {
+        if self.phase.kind() != PhaseKind::Detect {
+            return Err(DriveError::Phase { operation: "set the motor", phase: self.phase.kind() });
+        }
+        self.estimator.set_motor(&motor).map_err(|_| {
+            DriveError::Config(pmsm_model::FieldError::new(
+                "motor",
+                f64::NAN,
+                "parameters the estimator accepts",
+            ))
+        })?;
+        self.settings.motor = motor;
+        Ok(())
     }
-    let peak = Float::max(Float::max(Float::abs(i_abc.a), Float::abs(i_abc.b)), Float::abs(i_abc.c));
-    (peak > limit).then(|| FaultReason::Overcurrent { current: peak.to_f64(), limit: limit.to_f64() })
+}
+
+fn command_of<T: Scalar>(out: &FocOutput<T>) -> Command<T> {
+    match out.actuation {
+        Actuation::Duties(d) => Command::Duties(d),
+        Actuation::Switching => Command::Switching,
+    }
+}
+
+fn telemetry_of<T: Scalar>(out: &FocOutput<T>, estimate: Estimate<T>, i_ab: AlphaBeta<T>) -> Telemetry<T> {
+    Telemetry { estimate, i_ab, i_dq: out.i_dq, i_dq_ref: out.i_dq_ref, v_ab: out.v_ab }
 }
 
 /// Standard deviation (rad) of the detected angle due to sensor noise `noise_rms` (A rms per phase).

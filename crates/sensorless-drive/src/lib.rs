@@ -1,37 +1,69 @@
-//! Sensorless speed control of a salient-pole PMSM: the EKF's motor model, the start-up state machine
-//! (pulse detection → EKF seeding → closed loop), the control step and the simulated scenarios.
+//! The core of a sensorless salient-PMSM drive: what runs on the board, every control period.
 //!
-//! - [`model`]: the PMSM process and measurement models on the `ekf` crate's traits.
-//! - [`commission`]: the optional standstill measurement of `Rs` between the pulse test and the seed.
-//! - [`drive`]: the state machine and the per-sample control step (EKF + FOC + modulation), generic over
-//!   `f32`/`f64`, usable on its own with real hardware behind the `pulse_position::Probe` seam.
-//! - [`config`], [`scenario`], [`run`](mod@run): the simulated drive, what a run does, and the runner that
-//!   returns a [`Trace`] (per-sample [`Record`]s and a [`Summary`]).
+//! One call per sampling instant, [`Drive::step`], takes what a board measures — phase currents, the
+//! DC-link voltage, the time since the previous call, the answer to the last test pulse — and returns
+//! what the power stage must do until the next call ([`Command`]: duties, switch states from a fast
+//! current loop, a test pulse, a carrier restart, gates off) with the phase, an event and telemetry.
+//! The start-up sequence is a state machine: the pulse test at standstill, an optional resistance
+//! measurement, the seed, the sensorless closed loop, and the fault phase with its restart policy.
+//!
+//! - [`drive`]: the state machine and the step (`Drive`, `Sample`, `Command`, `Output`).
+//! - [`estimator`]: the estimator seam (`Estimator`) and the EKF behind it (`EkfEstimator`).
+//! - [`model`]: the EKF's motor models, generic over the state dimension (`MotorModel`; the 4-state
+//!   `PmsmModel`), and the filter's noise settings.
+//! - [`board`]: the board seam (`PowerStage`) and [`Drive::service`], what a PWM interrupt calls.
+//! - [`commission`]: the standstill resistance measurement.
+//! - [`protection`] and [`fault`]: the checks that stop the drive, the restart policy, and the reasons
+//!   as plain data.
+//! - [`settings`]: everything the drive is told, validated once at construction.
+//!
+//! The current controller is a seam of `foc-controller` (`CurrentControl`: the dq PI by default, or the
+//! abc hysteresis controller). `no_std` without the default `std` feature (enable `libm`), generic over
+//! `f32`/`f64`, no allocation. The simulation harness that runs this core against the plant model is the
+//! separate `sensorless-sim` crate.
 //!
 //! ```
-//! use sensorless_drive::{DriveConfig, Scenario, run};
-//! let mut s = Scenario::paper();
-//! s.duration = 0.1;
-//! let trace = run(&DriveConfig::chbeb2009(), &s)?;
-//! let d = &trace.summary.detections[0];
-//! assert!(d.error_deg.unwrap().abs() < 10.0); // the pulse test found the rotor
-//! assert!(trace.records.last().unwrap().speed_rpm > 500.0); // and the drive started
+//! use pmsm_model::frames::Abc;
+//! use sensorless_drive::{Command, Drive, DriveSettings, PhaseKind, PulseResponse, Sample};
+//!
+//! let mut drive = Drive::new(DriveSettings::<f32>::chbeb2009())?;
+//! let idle = Sample { dc_voltage: 316.0, dt: 500e-6, ..Sample::default() };
+//! // At standstill the drive starts with the pulse test: the first command is a test pulse.
+//! let out = drive.step(&idle);
+//! let Command::Pulse(pulse) = out.command else { panic!("{:?}", out.command) };
+//! assert_eq!(out.phase, PhaseKind::Detect);
+//! assert_eq!(pulse.duration, 30e-6);
+//! // A board that cannot apply it says so, and the drive stops with the reason.
+//! let failed = Sample { pulse: Some(PulseResponse::Failed(pulse_position::ProbeErrorKind::Hardware)), ..idle };
+//! assert_eq!(drive.step(&failed).phase, PhaseKind::Fault);
 //! # Ok::<(), sensorless_drive::DriveError>(())
 //! ```
+#![cfg_attr(not(feature = "std"), no_std)]
+
+pub mod board;
 pub mod commission;
-pub mod config;
 pub mod drive;
 mod error;
+pub mod estimator;
+pub mod fault;
 pub mod model;
-pub mod run;
-pub mod scenario;
+pub mod protection;
+pub mod settings;
 
-pub use commission::{CommissionSettings, ResistanceCommissioning, ResistanceEstimate};
-pub use config::{DEAD_TIME_BAND, DriveConfig, Magnetics, PlantOptions};
-pub use drive::{ControllerConfig, EkfTuning, FaultReason, MonitorConfig, Phase, PhaseKind, SensorlessDrive};
-pub use error::{ConfigError, DriveError};
-pub use run::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace, run};
-pub use scenario::{Mismatch, Scenario, Start};
+pub use board::{Measurement, PowerStage, PowerStageError, PowerStageErrorKind, ServiceError};
+pub use commission::{CommissionSettings, ResistanceEstimate, ResistanceMeasurement};
+pub use drive::{
+    Command, DefaultEstimator, Drive, Event, Output, PulseRequest, PulseResponse, Sample, Telemetry,
+};
+pub use error::DriveError;
+pub use estimator::{
+    EkfEstimator, EkfEstimatorError, Estimate, Estimator, EstimatorError, EstimatorErrorKind, EstimatorInput,
+    Seed,
+};
+pub use fault::{DetectionFailure, FaultReason, PhaseKind};
+pub use model::{Discretisation, EkfTuning, MotorModel, PmsmModel, Scalar};
+pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy};
+pub use settings::DriveSettings;
 
 // The README's examples run as doctests.
 #[cfg(doctest)]

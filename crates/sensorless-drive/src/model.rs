@@ -13,15 +13,18 @@
 //!
 //! **Jacobian.** [`ProcessModel::process_jacobian`] is the exact derivative of the discrete map actually
 //! used (forward-mode differentiation through the RK4 stages), not of the continuous model; the tests
-//! check it against the `ekf` crate's central differences.
-
-use core::cell::Cell;
+//! check it against the `ekf` crate's central differences. The filter gets the prediction and the
+//! Jacobian from one call, [`ProcessModel::predict_with_jacobian`], which walks the stages once.
+//!
+//! [`MotorModel`] is what the drive's EKF needs of a model whatever its state dimension; [`PmsmModel`]
+//! is its 4-state instance, and [`EkfTuning`] the noise settings that give its `Q`, `R` and seed
+//! covariance.
 
 use ekf::{MeasurementModel, ProcessModel};
 use nalgebra::{RealField, SMatrix, SVector};
-use pmsm_model::Real;
 use pmsm_model::frames::wrap_2pi;
 use pmsm_model::params::MotorParams;
+use pmsm_model::{FieldError, Real};
 
 /// The scalar of the drive's filter and controller: `f32` or `f64` (both [`Real`] and nalgebra's
 /// [`RealField`]).
@@ -43,6 +46,9 @@ pub enum Discretisation {
 
 /// The largest number of RK4 sub-steps accepted per sample.
 pub const MAX_SUBSTEPS: u8 = 16;
+
+/// What [`Discretisation::Rk4`]'s `substeps` must be (in the words of a [`FieldError`]).
+const SUBSTEPS_RANGE: &str = "1 to 16 (MAX_SUBSTEPS)";
 
 impl Default for Discretisation {
     /// Two RK4 sub-steps: 30° electrical per sub-step at 4000 rpm (see `docs/results.md`).
@@ -104,45 +110,15 @@ pub struct PmsmModel<T: Copy> {
     delta: T,
     inv_det: T,
     discretisation: Discretisation,
-    /// The last `(x, u, dt) → f(x, u, dt)` computed with the Jacobian: the filter asks for the Jacobian
-    /// and then for the prediction at the same point, and the second call reuses the first.
-    last: Cell<Option<Evaluation<T>>>,
 }
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Evaluation<T> {
-    x: [T; 4],
-    u: [T; 2],
-    dt: T,
-    y: [T; 4],
-}
-
-/// A discretisation that cannot be used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct DiscretisationError {
-    /// The rejected number of sub-steps.
-    pub substeps: u8,
-}
-
-impl core::fmt::Display for DiscretisationError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "ekf.discretisation.substeps = {} is invalid: expected 1 to {MAX_SUBSTEPS}", self.substeps)
-    }
-}
-
-impl std::error::Error for DiscretisationError {}
 
 impl<T: Real> PmsmModel<T> {
     /// The model of motor `p` (only `Rs`, `Ld`, `Lq`, `ψf` are used) with the given discretisation.
     ///
     /// # Errors
-    /// [`DiscretisationError`] for RK4 with 0 or more than [`MAX_SUBSTEPS`] sub-steps.
-    pub fn new(p: &MotorParams<T>, discretisation: Discretisation) -> Result<Self, DiscretisationError> {
-        if let Discretisation::Rk4 { substeps } = discretisation
-            && !(1..=MAX_SUBSTEPS).contains(&substeps)
-        {
-            return Err(DiscretisationError { substeps });
-        }
+    /// `discretisation.substeps` for RK4 with 0 or more than [`MAX_SUBSTEPS`] sub-steps.
+    pub fn new(p: &MotorParams<T>, discretisation: Discretisation) -> Result<Self, FieldError> {
+        discretisation.validate()?;
         let half = T::of(0.5);
         Ok(Self {
             rs: p.rs(),
@@ -153,7 +129,6 @@ impl<T: Real> PmsmModel<T> {
             delta: (p.ld() - p.lq()) * half,
             inv_det: T::one() / (p.ld() * p.lq()),
             discretisation,
-            last: Cell::new(None),
         })
     }
 
@@ -323,21 +298,26 @@ impl<T: Real> PmsmModel<T> {
 impl<T: Scalar> ProcessModel<T, 4, 2> for PmsmModel<T> {
     #[inline]
     fn predict(&self, x: &SVector<T, 4>, u: &SVector<T, 2>, dt: T) -> SVector<T, 4> {
-        let (x, u) = ([x[0], x[1], x[2], x[3]], [u[0], u[1]]);
-        let y = match self.last.get() {
-            Some(e) if e.x == x && e.u == u && e.dt == dt => e.y,
-            _ => self.propagate(x, u, dt, None),
-        };
+        let y = self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, None);
         SVector::<T, 4>::new(y[0], y[1], y[2], wrap_2pi(y[3]))
     }
 
     #[inline]
     fn process_jacobian(&self, x: &SVector<T, 4>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, 4, 4> {
+        self.predict_with_jacobian(x, u, dt).1
+    }
+
+    /// The prediction and the exact Jacobian of the discrete map from one pass through the RK4 stages.
+    #[inline]
+    fn predict_with_jacobian(
+        &self,
+        x: &SVector<T, 4>,
+        u: &SVector<T, 2>,
+        dt: T,
+    ) -> (SVector<T, 4>, SMatrix<T, 4, 4>) {
         let mut j = [[T::zero(); 4]; 4];
-        let (x, u) = ([x[0], x[1], x[2], x[3]], [u[0], u[1]]);
-        let y = self.propagate(x, u, dt, Some(&mut j));
-        self.last.set(Some(Evaluation { x, u, dt, y }));
-        SMatrix::<T, 4, 4>::from_fn(|r, c| j[r][c])
+        let y = self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, Some(&mut j));
+        (SVector::<T, 4>::new(y[0], y[1], y[2], wrap_2pi(y[3])), SMatrix::<T, 4, 4>::from_fn(|r, c| j[r][c]))
     }
 }
 
@@ -351,6 +331,142 @@ impl<T: Scalar> MeasurementModel<T, 4, 2> for PmsmModel<T> {
     fn measurement_jacobian(&self, _x: &SVector<T, 4>) -> SMatrix<T, 2, 4> {
         let (o, z) = (T::one(), T::zero());
         SMatrix::<T, 2, 4>::new(o, z, z, z, z, o, z, z)
+    }
+}
+
+/// A motor model the drive's EKF runs on: `N` states that hold the electrical angle and speed among
+/// others, the αβ voltage as input and the αβ currents as measurement.
+///
+/// The 4-state [`PmsmModel`] is one instance; a model that adds states (load torque, resistance, flux
+/// linkage) is another, and runs in the same [`EkfEstimator`](crate::EkfEstimator) through the
+/// [`Estimator`](crate::Estimator) seam without any change to the drive.
+pub trait MotorModel<T: Scalar, const N: usize>: ProcessModel<T, N, 2> + MeasurementModel<T, N, 2> {
+    /// Index of the electrical angle θ (rad) in the state.
+    const ANGLE: usize;
+    /// Index of the electrical speed ω (rad/s) in the state.
+    const SPEED: usize;
+
+    /// The state of a seed: no current, electrical angle `angle` (rad) and speed `omega` (rad/s); any
+    /// further state at its nominal value.
+    fn seed_state(&self, angle: T, omega: T) -> SVector<T, N>;
+
+    /// The process noise `Q` per sample for `tuning`.
+    fn process_noise(&self, tuning: &EkfTuning<T>) -> SMatrix<T, N, N>;
+
+    /// The covariance of a seed whose angle has standard deviation `sigma` (rad).
+    fn seed_covariance(&self, tuning: &EkfTuning<T>, sigma: T) -> SMatrix<T, N, N>;
+
+    /// Replaces the motor the model believes in (a commissioning result); on error nothing changes.
+    ///
+    /// # Errors
+    /// The [`FieldError`] of a parameter the model cannot use.
+    fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), FieldError>;
+}
+
+/// Noise and initial-uncertainty settings of the EKF (per sample; variances).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfTuning<T> {
+    /// How the motor model is discretised.
+    pub discretisation: Discretisation,
+    /// Process noise of each current, A² per sample (covers voltage errors: dead time, PWM, Vdc).
+    pub q_current: T,
+    /// Process noise of the speed, (rad/s)² per sample: the random walk that stands for the unknown load.
+    pub q_speed: T,
+    /// Process noise of the angle, rad² per sample.
+    pub q_angle: T,
+    /// Measurement noise of each of iα, iβ, A².
+    pub r_current: T,
+    /// Initial variance of the currents, A².
+    pub p0_current: T,
+    /// Initial variance of the speed, (rad/s)² (the drive starts from standstill).
+    pub p0_speed: T,
+    /// Smallest standard deviation given to a seeded angle, rad (covers the detector's systematic error).
+    pub min_seed_sigma: T,
+}
+
+impl<T: Scalar> EkfTuning<T> {
+    /// The tuning used throughout the project for the built-in motor, with measurement noise for a sensor
+    /// of `noise_rms` amperes rms per phase and ADC step `lsb` amperes. The Clarke transform of three
+    /// independent phase errors gives iα and iβ a variance of 2/3 of the phase variance each.
+    ///
+    /// ```
+    /// let t = sensorless_drive::EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0);
+    /// assert!(t.validate().is_ok());
+    /// assert!((t.r_current - (0.02f64.powi(2) + (40.0f64 / 4096.0).powi(2) / 12.0) * 2.0 / 3.0).abs() < 1e-15);
+    /// ```
+    pub fn chbeb2009(noise_rms: T, lsb: T) -> Self {
+        let phase_var = noise_rms * noise_rms + lsb * lsb / T::of(12.0);
+        Self {
+            discretisation: Discretisation::default(),
+            q_current: T::of(4e-4),
+            q_speed: T::of(4.0),
+            q_angle: T::of(1e-6),
+            r_current: num_traits::Float::max(phase_var * T::of(2.0 / 3.0), T::of(1e-8)),
+            p0_current: T::of(1e-2),
+            p0_speed: T::of(1.0),
+            min_seed_sigma: T::of(5f64.to_radians()),
+        }
+    }
+
+    /// The measurement noise `R = r_current · I` of the two measured currents.
+    pub fn measurement_noise(&self) -> SMatrix<T, 2, 2> {
+        SMatrix::from_diagonal_element(self.r_current)
+    }
+
+    /// Checks every setting; the error names the field.
+    ///
+    /// # Errors
+    /// A [`FieldError`] for a variance that is negative or not finite (`r_current`, `p0_*` and
+    /// `min_seed_sigma` must be positive), or for the discretisation.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        use pmsm_model::error::{non_negative, positive};
+        non_negative("q_current", self.q_current)?;
+        non_negative("q_speed", self.q_speed)?;
+        non_negative("q_angle", self.q_angle)?;
+        positive("r_current", self.r_current)?;
+        positive("p0_current", self.p0_current)?;
+        positive("p0_speed", self.p0_speed)?;
+        positive("min_seed_sigma", self.min_seed_sigma)?;
+        self.discretisation.validate()
+    }
+}
+
+impl Discretisation {
+    /// Checks the number of sub-steps.
+    ///
+    /// # Errors
+    /// `discretisation.substeps` for RK4 with 0 or more than [`MAX_SUBSTEPS`] sub-steps.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        match *self {
+            Discretisation::Rk4 { substeps } if !(1..=MAX_SUBSTEPS).contains(&substeps) => {
+                Err(FieldError::new("discretisation.substeps", f64::from(substeps), SUBSTEPS_RANGE))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl<T: Scalar> MotorModel<T, 4> for PmsmModel<T> {
+    const ANGLE: usize = 3;
+    const SPEED: usize = 2;
+
+    fn seed_state(&self, angle: T, omega: T) -> SVector<T, 4> {
+        SVector::<T, 4>::new(T::zero(), T::zero(), omega, wrap_2pi(angle))
+    }
+
+    /// `diag(q_current, q_current, q_speed, q_angle)`.
+    fn process_noise(&self, t: &EkfTuning<T>) -> SMatrix<T, 4, 4> {
+        SMatrix::from_diagonal(&SVector::<T, 4>::new(t.q_current, t.q_current, t.q_speed, t.q_angle))
+    }
+
+    /// `diag(p0_current, p0_current, p0_speed, σ²)`.
+    fn seed_covariance(&self, t: &EkfTuning<T>, sigma: T) -> SMatrix<T, 4, 4> {
+        SMatrix::from_diagonal(&SVector::<T, 4>::new(t.p0_current, t.p0_current, t.p0_speed, sigma * sigma))
+    }
+
+    fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), FieldError> {
+        *self = Self::new(motor, self.discretisation)?;
+        Ok(())
     }
 }
 
@@ -387,7 +503,8 @@ mod tests {
         let p = MotorParams::<f64>::chbeb2009();
         for n in [0, MAX_SUBSTEPS + 1] {
             let e = PmsmModel::new(&p, Discretisation::Rk4 { substeps: n }).unwrap_err();
-            assert_eq!(e.substeps, n);
+            assert_eq!(e.field, "discretisation.substeps");
+            assert_eq!(e.value, f64::from(n));
         }
     }
 }

@@ -1,75 +1,21 @@
-//! The standstill resistance measurement on the simulated drive (switching inverter, saturating motor,
-//! 20 mA rms noise, 12-bit ADC): accuracy, time and rotor movement over the rotor angle, with and
-//! without dead time. Run with `-- --nocapture` to see the figures `docs/results.md` reports.
+//! The standstill resistance measurement with hand-made samples: what a broken winding does.
 
-mod common;
-
-use common::parallel_map;
-use foc_controller::FocConfig;
+use foc_controller::{FocConfig, FocController};
 use pmsm_model::frames::Abc;
-use sensorless_drive::{
-    CommissionSettings, CommissioningSummary, ControllerConfig, DriveConfig, DriveError, FaultReason,
-    PhaseKind, ResistanceCommissioning, Scenario, SensorlessDrive, run,
-};
-
-/// Pulse test and resistance measurement from standstill at `deg` electrical on `cfg`; the first
-/// measurement's summary.
-fn measure(cfg: &DriveConfig, deg: f64) -> CommissioningSummary {
-    let mut sc = Scenario::standstill(deg.to_radians(), false);
-    sc.duration = 0.06;
-    let t = run(cfg, &sc).unwrap();
-    assert_eq!(t.summary.final_phase, PhaseKind::Run, "{deg}°: {:?}", t.summary.faults);
-    t.summary.commissionings[0]
-}
-
-#[test]
-fn measured_resistance_over_the_rotor_angle() {
-    let settings = CommissionSettings::chbeb2009();
-    let mut nominal = DriveConfig::chbeb2009();
-    nominal.commission_resistance = Some(settings);
-    let dead_time = nominal.clone().with_dead_time(1e-6).unwrap();
-    let true_rs = nominal.motor.rs();
-    for (name, cfg) in [("no dead time", &nominal), ("1 µs dead time, compensated", &dead_time)] {
-        let angles: Vec<(u64, f64)> = (0..72).map(|k| (k, f64::from(k as u32 * 5))).collect();
-        let results = parallel_map(&angles, |&(k, deg)| {
-            let mut cfg = cfg.clone();
-            cfg.seed = k + 1;
-            measure(&cfg, deg)
-        });
-        let errors: Vec<f64> = results.iter().map(|c| c.rs.unwrap() / true_rs - 1.0).collect();
-        let n = errors.len() as f64;
-        let mean = errors.iter().sum::<f64>() / n;
-        let std = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
-        let worst = errors.iter().fold(0.0f64, |w, e| w.max(e.abs()));
-        let moved = results.iter().fold(0.0f64, |w, c| w.max(c.rotor_movement_mech_deg));
-        println!(
-            "{name}: Rs error {:+.3} % ± {:.3} %, worst {:.3} %, time {:.1} ms, worst rotor movement \
-             {moved:.4}° mech",
-            100.0 * mean,
-            100.0 * std,
-            100.0 * worst,
-            1e3 * results[0].duration
-        );
-        // The noise of 16 averaged samples per level, without a systematic error: a 1 % error of Rs
-        // shifts the speed held at rated torque by 2–2.5 rpm.
-        assert!(mean.abs() < 0.003, "{name}: mean error {mean}");
-        assert!(worst < 0.015, "{name}: worst error {worst}");
-        assert!(moved < 0.6, "{name}: the rotor moved {moved}° mech");
-        for c in &results {
-            assert!((c.duration - settings.duration(cfg.sample_time())).abs() < 1e-9, "{}", c.duration);
-            assert!((c.model_rs - true_rs).abs() < 1e-12);
-        }
-    }
-}
+use sensorless_drive::{CommissionSettings, FaultReason, ResistanceMeasurement};
 
 #[test]
 fn no_current_response_is_a_fault_that_names_the_span() {
-    let settings = CommissionSettings::chbeb2009();
-    let mut c = ResistanceCommissioning::new(FocConfig::chbeb2009(), 0.3, settings, 18.0).unwrap();
+    let mut foc = FocController::new(FocConfig::chbeb2009()).unwrap();
+    let mut m = ResistanceMeasurement::new(0.3, CommissionSettings::chbeb2009(), 500e-6, 18.0).unwrap();
     // An open winding: the measured current stays at zero whatever the voltage.
     let fault = loop {
-        match c.step(Abc::new(0.0, 0.0, 0.0)) {
-            Ok(out) => assert!(out.duties.to_array().iter().all(|d| (0.0..=1.0).contains(d))),
+        match m.step(&mut foc, Abc::new(0.0, 0.0, 0.0), 316.0) {
+            Ok(Some(out)) => assert!(
+                out.v_dq.is_some_and(|v: pmsm_model::frames::Dq<f64>| v.d.abs() > 0.0)
+                    || out.i_dq_ref.d == 0.0
+            ),
+            Ok(None) => panic!("completed without a current"),
             Err(f) => break f,
         }
     };
@@ -77,17 +23,14 @@ fn no_current_response_is_a_fault_that_names_the_span() {
         panic!("{fault:?}")
     };
     assert_eq!((current_span, commanded_span), (0.0, 4.0));
-    assert!(c.estimate().is_none());
+    assert!(m.estimate().is_none());
 }
 
 #[test]
-fn commissioning_is_only_offered_with_a_detected_angle() {
-    let mut drive = SensorlessDrive::new(ControllerConfig::<f64>::chbeb2009()).unwrap();
-    let e = drive.commissioning(CommissionSettings::chbeb2009()).unwrap_err();
-    assert!(matches!(e, DriveError::Phase { phase: PhaseKind::Detect, .. }), "{e:?}");
-    drive.seed(0.0, 0.1).unwrap();
-    assert!(drive.set_model_resistance(1.5).is_err(), "the filter is running");
-    let mut cfg = DriveConfig::chbeb2009();
-    cfg.commission_resistance = Some(CommissionSettings { current: 16.0, ..CommissionSettings::chbeb2009() });
-    assert_eq!(cfg.validate().unwrap_err().field, "commission_resistance.current");
+fn settings_out_of_range_name_their_field() {
+    let bad = CommissionSettings { settle: -1.0, ..CommissionSettings::chbeb2009() };
+    let e = ResistanceMeasurement::new(0.3, bad, 500e-6, 18.0).unwrap_err();
+    assert_eq!(e.field, "settings.settle");
+    let e = ResistanceMeasurement::new(f64::NAN, CommissionSettings::chbeb2009(), 500e-6, 18.0).unwrap_err();
+    assert_eq!(e.field, "angle");
 }

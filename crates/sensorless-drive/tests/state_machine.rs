@@ -1,15 +1,42 @@
-//! The start-up state machine and the control step's fault handling, on the simulated motor.
+//! The state machine and the step's fault handling, driven with hand-made board samples and with the
+//! simulated machine behind the pulse test.
 
-use pmsm_model::frames::Abc;
+use pmsm_model::frames::{Abc, AlphaBeta, angle_diff};
 use pmsm_model::magnetics::{Linear, SaturatingD};
 use pmsm_model::params::MotorParams;
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::sim::SimProbe;
-use pulse_position::{Detector, DetectorConfig};
-use sensorless_drive::{ControllerConfig, DriveError, FaultReason, Phase, PhaseKind, SensorlessDrive};
+use pulse_position::{Probe, ProbeErrorKind};
+use sensorless_drive::{
+    Command, Drive, DriveError, DriveSettings, Estimator, Event, FaultReason, Output, PhaseKind,
+    PulseResponse, Sample,
+};
 
-fn drive() -> SensorlessDrive<f64> {
-    SensorlessDrive::new(ControllerConfig::chbeb2009()).unwrap()
+const TS: f64 = 500e-6;
+
+fn drive() -> Drive<f64> {
+    Drive::new(DriveSettings::chbeb2009()).unwrap()
+}
+
+fn sample(currents: Abc<f64>) -> Sample<f64> {
+    Sample { currents, dc_voltage: 316.0, dt: TS, ..Sample::default() }
+}
+
+/// Steps `d` through its pulse test on `probe`, answering each pulse as a board would; returns the output
+/// of the step that ended the test.
+fn pulse_test<P: Probe<f64>>(d: &mut Drive<f64>, probe: &mut P) -> Output<f64> {
+    let mut s = sample(Abc::new(0.0, 0.0, 0.0));
+    loop {
+        let out = d.step(&s);
+        let Command::Pulse(p) = out.command else { return out };
+        assert_eq!(out.phase, PhaseKind::Detect);
+        let peak = probe.pulse(p.vector, p.duration).map(|i| Abc::new(i.a, i.b, i.c));
+        let response = match (peak, probe.decay(p.decay_timeout)) {
+            (Ok(peak), Ok(decay_time)) => PulseResponse::Applied { peak, decay_time },
+            _ => PulseResponse::Failed(ProbeErrorKind::Other),
+        };
+        s = Sample { pulse: Some(response), ..s };
+    }
 }
 
 #[test]
@@ -20,59 +47,126 @@ fn detect_seed_run_on_the_saturating_motor() {
     let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), RotorMode::Free);
     sim.set_angle(theta);
     let mut probe = SimProbe::new(sim, 316.0);
-    let det = Detector::new(DetectorConfig::default()).unwrap();
-    let phase = d.detect(&det, &mut probe, 0.0).unwrap().clone();
-    let Phase::Seed { angle, sigma } = phase else { panic!("expected Seed, got {phase:?}") };
-    assert!(pmsm_model::frames::angle_diff(angle, theta).abs() < 5f64.to_radians(), "angle {angle}");
-    // Noise-free read-back: the seed's uncertainty is the configured floor.
-    assert_eq!(sigma, d.config().ekf.min_seed_sigma);
-    d.seed_detected().unwrap();
-    assert_eq!(d.phase(), &Phase::Run);
-    assert!((d.filter().state()[3] - angle).abs() < 1e-12);
-    assert!((d.filter().covariance()[(3, 3)] - sigma * sigma).abs() < 1e-15);
+    let out = pulse_test(&mut d, &mut probe);
+    assert_eq!(out.command, Command::Resync);
+    assert_eq!(out.phase, PhaseKind::Seed);
+    let Some(Event::Detected(det)) = out.event else { panic!("{:?}", out.event) };
+    let angle = det.angle().unwrap();
+    assert!(angle_diff(angle, theta).abs() < 5f64.to_radians(), "angle {angle}");
+    assert_eq!(d.detection(), Some(&det));
+    // The next step seeds and already runs the loop.
+    d.set_speed_reference(100.0);
+    let out = d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
+    assert_eq!(out.phase, PhaseKind::Run);
+    let Some(Event::Seeded(seed)) = out.event else { panic!("{:?}", out.event) };
+    assert_eq!(seed.angle, angle);
+    // The seed's uncertainty: the detection's noise floor is zero here (sensor_noise = 20 mA, but the
+    // probe is exact), so at least the configured floor.
+    assert!(seed.sigma >= d.settings().ekf.min_seed_sigma);
+    assert!((d.estimator().state()[3] - angle).abs() < 1e-9);
+    assert!(matches!(out.command, Command::Duties(_)));
 }
 
 #[test]
-fn ambiguous_polarity_faults_and_restart_returns_to_detect() {
+fn ambiguous_polarity_faults_and_the_policy_restarts_at_standstill() {
     // Without saturation the long pulses cannot tell north from south.
     let mut d = drive();
     let p = MotorParams::chbeb2009();
     let mut probe = SimProbe::new(Simulator::new(p, Linear::new(&p), RotorMode::Locked), 316.0);
-    let det = Detector::new(DetectorConfig::default()).unwrap();
-    let phase = d.detect(&det, &mut probe, 0.0).unwrap().clone();
-    assert!(matches!(phase, Phase::Fault(FaultReason::AmbiguousPolarity { .. })), "{phase:?}");
-    assert!(matches!(d.seed_detected(), Err(DriveError::Phase { phase: PhaseKind::Fault, .. })));
-    d.restart().unwrap();
-    assert_eq!(d.phase(), &Phase::Detect);
+    let out = pulse_test(&mut d, &mut probe);
+    assert_eq!(out.command, Command::Resync);
+    assert!(matches!(out.event, Some(Event::Detected(d)) if d.angle().is_none()), "{out:?}");
+    assert!(matches!(out.fault, Some(FaultReason::AmbiguousPolarity { .. })), "{out:?}");
+    assert!(matches!(d.seed(0.0, 0.1), Err(DriveError::Phase { phase: PhaseKind::Fault, .. })));
+    // At standstill (no current), the default policy restarts after 0.2 s = 400 samples at zero voltage.
+    let zero = sample(Abc::new(0.0, 0.0, 0.0));
+    let mut restarted_after = None;
+    for k in 0..1000 {
+        let out = d.step(&zero);
+        if out.event == Some(Event::Restarted) {
+            // The restart step already issues the first pulse of the new test.
+            assert!(matches!(out.command, Command::Pulse(_)), "{out:?}");
+            restarted_after = Some(k);
+            break;
+        }
+        assert_eq!(out.command, Command::zero_voltage());
+    }
+    assert_eq!(restarted_after, Some(400));
+    assert_eq!(d.phase(), PhaseKind::Detect);
+    assert_eq!(d.restarts(), 1);
 }
 
 #[test]
-fn outside_run_the_step_holds_zero_voltage() {
+fn a_turning_rotor_postpones_the_restart() {
     let mut d = drive();
-    let out = d.step(Abc::new(1.0, -0.5, -0.5), 100.0);
-    assert_eq!(out.duties, Abc::new(0.5, 0.5, 0.5));
-    assert_eq!(d.phase(), &Phase::Detect);
+    d.trip(FaultReason::HardwareTrip);
+    // 0.3 A of short-circuit current: the rotor still turns.
+    for _ in 0..1000 {
+        assert_ne!(d.step(&sample(Abc::new(0.3, -0.15, -0.15))).event, Some(Event::Restarted));
+    }
+    assert_eq!(d.phase(), PhaseKind::Fault);
+}
+
+#[test]
+fn the_pulse_request_stands_until_answered_and_a_probe_failure_is_a_fault() {
+    let mut d = drive();
+    let first = d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
+    let again = d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
+    assert_eq!(first.command, again.command);
+    let Command::Pulse(p) = first.command else { panic!() };
+    assert!(d.seed(0.0, 0.1).is_err(), "no seed once the test has begun");
+    let failed =
+        Sample { pulse: Some(PulseResponse::Failed(ProbeErrorKind::DecayTimeout)), ..sample(Abc::default()) };
+    let out = d.step(&failed);
+    let Some(FaultReason::Detection(pulse_position::Error::Probe { vector, error })) = out.fault else {
+        panic!("{out:?}")
+    };
+    assert_eq!((vector, error), (p.vector, ProbeErrorKind::DecayTimeout));
+}
+
+#[test]
+fn outside_run_the_step_holds_zero_voltage_and_the_fault_input_disables() {
+    let mut d = drive();
+    d.trip(FaultReason::HardwareTrip);
+    assert_eq!(d.step(&sample(Abc::new(1.0, -0.5, -0.5))).command, Command::zero_voltage());
+    let out = d.step(&Sample { fault_input: true, ..sample(Abc::default()) });
+    assert_eq!(out.command, Command::Disable);
+    assert_eq!(d.fault(), Some(&FaultReason::HardwareTrip));
 }
 
 #[test]
 fn overcurrent_trips_with_the_value() {
     let mut d = drive();
     d.seed(0.0, 0.01).unwrap();
-    d.step(Abc::new(0.0, 0.0, 0.0), 100.0);
-    let out = d.step(Abc::new(19.0, -9.5, -9.5), 100.0);
-    assert_eq!(out.duties, Abc::new(0.5, 0.5, 0.5));
-    assert_eq!(d.phase(), &Phase::Fault(FaultReason::Overcurrent { current: 19.0, limit: 18.0 }));
+    d.set_speed_reference(100.0);
+    d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
+    let out = d.step(&sample(Abc::new(19.0, -9.5, -9.5)));
+    assert_eq!(out.command, Command::zero_voltage());
+    assert_eq!(d.fault(), Some(&FaultReason::Overcurrent { current: 19.0, limit: 18.0 }));
+    assert_eq!(out.fault, Some(FaultReason::Overcurrent { current: 19.0, limit: 18.0 }));
+    // Reported once, at the step that stopped the drive.
+    assert_eq!(d.step(&sample(Abc::new(0.0, 0.0, 0.0))).fault, None);
     assert!(matches!(d.seed(0.0, 0.1), Err(DriveError::Phase { operation: "seed", .. })));
 }
 
 #[test]
-fn non_finite_sample_is_a_numerical_fault_not_a_panic() {
-    let mut d = drive();
-    d.seed(0.0, 0.01).unwrap();
-    let before = *d.filter().state();
-    d.step(Abc::new(f64::NAN, 0.0, 0.0), 100.0);
-    assert!(matches!(d.phase(), Phase::Fault(FaultReason::Numerical { .. })), "{:?}", d.phase());
-    assert_eq!(*d.filter().state(), before);
+fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
+    for (bad, input) in [
+        (Sample { currents: Abc::new(f64::NAN, 0.0, 0.0), ..sample(Abc::default()) }, "currents"),
+        (Sample { dc_voltage: 0.0, ..sample(Abc::default()) }, "dc_voltage"),
+        (Sample { dc_voltage: f64::INFINITY, ..sample(Abc::default()) }, "dc_voltage"),
+        (Sample { dt: -1e-3, ..sample(Abc::default()) }, "dt"),
+    ] {
+        let mut d = drive();
+        d.seed(0.0, 0.01).unwrap();
+        let before = *d.estimator().state();
+        d.step(&bad);
+        match d.fault() {
+            Some(FaultReason::InvalidSample { input: i, .. }) => assert_eq!(*i, input),
+            other => panic!("{input}: {other:?}"),
+        }
+        assert_eq!(*d.estimator().state(), before);
+    }
 }
 
 #[test]
@@ -84,45 +178,75 @@ fn innovations_far_beyond_the_model_trip_the_divergence_monitor() {
     let mut tripped = None;
     for k in 0..200_u32 {
         let a = f64::from(k) * 0.157;
-        let i = pmsm_model::frames::AlphaBeta::new(10.0 * a.cos(), 10.0 * a.sin()).to_abc();
-        d.step(i, 0.0);
-        if let Phase::Fault(reason) = d.phase() {
-            tripped = Some((k, reason.clone()));
+        let i = AlphaBeta::new(10.0 * a.cos(), 10.0 * a.sin()).to_abc();
+        d.step(&sample(i));
+        if let Some(reason) = d.fault() {
+            tripped = Some((k, *reason));
             break;
         }
     }
     let (k, reason) = tripped.expect("the monitor must trip");
     assert!(matches!(reason, FaultReason::Divergence { mean_nis, limit } if mean_nis > limit), "{reason:?}");
     // The window must be full before it can trip.
-    assert!(k as usize + 1 >= sensorless_drive::drive::NIS_WINDOW, "tripped after {k} samples");
+    assert!(k as usize + 1 >= sensorless_drive::NIS_WINDOW, "tripped after {k} samples");
 }
 
 #[test]
 fn invalid_settings_name_their_field() {
-    let mut c = ControllerConfig::<f64>::chbeb2009();
-    c.ekf.r_current = 0.0;
-    let Err(DriveError::Config(e)) = SensorlessDrive::new(c) else { panic!() };
-    assert_eq!((e.field.as_str(), e.value), ("ekf.r_current", 0.0));
-    let mut c = ControllerConfig::<f64>::chbeb2009();
-    c.monitor.nis_limit = f64::INFINITY;
-    let Err(DriveError::Config(e)) = SensorlessDrive::new(c) else { panic!() };
-    assert_eq!(e.field, "monitor.nis_limit");
-    let mut c = ControllerConfig::<f64>::chbeb2009();
-    c.foc.max_current = -1.0;
-    let Err(DriveError::Config(e)) = SensorlessDrive::new(c) else { panic!() };
-    assert_eq!(e.field, "foc.max_current");
-    let mut c = ControllerConfig::<f64>::chbeb2009();
-    c.ekf.discretisation = sensorless_drive::model::Discretisation::Rk4 { substeps: 0 };
-    let Err(DriveError::Config(e)) = SensorlessDrive::new(c) else { panic!() };
-    assert_eq!(e.field, "ekf.discretisation.substeps");
-    assert!(e.to_string().contains("1 to 16"), "{e}");
+    let check = |edit: fn(&mut DriveSettings<f64>), field: &str| {
+        let mut s = DriveSettings::chbeb2009();
+        edit(&mut s);
+        let Err(DriveError::Config(e)) = Drive::new(s) else { panic!("{field} accepted") };
+        assert_eq!(e.field, field);
+    };
+    check(|s| s.ekf.r_current = 0.0, "ekf.r_current");
+    check(|s| s.monitor.nis_limit = f64::INFINITY, "monitor.nis_limit");
+    check(|s| s.foc.max_current = -1.0, "foc.max_current");
+    check(|s| s.detector.long_pulse = 0.0, "detector.long_pulse");
+    check(|s| s.restart.delay = f64::NAN, "restart.delay");
+    check(
+        |s| {
+            s.commission = Some(sensorless_drive::CommissionSettings {
+                current: 16.0,
+                ..sensorless_drive::CommissionSettings::chbeb2009()
+            })
+        },
+        "commission.current",
+    );
+    check(
+        |s| s.ekf.discretisation = sensorless_drive::Discretisation::Rk4 { substeps: 0 },
+        "ekf.discretisation.substeps",
+    );
 }
 
 #[test]
 fn f32_drive_runs_the_same_step() {
-    let mut d = SensorlessDrive::new(ControllerConfig::<f32>::chbeb2009()).unwrap();
+    let mut d = Drive::new(DriveSettings::<f32>::chbeb2009()).unwrap();
     d.seed(0.3, 0.05).unwrap();
-    let out = d.step(Abc::new(0.1, -0.05, -0.05), 100.0);
-    assert_eq!(d.phase(), &Phase::Run);
-    assert!(out.duties.to_array().iter().all(|x| (0.0..=1.0).contains(x)));
+    d.set_speed_reference(100.0);
+    let out = d.step(&Sample {
+        currents: Abc::new(0.1, -0.05, -0.05),
+        dc_voltage: 316.0,
+        dt: 500e-6,
+        ..Sample::default()
+    });
+    assert_eq!(out.phase, PhaseKind::Run);
+    let Command::Duties(duties) = out.command else { panic!() };
+    // Accelerating from rest: the q voltage leads the angle, so the duties differ from 50 %.
+    assert!(duties.to_array().iter().any(|x| (x - 0.5).abs() > 1e-3), "{duties:?}");
+    assert!(out.telemetry.estimate.nis.is_some());
+}
+
+#[test]
+fn the_estimator_seam_takes_any_estimator() {
+    // The drive runs on the trait alone: a shared estimator behind `&mut`.
+    let settings = DriveSettings::<f64>::chbeb2009();
+    let mut ekf = sensorless_drive::EkfEstimator::pmsm(&settings.motor, settings.ekf).unwrap();
+    let foc = foc_controller::FocController::new(settings.foc).unwrap();
+    {
+        let mut d = Drive::with_parts(settings, &mut ekf, foc).unwrap();
+        d.seed(1.0, 0.05).unwrap();
+        d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
+    }
+    assert!((ekf.estimate().theta - 1.0).abs() < 1e-6);
 }

@@ -1,16 +1,14 @@
 //! The issue's scenarios on the simulated drive (switching inverter, saturating motor, 20 mA rms noise,
 //! 12-bit ADC over ±20 A, seeded). Each test prints the figures that `docs/results.md` reports; run with
-//! `cargo test -p sensorless-drive --test scenarios -- --nocapture` to see them.
+//! `cargo test -p sensorless-sim --test scenarios -- --nocapture` to see them.
 
 mod common;
 
 use common::{angle_bound, parallel_map, run_default};
 use pmsm_model::mechanics::Load;
-use sensorless_drive::model::Discretisation;
-use sensorless_drive::scenario::{RATED_TORQUE, load_for_torque, viscous_load};
-use sensorless_drive::{
-    CommissionSettings, DriveConfig, FaultReason, Mismatch, PhaseKind, Scenario, Start, Summary, run,
-};
+use sensorless_drive::{CommissionSettings, Discretisation, FaultReason, PhaseKind};
+use sensorless_sim::scenario::{RATED_TORQUE, load_for_torque, viscous_load};
+use sensorless_sim::{Mismatch, Scenario, SimConfig, Start, Summary, run};
 
 fn print(s: &Summary) {
     println!(
@@ -55,7 +53,7 @@ fn fig6_seeded_90_degrees_off() {
     assert!(angle_bound(&s) < 1.0);
 
     // Without it the drive runs away backwards until the overcurrent trip.
-    let mut cfg = DriveConfig::chbeb2009();
+    let mut cfg = SimConfig::chbeb2009();
     cfg.monitor.nis_limit = 1e12;
     cfg.max_restarts = 0;
     let s = run(&cfg, &Scenario::fig6()).unwrap().summary;
@@ -66,7 +64,7 @@ fn fig6_seeded_90_degrees_off() {
 
 #[test]
 fn wrong_polarity_seed_turns_the_rotor_backwards() {
-    let mut cfg = DriveConfig::chbeb2009();
+    let mut cfg = SimConfig::chbeb2009();
     cfg.monitor.nis_limit = 1e12;
     let unmonitored = run(&cfg, &Scenario::wrong_polarity()).unwrap().summary;
     print(&unmonitored);
@@ -88,7 +86,7 @@ fn wrong_polarity_seed_turns_the_rotor_backwards() {
 fn standstill_starts_at_every_angle_with_and_without_load() {
     let cases: Vec<(u32, bool)> = (0..72).flat_map(|k| [(k, false), (k, true)]).collect();
     let results = parallel_map(&cases, |&(k, loaded)| {
-        let mut cfg = DriveConfig::chbeb2009();
+        let mut cfg = SimConfig::chbeb2009();
         cfg.seed = u64::from(k) * 2 + u64::from(loaded);
         let sc = Scenario::standstill(f64::from(k * 5).to_radians(), loaded);
         run(&cfg, &sc).unwrap().summary
@@ -115,7 +113,7 @@ fn standstill_starts_at_every_angle_with_and_without_load() {
 
 /// Accelerates to `rpm`, applies the load for rated electromagnetic torque and measures the steady angle
 /// error over 0.15 s, on the drive `cfg`.
-fn rated_load_on(cfg: &DriveConfig, rpm: f64, name: String) -> Summary {
+fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
     let ramp = (rpm / 4000.0 * 0.3).max(0.05);
     let sc = Scenario {
         name,
@@ -132,7 +130,7 @@ fn rated_load_on(cfg: &DriveConfig, rpm: f64, name: String) -> Summary {
 
 /// [`rated_load_on`] the default drive with the EKF discretised by `discretisation`.
 fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
-    let mut cfg = DriveConfig::chbeb2009();
+    let mut cfg = SimConfig::chbeb2009();
     cfg.ekf.discretisation = discretisation;
     rated_load_on(&cfg, rpm, format!("{rpm} rpm rated torque ({discretisation:?})"))
 }
@@ -206,13 +204,13 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
         ("none", m, false),
     ];
     let results = parallel_map(&cases, |(_, mm, commissioned)| {
-        let mut cfg = DriveConfig::chbeb2009();
+        let mut cfg = SimConfig::chbeb2009();
         if *commissioned {
             cfg.commission_resistance = Some(CommissionSettings::chbeb2009());
         }
         run(&cfg, &Scenario::mismatch(*mm)).unwrap().summary
     });
-    let true_rs = DriveConfig::chbeb2009().motor.rs();
+    let true_rs = SimConfig::chbeb2009().motor.rs();
     for ((name, mm, commissioned), s) in cases.iter().zip(&results) {
         println!(
             "mismatch {name}: angle bias {:?}°, σ {:?}°, speed {:?} rpm, estimate bias {:?} rpm, NIS {:?}, \
@@ -272,7 +270,7 @@ fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
     let default = run_default(&rs30).summary;
     assert!(matches!(default.faults[0].reason, FaultReason::Divergence { .. }) && default.faults[0].t < 0.05);
 
-    let mut cfg = DriveConfig::chbeb2009();
+    let mut cfg = SimConfig::chbeb2009();
     let tuning = Tuning { speed_spacing: 8.0, ..Tuning::chbeb2009() };
     cfg.foc = FocConfig::tuned(Machine::from_params(&cfg.motor), 316.0, 500e-6, 15.0, tuning)
         .unwrap()
@@ -287,7 +285,7 @@ fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
 }
 
 /// Lowest of `speeds` (descending) held under rated torque; `None` if none.
-fn lowest_held(cfg: &DriveConfig, speeds: &[f64]) -> Vec<(f64, Summary)> {
+fn lowest_held(cfg: &SimConfig, speeds: &[f64]) -> Vec<(f64, Summary)> {
     parallel_map(speeds, |&n| run(cfg, &Scenario::low_speed(n)).unwrap().summary)
         .into_iter()
         .zip(speeds)
@@ -304,9 +302,9 @@ fn holds(n: f64, s: &Summary) -> bool {
 #[test]
 fn lowest_speed_held_under_rated_load() {
     let speeds = [1000.0, 700.0, 500.0, 300.0, 200.0, 150.0, 100.0, 70.0, 50.0, 30.0, 20.0, 10.0, 5.0, 2.0];
-    let nominal = DriveConfig::chbeb2009();
+    let nominal = SimConfig::chbeb2009();
     // 1 µs is 0.5 % of the carrier period: a 1.6 V error of the mean phase voltage, uncompensated.
-    let compensated = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let compensated = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
     let mut uncompensated = compensated.clone();
     uncompensated.dead_time_compensation = None;
     let cases =
@@ -343,7 +341,7 @@ fn lowest_speed_held_under_rated_load() {
 #[test]
 fn dead_time_compensation_removes_the_angle_bias() {
     let speeds = [250.0, 1000.0, 4000.0];
-    let compensated = DriveConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let compensated = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
     let mut uncompensated = compensated.clone();
     uncompensated.dead_time_compensation = None;
     let cases: Vec<(bool, f64)> = speeds.iter().flat_map(|&n| [(false, n), (true, n)]).collect();

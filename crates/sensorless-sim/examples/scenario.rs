@@ -2,7 +2,7 @@
 //!
 //! `cargo run -p sensorless-drive --example scenario -- paper fig6 steps` (no argument: every preset).
 
-use sensorless_drive::{DriveConfig, Scenario, run};
+use sensorless_sim::{Scenario, SimConfig, run};
 
 fn opt(x: Option<f64>) -> String {
     x.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"))
@@ -13,7 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if names.is_empty() {
         names = Scenario::PRESETS.iter().map(|s| s.to_string()).collect();
     }
-    let config = DriveConfig::chbeb2009();
+    let config = SimConfig::chbeb2009();
     for name in names {
         let scenario = Scenario::preset(&name)?;
         let s = run(&config, &scenario)?.summary;

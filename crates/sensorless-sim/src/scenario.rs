@@ -238,7 +238,7 @@ impl Scenario {
     /// A preset by name (see [`Scenario::PRESETS`]).
     ///
     /// ```
-    /// use sensorless_drive::Scenario;
+    /// use sensorless_sim::Scenario;
     /// assert_eq!(Scenario::preset("fig6").unwrap().name, "fig6");
     /// let e = Scenario::preset("fig7").unwrap_err();
     /// assert_eq!(e.field, "scenario.preset");

@@ -1,23 +1,22 @@
 //! The complete, validated description of a simulated drive: the real motor and inverter (the plant),
 //! the controller and filter settings, the detector, the current sensor and the plant options.
 //!
-//! [`DriveConfig::chbeb2009`] is the built-in default: Table III motor, 316 V / 5 kHz inverter, the
+//! [`SimConfig::chbeb2009`] is the built-in default: Table III motor, 316 V / 5 kHz inverter, the
 //! paper's `Ts` = 500 µs, a 20 mA rms 12-bit ±20 A current sensor, the saturating plant (so that the
 //! polarity test works) on the switching inverter, and dead-time compensation whenever the plant's inverter
 //! has a dead time (it has none by default). The standstill resistance measurement is available but off.
 
-use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocController};
+use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocController, HysteresisConfig};
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
-use pulse_position::{Detector, DetectorConfig};
+use pulse_position::DetectorConfig;
+use sensorless_drive::{CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy};
 
-use crate::commission::CommissionSettings;
-use crate::drive::{ControllerConfig, EkfTuning, MonitorConfig};
 use crate::error::ConfigError;
 use crate::scenario::Mismatch;
 
-/// The default current band of the dead-time compensation (A); see [`DriveConfig::dead_time_compensation`].
+/// The default current band of the dead-time compensation (A); see [`SimConfig::dead_time_compensation`].
 ///
 /// 50 mA is 2.5 times the 20 mA rms noise of the built-in current sensor: outside the band a measured
 /// current has the sign of the true one with 99 % probability, inside it the correction fades linearly
@@ -38,6 +37,17 @@ pub enum Magnetics {
     /// the long-pulse polarity test).
     #[default]
     Saturating,
+}
+
+/// The drive's current controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum CurrentLoop {
+    /// The decoupled dq PI controller with SVPWM (duties every `Ts`).
+    #[default]
+    DqPi,
+    /// The abc hysteresis (two-level comparator) controller, deciding switch states at every plant
+    /// sub-step ([`PlantOptions::max_substep`]); the EKF gets the mean voltage those states applied.
+    Hysteresis(HysteresisConfig<f64>),
 }
 
 /// How the plant is simulated.
@@ -61,23 +71,27 @@ impl Default for PlantOptions {
     }
 }
 
-/// Everything [`crate::run()`] needs besides the scenario.
+/// Everything [`crate::run()`] needs besides the scenario: the plant (its truth), and the drive core's
+/// settings as the user would write them for this plant.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DriveConfig {
+pub struct SimConfig {
     /// The real motor (the plant). The EKF uses it too, scaled by the scenario's [`Mismatch`].
     pub motor: MotorParams<f64>,
     /// The inverter of the plant. Its dead time is compensated by the controller when
     /// [`dead_time_compensation`](Self::dead_time_compensation) is set.
     pub inverter: InverterParams<f64>,
     /// Field-oriented controller; its `sample_time` is the control period `Ts`. The drive runs it as
-    /// [`DriveConfig::foc_config`] gives it.
+    /// [`SimConfig::foc_config`] gives it.
     pub foc: FocConfig<f64>,
     /// Dead-time compensation with this current band (A): when set and the plant's inverter has a dead
     /// time, the controller corrects the duties for that dead time and carrier frequency
     /// (`foc_controller::deadtime`). `None` runs [`foc`](Self::foc) as it is. Default
     /// [`DEAD_TIME_BAND`] (A), so that a plant without dead time — the built-in one — is unchanged.
     pub dead_time_compensation: Option<f64>,
-    /// Standstill measurement of `Rs` between the pulse test and the seed ([`crate::commission`]); the
+    /// The current controller.
+    pub current_loop: CurrentLoop,
+    /// Standstill measurement of `Rs` between the pulse test and the seed
+    /// ([`sensorless_drive::commission`]); the
     /// EKF then uses the measured resistance instead of the motor's (mismatched) one. `None` (the
     /// default) seeds the EKF straight after the detection.
     ///
@@ -105,13 +119,13 @@ pub struct DriveConfig {
     pub restart_delay: f64,
 }
 
-impl DriveConfig {
+impl SimConfig {
     /// The built-in drive (see the module documentation). The controller uses MTPA rather than the
     /// paper's `id = 0`: with `id = 0` the rated torque needs more than the available voltage at
     /// 4000 rpm (190 V of command against the 182 V circle), with MTPA 173 V.
     ///
     /// ```
-    /// let cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// let cfg = sensorless_sim::SimConfig::chbeb2009();
     /// assert!(cfg.validate().is_ok());
     /// assert_eq!(cfg.sample_time(), 500e-6);
     /// ```
@@ -127,6 +141,7 @@ impl DriveConfig {
             sensor,
             plant: PlantOptions::default(),
             dead_time_compensation: Some(DEAD_TIME_BAND),
+            current_loop: CurrentLoop::DqPi,
             commission_resistance: None,
             seed: 1,
             max_restarts: 2,
@@ -144,14 +159,14 @@ impl DriveConfig {
     /// the inverter has a dead time.
     ///
     /// ```
-    /// let cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// let cfg = sensorless_sim::SimConfig::chbeb2009();
     /// assert_eq!(cfg.foc_config().dead_time_compensation, None); // no dead time in the plant
     /// let dt = cfg.clone().with_dead_time(1e-6)?.foc_config().dead_time_compensation.unwrap();
     /// assert_eq!((dt.dead_time, dt.pwm_frequency), (1e-6, 5e3));
     /// let mut bad = cfg.clone();
     /// bad.dead_time_compensation = Some(-0.1);
     /// assert_eq!(bad.validate().unwrap_err().field, "dead_time_compensation");
-    /// # Ok::<(), sensorless_drive::ConfigError>(())
+    /// # Ok::<(), sensorless_sim::ConfigError>(())
     /// ```
     pub fn foc_config(&self) -> FocConfig<f64> {
         let i = &self.inverter;
@@ -181,15 +196,17 @@ impl DriveConfig {
     /// Checks every setting; the error names the field and the allowed range.
     ///
     /// ```
-    /// let mut cfg = sensorless_drive::DriveConfig::chbeb2009();
+    /// let mut cfg = sensorless_sim::SimConfig::chbeb2009();
     /// cfg.ekf.q_speed = -1.0;
     /// let e = cfg.validate().unwrap_err();
     /// assert_eq!(e.field, "ekf.q_speed");
     /// ```
+    ///
+    /// # Errors
+    /// The first setting out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.controller(&Mismatch::NONE)?;
-        FocController::new(self.foc_config()).map_err(|e| ConfigError::from(e).within("foc"))?;
-        Detector::new(self.detector).map_err(|e| ConfigError::from(e).within("detector"))?;
+        let settings = self.drive_settings(&Mismatch::NONE)?;
+        FocController::new(settings.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
         CurrentSensor::new(self.sensor, self.seed).map_err(|e| ConfigError::from(e).within("sensor"))?;
         let h = self.plant.max_substep;
         if !(h.is_finite() && h > 0.0 && h <= 1e-4) {
@@ -200,24 +217,41 @@ impl DriveConfig {
         {
             return Err(ConfigError::new("dead_time_compensation", band, "finite and > 0 A"));
         }
-        if let Some(c) = &self.commission_resistance {
-            c.validate(self.foc.max_current).map_err(|e| e.within("commission_resistance"))?;
-        }
-        let d = self.restart_delay;
-        if !(d.is_finite() && d >= 0.0) {
-            return Err(ConfigError::new("restart_delay", d, "finite and >= 0 s"));
-        }
         Ok(())
     }
 
-    /// The controller settings, with the EKF's motor model scaled by `mismatch`.
+    /// The drive core's settings: the motor as the drive believes it (the plant's, scaled by `mismatch`),
+    /// the controller as [`foc_config`](Self::foc_config) gives it, the filter, limits, detector,
+    /// resistance measurement and restart policy, checked.
     ///
     /// # Errors
-    /// `scenario.mismatch.*` when a scaled parameter is invalid, or the EKF settings.
-    pub fn controller(&self, mismatch: &Mismatch) -> Result<ControllerConfig<f64>, ConfigError> {
-        let model = mismatch.apply(&self.motor)?;
-        let c = ControllerConfig { model, ekf: self.ekf, foc: self.foc_config(), monitor: self.monitor };
-        crate::drive::validate_settings(&c)?;
-        Ok(c)
+    /// `scenario.mismatch.*` when a scaled parameter is invalid, or the setting the core rejects.
+    pub fn drive_settings(&self, mismatch: &Mismatch) -> Result<DriveSettings<f64>, ConfigError> {
+        let settings = DriveSettings {
+            motor: mismatch.apply(&self.motor)?,
+            ekf: self.ekf,
+            foc: self.foc_config(),
+            monitor: self.monitor,
+            detector: self.detector,
+            sensor_noise: self.sensor.noise_rms,
+            commission: self.commission_resistance,
+            restart: RestartPolicy {
+                max_restarts: self.max_restarts,
+                delay: self.restart_delay,
+                ..RestartPolicy::chbeb2009()
+            },
+        };
+        settings.validate().map_err(|e| {
+            let e = ConfigError::from(e);
+            // The harness names the resistance measurement and the restart policy by its own fields.
+            match e.field.split_once('.') {
+                Some(("commission", rest)) => {
+                    ConfigError { field: format!("commission_resistance.{rest}"), ..e }
+                }
+                Some(("restart", "delay")) => ConfigError { field: "restart_delay".into(), ..e },
+                _ => e,
+            }
+        })?;
+        Ok(settings)
     }
 }

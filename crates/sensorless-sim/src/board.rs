@@ -1,0 +1,181 @@
+//! The simulated board: the `pmsm-model` plant, its inverter and current sensor behind the drive core's
+//! board seam ([`PowerStage`]) and the detector's ([`Probe`]).
+//!
+//! It behaves as a board whose ADC is triggered by the PWM carrier: while the carrier runs (after the
+//! first duties, or after the restart that follows a pulse test) every [`measure`](PowerStage::measure)
+//! is a conversion through the noisy, quantising run sensor; while it is stopped (before the drive has
+//! commanded anything, and during a pulse test) the board reads its currents directly, as a pulse
+//! test's own decay regulator does. The pulse read-backs go through a separate sensor stream, seeded
+//! anew for each test, so the run's noise does not depend on how many pulses a test took.
+//!
+//! Between sampling instants the runner advances the plant with [`SimBoard::hold`] (duties over `Ts`,
+//! through the averaged or switching inverter) or [`SimBoard::hold_state`] (one switch state over a
+//! sub-step).
+
+use std::convert::Infallible;
+
+use pmsm_model::frames::Abc;
+use pmsm_model::inverter::{PwmMode, SwitchState};
+use pmsm_model::magnetics::MagneticModel;
+use pmsm_model::params::InverterParams;
+use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
+use pmsm_model::sim::Simulator;
+use pulse_position::sim::{SimProbe, SimProbeError};
+use pulse_position::{PhaseCurrents, Probe, SwitchVector};
+use sensorless_drive::{Measurement, PowerStage};
+
+/// What the inverter holds until the runner's next [`SimBoard::hold`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Gates {
+    /// Duties of the three legs.
+    Duties(Abc<f64>),
+    /// All gates off; the simulated inverter has no diode model, so the winding is held shorted (zero
+    /// voltage) instead.
+    Off,
+}
+
+/// The plant as a board (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct SimBoard<M> {
+    probe: SimProbe<f64, M>,
+    inverter: InverterParams<f64>,
+    pwm: PwmMode,
+    sensor: CurrentSensor<f64>,
+    sensor_spec: CurrentSensorSpec<f64>,
+    /// Seed of the next pulse test's read-back stream.
+    probe_seed: u64,
+    dc_voltage: f64,
+    carrier_running: bool,
+    testing: bool,
+    gates: Gates,
+}
+
+impl<M: MagneticModel<f64>> SimBoard<M> {
+    /// A board around `sim` on `inverter`, modulating with `pwm`, sampling through `sensor` (a stream
+    /// seeded with `seed`; the pulse tests' read-backs use streams derived from it). With
+    /// `carrier_running`, the PWM carrier (and so the triggered ADC) runs from the start.
+    ///
+    /// # Errors
+    /// The sensor's [`pmsm_model::FieldError`].
+    pub fn new(
+        sim: Simulator<f64, M>,
+        inverter: InverterParams<f64>,
+        pwm: PwmMode,
+        sensor: CurrentSensorSpec<f64>,
+        seed: u64,
+        carrier_running: bool,
+    ) -> Result<Self, pmsm_model::FieldError> {
+        let probe = SimProbe::new(sim, inverter.dc_voltage());
+        Ok(Self {
+            probe,
+            inverter,
+            pwm,
+            sensor: CurrentSensor::new(sensor, seed)?,
+            sensor_spec: sensor,
+            probe_seed: seed ^ 0x9e37_79b9_7f4a_7c15,
+            dc_voltage: inverter.dc_voltage(),
+            carrier_running,
+            testing: false,
+            gates: Gates::Duties(Abc::new(0.5, 0.5, 0.5)),
+        })
+    }
+
+    /// The plant.
+    pub fn simulator(&self) -> &Simulator<f64, M> {
+        self.probe.simulator()
+    }
+
+    /// The plant, mutably (to set the load, for instance).
+    pub fn simulator_mut(&mut self) -> &mut Simulator<f64, M> {
+        self.probe.simulator_mut()
+    }
+
+    /// The DC-link voltage the board holds and reports (V).
+    pub fn dc_voltage(&self) -> f64 {
+        self.dc_voltage
+    }
+
+    /// Holds what the drive last commanded for `dt` seconds.
+    pub fn hold(&mut self, dt: f64) {
+        let duties = match self.gates {
+            Gates::Duties(d) => d,
+            Gates::Off => Abc::new(0.5, 0.5, 0.5),
+        };
+        let inverter = self.inverter;
+        let pwm = self.pwm;
+        self.simulator_mut().step_pwm(duties, &inverter, pwm, dt);
+    }
+
+    /// Holds switch state `state` for `dt` seconds (a current controller that switches itself).
+    pub fn hold_state(&mut self, state: SwitchState, dt: f64) {
+        let vdc = self.dc_voltage;
+        self.simulator_mut().step_switch_state(state, vdc, dt);
+    }
+
+    /// The phase currents through a sensor stream of the run's specification seeded with `seed` (a
+    /// fast-loop ADC, for instance).
+    ///
+    /// # Errors
+    /// The sensor's [`pmsm_model::FieldError`].
+    pub fn sensor_stream(&self, seed: u64) -> Result<CurrentSensor<f64>, pmsm_model::FieldError> {
+        CurrentSensor::new(self.sensor_spec, seed)
+    }
+}
+
+impl<M: MagneticModel<f64>> PowerStage<f64> for SimBoard<M> {
+    type Error = Infallible;
+
+    fn measure(&mut self) -> Result<Measurement<f64>, Infallible> {
+        let i = self.simulator().currents();
+        let currents = if self.carrier_running && !self.testing { self.sensor.measure(i) } else { i };
+        Ok(Measurement { currents, dc_voltage: self.dc_voltage, fault_input: false })
+    }
+
+    fn set_duties(&mut self, duties: Abc<f64>) -> Result<(), Infallible> {
+        self.gates = Gates::Duties(duties);
+        self.carrier_running = true;
+        Ok(())
+    }
+
+    fn disable(&mut self) -> Result<(), Infallible> {
+        self.gates = Gates::Off;
+        Ok(())
+    }
+
+    /// Waits at zero voltage until the next zero-vector centre of the free-running carrier (a multiple
+    /// of half its period). Samples taken there see no ripple, and the volt-seconds of any window of
+    /// `Ts` = 2.5 periods starting there equal duty × `Ts` exactly, which is what the EKF assumes.
+    fn resync(&mut self) -> Result<(), Infallible> {
+        let half = 0.5 * self.inverter.pwm_period();
+        let sim = self.simulator_mut();
+        let t = sim.time();
+        let next = (t / half - 1e-9).ceil() * half;
+        if next - t > 1e-12 {
+            sim.step_voltages(Abc::new(0.0, 0.0, 0.0), next - t);
+        }
+        sim.set_time(next);
+        self.testing = false;
+        self.carrier_running = true;
+        Ok(())
+    }
+}
+
+impl<M: MagneticModel<f64>> Probe<f64> for SimBoard<M> {
+    type Error = SimProbeError;
+
+    fn pulse(&mut self, vector: SwitchVector, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        if !self.testing {
+            // A new test: a new read-back stream.
+            let sensor = CurrentSensor::new(self.sensor_spec, self.probe_seed).ok();
+            self.probe_seed = self.probe_seed.wrapping_add(1);
+            self.probe.set_sensor(sensor);
+            self.testing = true;
+        }
+        self.carrier_running = false;
+        self.probe.pulse(vector, duration)
+    }
+
+    fn decay(&mut self, timeout: f64) -> Result<f64, SimProbeError> {
+        self.probe.decay(timeout)
+    }
+}

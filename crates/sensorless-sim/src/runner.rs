@@ -1,0 +1,379 @@
+//! Runs a [`Scenario`] on the simulated board and records what happened.
+//!
+//! A [`Runner`] owns the drive core and the [`SimBoard`]; one [`Runner::period`] is one sampling
+//! instant: the scenario's references for the time since the closed loop started, one
+//! [`Drive::service`] of the board (which runs a whole pulse test at once when the drive asks for one),
+//! the record of the period, and the plant held for `Ts` with what the drive commanded — duties through
+//! the inverter, or, for a current controller that switches itself, switch states decided by
+//! [`Drive::tick`] at every plant sub-step. [`Runner::finish`] turns the records and events into a
+//! [`Trace`].
+//!
+//! The core sees only the board's measurements; the truth (angle, speed, currents, torque) is read from
+//! the plant for the records alone.
+
+use foc_controller::{CurrentControl, CurrentController, FocController, HysteresisController, InputError};
+use pmsm_model::frames::angle_diff;
+use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use pmsm_model::mechanics::{Load, electrical_to_rpm, rpm_to_electrical};
+use pmsm_model::params::MotorParams;
+use pmsm_model::sensor::CurrentSensor;
+use pmsm_model::sim::{RotorMode, Simulator};
+use sensorless_drive::{Command, DefaultEstimator, Drive, EkfEstimator, Estimator, Event, Output, PhaseKind};
+
+use crate::board::SimBoard;
+use crate::config::{CurrentLoop, Magnetics, SimConfig};
+use crate::error::{ConfigError, SimError};
+use crate::scenario::{Scenario, Start};
+use crate::trace::{CommissioningSummary, DetectionSummary, Events, FaultRecord, Record, Trace, summarise};
+
+/// Runs `scenario` on the simulated drive `config`.
+///
+/// ```
+/// use sensorless_sim::{Scenario, SimConfig, run};
+/// let mut s = Scenario::fig5();
+/// s.duration = 0.05;
+/// let trace = run(&SimConfig::chbeb2009(), &s)?;
+/// assert_eq!(trace.records.len(), 100);
+/// assert!(trace.summary.faults.is_empty());
+/// # Ok::<(), sensorless_sim::SimError>(())
+/// ```
+///
+/// # Errors
+/// [`SimError::Config`] naming the field of `config` or `scenario` that is out of range.
+pub fn run(config: &SimConfig, scenario: &Scenario) -> Result<Trace, SimError> {
+    config.validate()?;
+    scenario.validate()?;
+    let settings = config.drive_settings(&scenario.mismatch)?;
+    let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+    match config.current_loop {
+        CurrentLoop::DqPi => {
+            let foc = FocController::new(settings.foc).map_err(|e| ConfigError::from(e).within("foc"))?;
+            run_drive(config, scenario, Drive::with_parts(settings, estimator, foc)?)
+        }
+        CurrentLoop::Hysteresis(h) => {
+            let c = HysteresisController::new(h).map_err(|e| ConfigError::from(e).within("current_loop"))?;
+            let foc = FocController::with_current_controller(settings.foc, c)
+                .map_err(|e| ConfigError::from(e).within("foc"))?;
+            run_drive(config, scenario, Drive::with_parts(settings, estimator, foc)?)
+        }
+    }
+}
+
+/// Runs `scenario` on the plant of `config` with `drive`, whatever its estimator and current controller
+/// (the drive's own settings are used as they are; `config` gives the plant, sensor and seed).
+///
+/// # Errors
+/// [`SimError::Config`] for the plant's settings or the scenario.
+pub fn run_drive<E, C>(
+    config: &SimConfig,
+    scenario: &Scenario,
+    drive: Drive<f64, E, C>,
+) -> Result<Trace, SimError>
+where
+    E: Estimator<f64>,
+    C: CurrentControl<f64>,
+    C::Error: From<InputError>,
+{
+    scenario.validate()?;
+    match config.plant.magnetics {
+        Magnetics::Linear => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
+        Magnetics::Saturating => {
+            let m = SaturatingD::with_ld_and_b(
+                &config.motor,
+                pmsm_model::magnetics::CHBEB2009_B,
+                pmsm_model::magnetics::SATURATION_EXPONENT,
+            )
+            .map_err(|e| ConfigError::from(e).within("motor"))?;
+            Ok(Runner::new(config, scenario, drive, m)?.run())
+        }
+    }
+}
+
+/// The co-simulation of a drive core and the simulated board (see the module documentation).
+#[derive(Debug)]
+pub struct Runner<'a, M, E = DefaultEstimator<f64>, C = CurrentController<f64>> {
+    scenario: &'a Scenario,
+    motor: MotorParams<f64>,
+    ts: f64,
+    drive: Drive<f64, E, C>,
+    board: SimBoard<M>,
+    /// The fast loop's own sensor stream (a current controller that switches itself samples every tick).
+    fast_sensor: CurrentSensor<f64>,
+    /// Largest plant sub-step (s), the fast loop's tick.
+    substep: f64,
+    recorder: Recorder,
+}
+
+/// What the runner has seen so far.
+#[derive(Debug, Default)]
+struct Recorder {
+    records: Vec<Record>,
+    events: Events,
+    run_start: Option<f64>,
+    seed_time: Option<f64>,
+    /// Time and unwrapped angle at the start of the resistance measurement in progress.
+    commissioning: Option<(f64, f64)>,
+    theta_start: f64,
+    direction: f64,
+    same_direction: bool,
+    max_backward: f64,
+}
+
+impl<'a, M: MagneticModel<f64> + Clone, E: Estimator<f64>, C: CurrentControl<f64>> Runner<'a, M, E, C>
+where
+    C::Error: From<InputError>,
+{
+    /// The runner of `scenario` with `drive` on the plant of `config` with magnetics `magnetics`.
+    ///
+    /// # Errors
+    /// [`SimError::Config`] for the sensor, or a seeded start the drive refuses.
+    pub fn new(
+        config: &SimConfig,
+        scenario: &'a Scenario,
+        mut drive: Drive<f64, E, C>,
+        magnetics: M,
+    ) -> Result<Self, SimError> {
+        let mut sim = Simulator::new(config.motor, magnetics, RotorMode::Free);
+        sim.set_max_substep(config.plant.max_substep);
+        sim.set_angle(scenario.initial_angle);
+        let theta_start = sim.angle_unwrapped();
+        let seeded = matches!(scenario.start, Start::Seeded { .. });
+        if let Start::Seeded { offset, sigma } = scenario.start {
+            drive.seed(sim.angle() + offset, sigma)?;
+        }
+        let sensor_err = |e| ConfigError::from(e).within("sensor");
+        let board = SimBoard::new(sim, config.inverter, config.plant.pwm, config.sensor, config.seed, seeded)
+            .map_err(sensor_err)?;
+        let fast_sensor = board.sensor_stream(config.seed ^ 0x5851_f42d_4c95_7f2d).map_err(sensor_err)?;
+        let direction =
+            scenario.speed_profile.iter().map(|p| p.1).find(|n| *n != 0.0).unwrap_or(1.0).signum();
+        let capacity = (scenario.duration / config.sample_time()).round() as usize;
+        Ok(Self {
+            scenario,
+            motor: config.motor,
+            ts: config.sample_time(),
+            drive,
+            board,
+            fast_sensor,
+            substep: config.plant.max_substep,
+            recorder: Recorder {
+                records: Vec::with_capacity(capacity),
+                theta_start,
+                direction,
+                same_direction: true,
+                ..Recorder::default()
+            },
+        })
+    }
+
+    /// The drive core.
+    pub fn drive(&self) -> &Drive<f64, E, C> {
+        &self.drive
+    }
+
+    /// The simulated board.
+    pub fn board(&self) -> &SimBoard<M> {
+        &self.board
+    }
+
+    /// Runs the scenario to its end and returns the trace.
+    pub fn run(mut self) -> Trace {
+        while self.board.simulator().time() < self.scenario.duration - 0.5 * self.ts {
+            self.period();
+        }
+        self.finish()
+    }
+
+    /// One sampling instant: references, the control step, the record, the plant over `Ts`.
+    pub fn period(&mut self) {
+        let (speed_ref, load) = self.references();
+        // The load acts from the first control period on; the first pulse test runs unloaded, and
+        // one after a fault under the load of the last period.
+        if self.drive.phase() != PhaseKind::Detect {
+            self.board.simulator_mut().set_load(load);
+        }
+        let before = (self.board.simulator().time(), self.board.simulator().angle());
+        let moved_from = self.board.simulator().angle_unwrapped();
+        let out = self.control_step(speed_ref);
+        self.note_events(&out, before, moved_from);
+        if out.command != Command::Resync {
+            self.record(&out, speed_ref, load);
+            self.plant_step(out.command);
+        }
+        self.track_backward_travel();
+    }
+
+    /// The speed reference (rpm) and the load for the time since the closed loop started (the
+    /// references of `t = 0` hold until then).
+    fn references(&mut self) -> (f64, Load<f64>) {
+        let tr = self.recorder.run_start.map_or(0.0, |t0| self.board.simulator().time() - t0);
+        let speed_ref = self.scenario.speed_ref_rpm(tr);
+        if speed_ref * self.recorder.direction < 0.0 {
+            self.recorder.same_direction = false;
+        }
+        (speed_ref, self.scenario.load(tr))
+    }
+
+    /// The drive's step on the board's measurements (the whole pulse test when the drive asks for it).
+    fn control_step(&mut self, speed_ref: f64) -> Output<f64> {
+        self.drive.set_speed_reference(rpm_to_electrical(&self.motor, speed_ref));
+        match self.drive.service(&mut self.board, self.ts) {
+            Ok(out) => out,
+            Err(e) => match e {},
+        }
+    }
+
+    /// Holds the command over `Ts`: duties through the inverter, or the fast loop's switch states.
+    fn plant_step(&mut self, command: Command<f64>) {
+        match command {
+            Command::Switching => {
+                let n = (self.ts / self.substep).ceil().max(1.0);
+                let h = self.ts / n;
+                for _ in 0..n as usize {
+                    let measured = self.fast_sensor.measure(self.board.simulator().currents());
+                    let state = self.drive.tick(measured, h);
+                    match state {
+                        Some(s) => self.board.hold_state(s, h),
+                        None => self.board.hold(h),
+                    }
+                }
+            }
+            Command::Duties(_) | Command::Disable | Command::Resync | Command::Pulse(_) => {
+                self.board.hold(self.ts)
+            }
+        }
+    }
+
+    /// Updates the summaries with what this step reported. `before` is the time and angle at the start
+    /// of the step, `moved_from` the unwrapped angle then.
+    fn note_events(&mut self, out: &Output<f64>, before: (f64, f64), moved_from: f64) {
+        let sim = self.board.simulator();
+        let np = self.motor.np();
+        let r = &mut self.recorder;
+        match out.event {
+            Some(Event::Detected(d)) => {
+                let angle = d.angle();
+                r.events.detections.push(DetectionSummary {
+                    t: before.0,
+                    true_angle: before.1,
+                    angle_mod_pi: d.angle_mod_pi,
+                    angle,
+                    error_deg: angle.map(|a| angle_diff(a, before.1).to_degrees()),
+                    polarity: d.polarity.polarity,
+                    margin: d.polarity.margin,
+                    seed_sigma_deg: None,
+                    pulses: d.pulses,
+                    test_time: d.test_time,
+                    rotor_movement_mech_deg: (sim.angle_unwrapped() - moved_from).abs().to_degrees() / np,
+                });
+            }
+            Some(Event::Seeded(seed)) => {
+                if let Some(d) = r.events.detections.last_mut() {
+                    d.seed_sigma_deg = Some(seed.sigma.to_degrees());
+                }
+            }
+            Some(Event::Commissioned(estimate)) => {
+                if let Some(c) = r.events.commissionings.last_mut() {
+                    c.rs = Some(estimate.rs);
+                }
+            }
+            Some(Event::Restarted) => r.seed_time = None,
+            None => {}
+        }
+        if let Some(reason) = out.fault {
+            let t = if out.command == Command::Resync { sim.time() } else { before.0 };
+            r.events.faults.push(FaultRecord { t, reason });
+        }
+        if out.phase == PhaseKind::Commission && out.command != Command::Resync && r.commissioning.is_none() {
+            r.commissioning = Some((before.0, moved_from));
+            r.events.commissionings.push(CommissioningSummary {
+                t: before.0,
+                rs: None,
+                model_rs: self.drive.settings().motor.rs(),
+                duration: 0.0,
+                rotor_movement_mech_deg: 0.0,
+            });
+        }
+        if out.phase != PhaseKind::Commission && !matches!(out.event, Some(Event::Commissioned(_))) {
+            r.commissioning = None;
+        }
+    }
+
+    /// The record of this control period: the plant's truth beside the drive's telemetry.
+    fn record(&mut self, out: &Output<f64>, speed_ref: f64, load: Load<f64>) {
+        let sim = self.board.simulator();
+        let t = sim.time();
+        let r = &mut self.recorder;
+        if out.phase == PhaseKind::Run {
+            r.seed_time.get_or_insert(t);
+            r.run_start.get_or_insert(t);
+        }
+        let theta = sim.angle();
+        let i_ab = sim.currents().to_alpha_beta();
+        let i_dq = sim.currents_dq();
+        let tel = &out.telemetry;
+        let v_ab = tel.v_ab.unwrap_or_default();
+        let duties =
+            out.command.duties().unwrap_or(pmsm_model::frames::Abc::new(f64::NAN, f64::NAN, f64::NAN));
+        r.records.push(Record {
+            t,
+            phase: out.phase,
+            theta,
+            theta_hat: tel.estimate.theta,
+            angle_error: angle_diff(tel.estimate.theta, theta),
+            speed_rpm: electrical_to_rpm(&self.motor, sim.speed()),
+            speed_hat_rpm: electrical_to_rpm(&self.motor, tel.estimate.omega),
+            speed_ref_rpm: speed_ref,
+            i_alpha_meas: tel.i_ab.alpha,
+            i_beta_meas: tel.i_ab.beta,
+            i_alpha: i_ab.alpha,
+            i_beta: i_ab.beta,
+            i_d: i_dq.d,
+            i_q: i_dq.q,
+            i_d_meas: tel.i_dq.d,
+            i_q_meas: tel.i_dq.q,
+            i_d_ref: tel.i_dq_ref.d,
+            i_q_ref: tel.i_dq_ref.q,
+            v_alpha: v_ab.alpha,
+            v_beta: v_ab.beta,
+            duty_a: duties.a,
+            duty_b: duties.b,
+            duty_c: duties.c,
+            nis: tel.estimate.nis.unwrap_or(0.0),
+            torque: sim.torque(),
+            load_torque: load.torque(sim.speed_mech()),
+        });
+    }
+
+    /// After the plant step: the resistance measurement's duration and rotor movement, and the travel
+    /// against the first commanded direction.
+    fn track_backward_travel(&mut self) {
+        let sim = self.board.simulator();
+        let np = self.motor.np();
+        let r = &mut self.recorder;
+        if let (Some((t0, angle0)), Some(c)) = (r.commissioning, r.events.commissionings.last_mut()) {
+            let moved = (sim.angle_unwrapped() - angle0).abs().to_degrees() / np;
+            c.rotor_movement_mech_deg = c.rotor_movement_mech_deg.max(moved);
+            c.duration = sim.time() - t0;
+        }
+        if r.same_direction {
+            let back = r.direction * (r.theta_start - sim.angle_unwrapped());
+            r.max_backward = r.max_backward.max(back.to_degrees() / np);
+        }
+    }
+
+    /// The trace of what ran.
+    pub fn finish(self) -> Trace {
+        let r = self.recorder;
+        let summary = summarise(
+            self.scenario,
+            &r.records,
+            r.run_start,
+            r.seed_time,
+            r.max_backward,
+            r.events,
+            self.drive.phase(),
+        );
+        Trace { sample_time: self.ts, records: r.records, summary }
+    }
+}

@@ -1,0 +1,252 @@
+//! What a run leaves behind: one [`Record`] per control period (the plant's truth beside the drive's
+//! telemetry), the pulse tests, resistance measurements and faults, and the [`Summary`] of the figures
+//! the docs report.
+
+use pulse_position::Polarity;
+use sensorless_drive::{FaultReason, PhaseKind};
+
+use crate::scenario::Scenario;
+
+/// Angle-error band (degrees electrical) inside which the estimate counts as converged.
+pub const CONVERGENCE_BAND_DEG: f64 = 2.0;
+
+/// One control period, at its sampling instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Record {
+    /// Simulated time (s), detection included.
+    pub t: f64,
+    /// The drive's phase.
+    pub phase: PhaseKind,
+    /// True electrical angle (rad, `[0, 2π)`).
+    pub theta: f64,
+    /// Estimated electrical angle (rad, `[0, 2π)`).
+    pub theta_hat: f64,
+    /// Estimation error `θ̂ − θ`, wrapped to `[−π, π)` (rad).
+    pub angle_error: f64,
+    /// True speed (rpm, mechanical).
+    pub speed_rpm: f64,
+    /// Estimated speed (rpm).
+    pub speed_hat_rpm: f64,
+    /// Speed reference (rpm).
+    pub speed_ref_rpm: f64,
+    /// Measured iα, iβ (A).
+    pub i_alpha_meas: f64,
+    /// Measured iβ (A).
+    pub i_beta_meas: f64,
+    /// True iα (A).
+    pub i_alpha: f64,
+    /// True iβ (A).
+    pub i_beta: f64,
+    /// True id, iq (rotor frame of the true angle, A).
+    pub i_d: f64,
+    /// True iq (A).
+    pub i_q: f64,
+    /// Measured current in the estimated rotor frame: id (A).
+    pub i_d_meas: f64,
+    /// Measured iq in the estimated frame (A).
+    pub i_q_meas: f64,
+    /// iq reference (A).
+    pub i_q_ref: f64,
+    /// id reference (A).
+    pub i_d_ref: f64,
+    /// Commanded αβ voltage held over the coming sample: vα (V).
+    pub v_alpha: f64,
+    /// vβ (V).
+    pub v_beta: f64,
+    /// Duty of leg a.
+    pub duty_a: f64,
+    /// Duty of leg b.
+    pub duty_b: f64,
+    /// Duty of leg c.
+    pub duty_c: f64,
+    /// NIS of this sample's innovation.
+    pub nis: f64,
+    /// Electromagnetic torque of the plant (N m).
+    pub torque: f64,
+    /// Load torque applied (N m).
+    pub load_torque: f64,
+}
+
+/// The outcome of one pulse test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectionSummary {
+    /// When it started (s).
+    pub t: f64,
+    /// True rotor angle during the test (rad, at its start).
+    pub true_angle: f64,
+    /// θ modulo π (rad).
+    pub angle_mod_pi: f64,
+    /// Full angle (rad), `None` when the polarity was ambiguous.
+    pub angle: Option<f64>,
+    /// Error of the full angle, wrapped (degrees electrical).
+    pub error_deg: Option<f64>,
+    /// The polarity verdict.
+    pub polarity: Polarity,
+    /// Mean polarity margin.
+    pub margin: f64,
+    /// Standard deviation used to seed the EKF (degrees).
+    pub seed_sigma_deg: Option<f64>,
+    /// Pulses applied.
+    pub pulses: u16,
+    /// Test duration, decays included (s).
+    pub test_time: f64,
+    /// Largest rotor movement during the test (degrees mechanical).
+    pub rotor_movement_mech_deg: f64,
+}
+
+/// The outcome of one standstill resistance measurement ([`crate::commission`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommissioningSummary {
+    /// When it started (s).
+    pub t: f64,
+    /// The measured resistance (Ω), `None` if the measurement faulted.
+    pub rs: Option<f64>,
+    /// The EKF's resistance before the measurement (Ω): the motor's, scaled by the scenario's mismatch.
+    pub model_rs: f64,
+    /// Time it took, discharge included (s).
+    pub duration: f64,
+    /// Largest rotor movement from the angle at its start (degrees mechanical).
+    pub rotor_movement_mech_deg: f64,
+}
+
+/// A fault during the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaultRecord {
+    /// When (s).
+    pub t: f64,
+    /// Why.
+    pub reason: FaultReason<f64>,
+}
+
+/// The figures of a run (plain fields).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// When the closed loop started (s), if it did.
+    pub run_start: Option<f64>,
+    /// Time from the last seed (after a restart: the re-seed) until the angle error stays within
+    /// [`CONVERGENCE_BAND_DEG`] to the end (s); `None` if it is outside at the end.
+    pub convergence_time: Option<f64>,
+    /// Largest |angle error| in the first 20 ms after the last seed (degrees electrical).
+    pub initial_max_error_deg: Option<f64>,
+    /// Mean angle error over the steady window (degrees electrical).
+    pub angle_error_mean_deg: Option<f64>,
+    /// Standard deviation of the angle error over the steady window (degrees electrical).
+    pub angle_error_std_deg: Option<f64>,
+    /// Mean speed over the steady window (rpm).
+    pub speed_mean_rpm: Option<f64>,
+    /// RMS of speed minus reference over the steady window (rpm).
+    pub speed_error_rms_rpm: Option<f64>,
+    /// Mean of estimated minus true speed over the steady window (rpm).
+    pub speed_estimate_bias_rpm: Option<f64>,
+    /// Largest rotation against the first commanded direction, while the reference keeps that direction
+    /// (degrees mechanical).
+    pub max_backward_mech_deg: f64,
+    /// Speed at the end (rpm).
+    pub final_speed_rpm: f64,
+    /// Estimated speed at the end (rpm).
+    pub final_speed_hat_rpm: f64,
+    /// Mean NIS over the steady window.
+    pub nis_mean: Option<f64>,
+    /// Every pulse test.
+    pub detections: Vec<DetectionSummary>,
+    /// Every resistance measurement (none unless [`DriveConfig::commission_resistance`] is set).
+    pub commissionings: Vec<CommissioningSummary>,
+    /// Every fault.
+    pub faults: Vec<FaultRecord>,
+    /// Phase at the end.
+    pub final_phase: PhaseKind,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// Control period (s).
+    pub sample_time: f64,
+    /// One record per control period.
+    pub records: Vec<Record>,
+    /// The figures.
+    pub summary: Summary,
+}
+
+/// What happened besides the control periods.
+#[derive(Debug, Default)]
+pub(crate) struct Events {
+    pub(crate) detections: Vec<DetectionSummary>,
+    pub(crate) commissionings: Vec<CommissioningSummary>,
+    pub(crate) faults: Vec<FaultRecord>,
+}
+
+pub(crate) fn summarise(
+    scenario: &Scenario,
+    records: &[Record],
+    run_start: Option<f64>,
+    seed_time: Option<f64>,
+    max_backward_mech_deg: f64,
+    events: Events,
+    phase: PhaseKind,
+) -> Summary {
+    let band = CONVERGENCE_BAND_DEG.to_radians();
+    let running = |r: &&Record| r.phase == PhaseKind::Run;
+    let convergence_time = seed_time.and_then(|t0| {
+        let run: Vec<&Record> = records.iter().filter(running).collect();
+        let last_out = run.iter().rposition(|r| r.angle_error.abs() >= band);
+        match last_out {
+            None => run.first().map(|r| r.t - t0),
+            Some(k) if k + 1 < run.len() => Some(run[k + 1].t - t0),
+            Some(_) => None,
+        }
+    });
+    let initial_max_error_deg = seed_time.map(|t0| {
+        records
+            .iter()
+            .filter(|r| r.t >= t0 && r.t < t0 + 0.02)
+            .map(|r| r.angle_error.abs().to_degrees())
+            .fold(0.0, f64::max)
+    });
+    let window: Vec<&Record> = match (scenario.steady_window, run_start) {
+        (Some((a, b)), Some(t0)) => {
+            records.iter().filter(running).filter(|r| r.t - t0 >= a && r.t - t0 <= b).collect()
+        }
+        _ => Vec::new(),
+    };
+    let stat = |f: &dyn Fn(&Record) -> f64| -> Option<(f64, f64)> {
+        if window.is_empty() {
+            return None;
+        }
+        let n = window.len() as f64;
+        let mean = window.iter().map(|r| f(r)).sum::<f64>() / n;
+        let var = window.iter().map(|r| (f(r) - mean).powi(2)).sum::<f64>() / n;
+        Some((mean, var.sqrt()))
+    };
+    let angle = stat(&|r| r.angle_error.to_degrees());
+    let last = records.last();
+    Summary {
+        scenario: scenario.name.clone(),
+        run_start,
+        convergence_time,
+        initial_max_error_deg,
+        angle_error_mean_deg: angle.map(|a| a.0),
+        angle_error_std_deg: angle.map(|a| a.1),
+        speed_mean_rpm: stat(&|r| r.speed_rpm).map(|s| s.0),
+        speed_error_rms_rpm: stat(&|r| (r.speed_rpm - r.speed_ref_rpm).powi(2)).map(|s| s.0.sqrt()),
+        speed_estimate_bias_rpm: stat(&|r| r.speed_hat_rpm - r.speed_rpm).map(|s| s.0),
+        max_backward_mech_deg,
+        final_speed_rpm: last.map_or(0.0, |r| r.speed_rpm),
+        final_speed_hat_rpm: last.map_or(0.0, |r| r.speed_hat_rpm),
+        nis_mean: stat(&|r| r.nis).map(|s| s.0),
+        detections: events.detections,
+        commissionings: events.commissionings,
+        faults: events.faults,
+        final_phase: phase,
+    }
+}
+
+impl Trace {
+    /// Records in [`PhaseKind::Run`] whose time since the closed-loop start is in `[from, to]`.
+    pub fn window(&self, from: f64, to: f64) -> impl Iterator<Item = &Record> {
+        let t0 = self.summary.run_start.unwrap_or(0.0);
+        self.records.iter().filter(move |r| r.phase == PhaseKind::Run && r.t - t0 >= from && r.t - t0 <= to)
+    }
+}
