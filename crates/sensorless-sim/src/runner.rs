@@ -178,10 +178,15 @@ where
 
     /// Runs the scenario to its end and returns the trace.
     pub fn run(mut self) -> Trace {
-        while self.board.simulator().time() < self.scenario.duration - 0.5 * self.ts {
+        while !self.done() {
             self.period();
         }
         self.finish()
+    }
+
+    /// Whether the scenario's duration has been simulated.
+    pub fn done(&self) -> bool {
+        self.board.simulator().time() >= self.scenario.duration - 0.5 * self.ts
     }
 
     /// One sampling instant: references, the control step, the record, the plant over `Ts`.
