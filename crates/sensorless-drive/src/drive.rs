@@ -26,8 +26,9 @@
 //!   the period that just ended → divergence monitor → FOC on the estimated angle and speed →
 //!   [`Command::Duties`] (or [`Command::Switching`] for a controller that decides switch states itself,
 //!   driven by [`Drive::tick`] between samples).
-//! - **Fault** holds zero voltage (all legs at 50 %, the winding shorted on average); once the rotor has
-//!   stood still for the policy's delay, the next step starts a new pulse test.
+//! - **Fault** holds zero voltage (all legs at 50 %, the winding shorted on average); the step at which
+//!   the rotor has stood still for the policy's delay returns to Detect (still holding zero voltage for
+//!   the coming period), and the next step begins the pulse test.
 //!
 //! The step is generic over `f32`/`f64`, allocation-free, and reads nothing a board cannot measure.
 
@@ -129,7 +130,7 @@ pub enum Event<T> {
     Commissioned(ResistanceEstimate<T>),
     /// The estimator was seeded.
     Seeded(Seed<T>),
-    /// The drive left the fault phase for a new pulse test.
+    /// The drive left the fault phase; the next step begins a new pulse test.
     Restarted,
 }
 
@@ -553,14 +554,14 @@ where
     fn fault_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
         let policy = self.settings.restart;
         let Phase::Fault { wait, .. } = &mut self.phase else { unreachable!() };
+        wait.sample(&policy, s.currents, self.settings.sample_time());
+        let mut event = None;
         if wait.ready(&policy) && self.restarts < policy.max_restarts {
             self.restarts += 1;
             self.begin_detection();
-            let out = self.detect_step(s);
-            return Output { event: Some(Event::Restarted), ..out };
+            event = Some(Event::Restarted);
         }
-        wait.sample(&policy, s.currents, self.settings.sample_time());
-        self.output(Command::zero_voltage(), None, self.idle_telemetry(i_ab))
+        self.output(Command::zero_voltage(), event, self.idle_telemetry(i_ab))
     }
 
     /// Enters the fault phase with `reason` at this step: zero voltage, and the standstill wait starts

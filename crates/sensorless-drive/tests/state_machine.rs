@@ -81,17 +81,17 @@ fn ambiguous_polarity_faults_and_the_policy_restarts_at_standstill() {
     // At standstill (no current), the default policy restarts after 0.2 s = 400 samples at zero voltage.
     let zero = sample(Abc::new(0.0, 0.0, 0.0));
     let mut restarted_after = None;
-    for k in 0..1000 {
+    for k in 1..=1000 {
         let out = d.step(&zero);
+        assert_eq!(out.command, Command::zero_voltage());
         if out.event == Some(Event::Restarted) {
-            // The restart step already issues the first pulse of the new test.
-            assert!(matches!(out.command, Command::Pulse(_)), "{out:?}");
             restarted_after = Some(k);
             break;
         }
-        assert_eq!(out.command, Command::zero_voltage());
     }
     assert_eq!(restarted_after, Some(400));
+    // The next step begins the new test.
+    assert!(matches!(d.step(&zero).command, Command::Pulse(_)));
     assert_eq!(d.phase(), PhaseKind::Detect);
     assert_eq!(d.restarts(), 1);
 }
