@@ -47,7 +47,9 @@ use crate::error::DriveError;
 use crate::estimator::{EkfEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
 use crate::fault::{FaultReason, PhaseKind};
 use crate::model::{PmsmModel, Scalar};
-use crate::protection::{Divergence, StandstillWait, current_fault, sample_fault};
+use crate::protection::{
+    Divergence, MotionMonitor, SensorMonitor, StandstillWait, current_fault, sample_fault,
+};
 use crate::settings::DriveSettings;
 
 /// The drive's default estimator: the 4-state salient-PMSM EKF.
@@ -212,6 +214,8 @@ pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     estimator: E,
     foc: FocController<T, C>,
     divergence: Divergence<T>,
+    sensors: SensorMonitor<T>,
+    motion: MotionMonitor<T>,
     phase: Phase<T>,
     speed_ref: T,
     /// The mean voltage of the period being driven, when the command fixed it in advance.
@@ -258,6 +262,8 @@ where
             estimator,
             foc,
             divergence,
+            sensors: SensorMonitor::new(),
+            motion: MotionMonitor::new(),
             phase: Phase::Detect { test: DetectionSequence::new(detector), issued: false },
             speed_ref: T::zero(),
             commanded: None,
@@ -449,7 +455,7 @@ where
             return Phase::Fault { reason, wait: StandstillWait::new() };
         };
         let floor = self.settings.ekf.min_seed_sigma;
-        let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor_noise), floor);
+        let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor.noise_rms), floor);
         let seed = Seed { angle, sigma, omega: T::zero() };
         match self.settings.commission {
             None => Phase::Seed(seed),
@@ -466,7 +472,7 @@ where
 
     fn commission_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
         let Phase::Commission(m) = &mut self.phase else { unreachable!() };
-        if let Some(reason) = sample_fault(s.dc_voltage, s.dt) {
+        if let Some(reason) = sample_fault(s.dc_voltage, s.dt, &self.settings.monitor) {
             return self.fault_now(reason, i_ab);
         }
         let angle = m.angle();
@@ -484,7 +490,7 @@ where
         };
         let sigma = self.detection.map_or(self.settings.ekf.min_seed_sigma, |d| {
             Float::max(
-                detection_sigma(&d, &self.detector, self.settings.sensor_noise),
+                detection_sigma(&d, &self.detector, self.settings.sensor.noise_rms),
                 self.settings.ekf.min_seed_sigma,
             )
         });
@@ -509,6 +515,8 @@ where
         self.estimator.seed(seed).map_err(|e| e.kind())?;
         self.foc.reset();
         self.divergence.clear();
+        self.sensors = SensorMonitor::new();
+        self.motion = MotionMonitor::new();
         self.commanded = None;
         self.driving = false;
         self.phase = Phase::Run;
@@ -517,8 +525,11 @@ where
 
     #[inline]
     fn run_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>, event: Option<Event<T>>) -> Output<T> {
-        if let Some(reason) = current_fault(s.currents, self.settings.monitor.overcurrent)
-            .or_else(|| sample_fault(s.dc_voltage, s.dt))
+        let limits = &self.settings.monitor;
+        let omega = self.estimator.estimate().omega;
+        if let Some(reason) = current_fault(s.currents, limits.overcurrent)
+            .or_else(|| sample_fault(s.dc_voltage, s.dt, limits))
+            .or_else(|| self.sensors.check(limits, self.settings.sensor.full_scale, s.currents, omega, s.dt))
         {
             return self.fault_now(reason, i_ab);
         }
@@ -546,6 +557,17 @@ where
             Ok(out) => out,
             Err(e) => return self.fault_now(FaultReason::Controller(e.kind()), i_ab),
         };
+        let limits = &self.settings.monitor;
+        if let Some(reason) = self.motion.check(
+            limits,
+            self.speed_ref,
+            estimate.omega,
+            out.current_limited,
+            out.i_dq_ref.q,
+            s.dt,
+        ) {
+            return self.fault_now(reason, i_ab);
+        }
         self.commanded = out.v_ab;
         self.driving = true;
         self.output(command_of(&out), event, telemetry_of(&out, estimate, i_ab))

@@ -43,6 +43,9 @@ impl fmt::Display for PhaseKind {
     }
 }
 
+/// Phase names for messages.
+const PHASES: [&str; 3] = ["a", "b", "c"];
+
 /// Why the pulse test failed: the detector's error, with a hardware failure reported by its generic kind.
 pub type DetectionFailure<T> = pulse_position::Error<T, ProbeErrorKind>;
 
@@ -94,6 +97,78 @@ pub enum FaultReason<T> {
     },
     /// The power stage's fault input was active (gate-driver desaturation, external trip).
     HardwareTrip,
+    /// A phase current read at the end of its sensor's range: the true current may be anywhere above,
+    /// so it is treated as an overcurrent.
+    SensorClipped {
+        /// The phase (0 = a, 1 = b, 2 = c).
+        phase: u8,
+        /// The reading (A).
+        current: T,
+    },
+    /// The current sensors disagree with physics or with themselves (see [`SensorCheck`]).
+    Sensor {
+        /// Which check failed.
+        check: SensorCheck,
+        /// The phase it points at (0 = a, 1 = b, 2 = c), where one can be named.
+        phase: Option<u8>,
+        /// The offending value (A).
+        value: T,
+    },
+    /// One phase carries no current while the others do: an open winding or a lost connection.
+    OpenPhase {
+        /// The phase (0 = a, 1 = b, 2 = c).
+        phase: u8,
+    },
+    /// The DC link dropped below its limit.
+    Undervoltage {
+        /// The measured link (V).
+        dc_voltage: T,
+        /// The limit (V).
+        limit: T,
+    },
+    /// The DC link rose above its limit (braking energy with nowhere to go).
+    Overvoltage {
+        /// The measured link (V).
+        dc_voltage: T,
+        /// The limit (V).
+        limit: T,
+    },
+    /// The torque is at its limit and the speed moves away from the reference, or the rotor turns
+    /// against it: the load is more than the drive can hold.
+    Overload {
+        /// The estimated electrical speed (rad/s).
+        speed: T,
+        /// The reference (electrical rad/s).
+        speed_ref: T,
+    },
+    /// The torque has been at its limit with the rotor (nearly) stopped for the stall time.
+    Stall {
+        /// The estimated electrical speed (rad/s).
+        speed: T,
+    },
+}
+
+/// The plausibility checks of the current sensors (see [`crate::protection`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SensorCheck {
+    /// The three currents of a star winding sum to zero; theirs does not (a gain error, an inverted
+    /// channel, a lost channel).
+    PhaseSum,
+    /// A channel has not changed for many samples while the current vector turns.
+    Stuck,
+    /// A channel's mean over many electrical periods is not zero.
+    Offset,
+}
+
+impl SensorCheck {
+    /// The check's name, as every output of the project writes it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            SensorCheck::PhaseSum => "phase-sum",
+            SensorCheck::Stuck => "stuck",
+            SensorCheck::Offset => "offset",
+        }
+    }
 }
 
 impl<T: Copy> FaultReason<T> {
@@ -109,6 +184,13 @@ impl<T: Copy> FaultReason<T> {
             FaultReason::Controller(_) => 7,
             FaultReason::ResistanceMeasurement { .. } => 8,
             FaultReason::HardwareTrip => 9,
+            FaultReason::SensorClipped { .. } => 10,
+            FaultReason::Sensor { .. } => 11,
+            FaultReason::OpenPhase { .. } => 12,
+            FaultReason::Undervoltage { .. } => 13,
+            FaultReason::Overvoltage { .. } => 14,
+            FaultReason::Overload { .. } => 15,
+            FaultReason::Stall { .. } => 16,
         }
     }
 }
@@ -135,6 +217,38 @@ impl<T: fmt::Debug + fmt::Display> fmt::Display for FaultReason<T> {
                  (commanded {commanded_span} A)"
             ),
             FaultReason::HardwareTrip => f.write_str("power stage fault input active"),
+            FaultReason::SensorClipped { phase, current } => {
+                write!(
+                    f,
+                    "current sensor of phase {} at full scale ({current} A): treated as overcurrent",
+                    PHASES[usize::from(*phase) % 3]
+                )
+            }
+            FaultReason::Sensor { check, phase, value } => match phase {
+                Some(p) => write!(
+                    f,
+                    "current sensor check `{}` failed on phase {}: {value} A",
+                    check.name(),
+                    PHASES[usize::from(*p) % 3]
+                ),
+                None => write!(f, "current sensor check `{}` failed: {value} A", check.name()),
+            },
+            FaultReason::OpenPhase { phase } => {
+                write!(f, "phase {} carries no current: open winding", PHASES[usize::from(*phase) % 3])
+            }
+            FaultReason::Undervoltage { dc_voltage, limit } => {
+                write!(f, "DC link {dc_voltage:.1} V below {limit} V")
+            }
+            FaultReason::Overvoltage { dc_voltage, limit } => {
+                write!(f, "DC link {dc_voltage:.1} V above {limit} V")
+            }
+            FaultReason::Overload { speed, speed_ref } => write!(
+                f,
+                "overload: torque at its limit, speed {speed:.1} rad/s moving away from the reference {speed_ref:.1} rad/s"
+            ),
+            FaultReason::Stall { speed } => {
+                write!(f, "stall: torque at its limit with the rotor at {speed:.2} rad/s")
+            }
         }
     }
 }

@@ -60,9 +60,9 @@ pub use estimator::{
     EkfEstimator, EkfEstimatorError, Estimate, Estimator, EstimatorError, EstimatorErrorKind, EstimatorInput,
     Seed,
 };
-pub use fault::{DetectionFailure, FaultReason, PhaseKind};
+pub use fault::{DetectionFailure, FaultReason, PhaseKind, SensorCheck};
 pub use model::{Discretisation, EkfTuning, MotorModel, PmsmModel, Scalar};
-pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy};
+pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy, SensorSettings};
 pub use settings::DriveSettings;
 
 // The README's examples run as doctests.

@@ -7,10 +7,10 @@
 use ekf::NisMonitor;
 use num_traits::Float;
 use pmsm_model::FieldError;
-use pmsm_model::error::{non_negative, positive};
+use pmsm_model::error::{check, non_negative, positive};
 use pmsm_model::frames::Abc;
 
-use crate::fault::FaultReason;
+use crate::fault::{FaultReason, SensorCheck};
 use crate::model::Scalar;
 
 /// Samples in the NIS divergence window (20 ms at `Ts` = 500 µs).
@@ -22,25 +22,124 @@ pub struct MonitorConfig<T> {
     /// Largest mean NIS over the last [`NIS_WINDOW`] samples (a consistent filter averages 2, the
     /// number of measured currents).
     pub nis_limit: T,
-    /// Largest measured phase current, A.
+    /// Largest measured phase current, A. Must lie below the sensors' full scale
+    /// ([`SensorSettings::full_scale`]), where a reading no longer says how large the current is.
     pub overcurrent: T,
+    /// Lowest DC-link voltage (V).
+    pub min_dc_voltage: T,
+    /// Highest DC-link voltage (V).
+    pub max_dc_voltage: T,
+    /// Largest `|ia + ib + ic|` (A) for [`phase_sum_samples`](Self::phase_sum_samples) samples in a row.
+    pub phase_sum: T,
+    /// Samples in a row the phase-sum check must fail.
+    pub phase_sum_samples: u16,
+    /// Samples in a row a channel may read exactly the same value while the current vector turns.
+    pub stuck_samples: u16,
+    /// Largest mean of a phase current over many electrical periods (A).
+    pub offset: T,
+    /// Time constant of that mean (s); the check runs once the rotor has turned faster than
+    /// [`check_speed`](Self::check_speed) for five of them.
+    pub offset_time: T,
+    /// Electrical speed (rad/s) above which the checks that need a turning current vector run (stuck
+    /// channel, offset, open phase).
+    pub check_speed: T,
+    /// Electrical speed (rad/s): with the torque at its limit, a speed change of this much against the
+    /// torque, held for [`overload_time`](Self::overload_time), is an overload; below it the rotor counts
+    /// as stopped for the stall check.
+    pub overload_speed: T,
+    /// How long the speed must stay that far against the torque (s).
+    pub overload_time: T,
+    /// Time (s) at the torque limit with the rotor stopped, while the reference asks for motion, that is
+    /// a stall.
+    pub stall_time: T,
 }
 
 impl<T: Scalar> MonitorConfig<T> {
-    /// `nis_limit` = 200 (100 times the consistent mean: above the 10–135 that the ±10 % parameter
-    /// mismatch scenarios settle at, far below the thousands of a filter that has lost the rotor),
-    /// `overcurrent` = 18 A (1.2 × Im, inside the ±20 A sensor range).
+    /// For the built-in motor and its 316 V link:
+    /// - `nis_limit` = 200: 100 times the consistent mean, above the 10–135 that the ±10 % parameter
+    ///   mismatch scenarios settle at, far below the thousands of a filter that has lost the rotor;
+    /// - `overcurrent` = 18 A: 1.2 × Im, inside the ±20 A sensor range;
+    /// - DC link within 60 %…130 % of 316 V;
+    /// - phase sum below 0.5 A for 4 samples: 14 σ of the sum of three channels with 20 mA noise, so a
+    ///   gain error of 5 % at 10 A or an inverted channel shows within 2 ms;
+    /// - no channel unchanged for 40 samples (20 ms) at speed;
+    /// - phase means below 0.2 A over 0.1 s, above 100 rad/s electrical (190 rpm), where two first-order
+    ///   stages of 0.1 s leave 1 mA of a 10 A fundamental;
+    /// - overload: 10 rad/s electrical (19 rpm) against the torque at its limit for 10 ms; stall: 0.5 s at
+    ///   the limit below that speed.
     pub fn chbeb2009() -> Self {
-        Self { nis_limit: T::of(200.0), overcurrent: T::of(18.0) }
+        Self {
+            nis_limit: T::of(200.0),
+            overcurrent: T::of(18.0),
+            min_dc_voltage: T::of(0.6 * 316.0),
+            max_dc_voltage: T::of(1.3 * 316.0),
+            phase_sum: T::of(0.5),
+            phase_sum_samples: 4,
+            stuck_samples: 40,
+            offset: T::of(0.2),
+            offset_time: T::of(0.1),
+            check_speed: T::of(100.0),
+            overload_speed: T::of(10.0),
+            overload_time: T::of(0.01),
+            stall_time: T::of(0.5),
+        }
     }
 
     /// Checks the limits; the error names the field.
     ///
     /// # Errors
-    /// A limit that is not finite and positive.
+    /// A limit that is not finite and positive, a DC window that is empty, or a sample count of zero.
     pub fn validate(&self) -> Result<(), FieldError> {
         positive("nis_limit", self.nis_limit)?;
         positive("overcurrent", self.overcurrent)?;
+        positive("min_dc_voltage", self.min_dc_voltage)?;
+        check(
+            "max_dc_voltage",
+            self.max_dc_voltage,
+            |v| v > self.min_dc_voltage,
+            "finite and > min_dc_voltage",
+        )?;
+        positive("phase_sum", self.phase_sum)?;
+        positive("offset", self.offset)?;
+        positive("offset_time", self.offset_time)?;
+        non_negative("check_speed", self.check_speed)?;
+        positive("overload_speed", self.overload_speed)?;
+        non_negative("overload_time", self.overload_time)?;
+        positive("stall_time", self.stall_time)?;
+        for (field, n) in
+            [("phase_sum_samples", self.phase_sum_samples), ("stuck_samples", self.stuck_samples)]
+        {
+            if n == 0 {
+                return Err(FieldError::new(field, 0.0, "at least 1"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the drive knows of its current sensors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorSettings<T> {
+    /// Noise of each phase reading (A rms), from which the detected angle's standard deviation is
+    /// estimated for the seed.
+    pub noise_rms: T,
+    /// The largest current a channel can read (A): a reading at it is clipped.
+    pub full_scale: T,
+}
+
+impl<T: Scalar> SensorSettings<T> {
+    /// 20 mA rms on a ±20 A range.
+    pub fn chbeb2009() -> Self {
+        Self { noise_rms: T::of(0.02), full_scale: T::of(20.0) }
+    }
+
+    /// Checks the settings against the overcurrent trip, which must lie inside the range.
+    ///
+    /// # Errors
+    /// `noise_rms` negative or not finite, `full_scale` not above `overcurrent`.
+    pub fn validate(&self, overcurrent: T) -> Result<(), FieldError> {
+        non_negative("noise_rms", self.noise_rms)?;
+        check("full_scale", self.full_scale, |f| f > overcurrent, "finite and above monitor.overcurrent")?;
         Ok(())
     }
 }
@@ -87,16 +186,170 @@ pub(crate) fn current_fault<T: Scalar>(i_abc: Abc<T>, limit: T) -> Option<FaultR
     (peak > limit).then_some(FaultReason::Overcurrent { current: peak, limit })
 }
 
-/// The fault, if any, in a DC-link voltage or a time step that is not finite and positive.
+/// The fault, if any, in a DC-link voltage or a time step that is not finite and positive, or in a
+/// link outside the monitor's window.
 #[inline]
-pub(crate) fn sample_fault<T: Scalar>(dc_voltage: T, dt: T) -> Option<FaultReason<T>> {
+pub(crate) fn sample_fault<T: Scalar>(
+    dc_voltage: T,
+    dt: T,
+    limits: &MonitorConfig<T>,
+) -> Option<FaultReason<T>> {
     let bad = |v: T| !(Float::is_finite(v) && v > T::zero());
     if bad(dc_voltage) {
         Some(FaultReason::InvalidSample { input: "dc_voltage", value: dc_voltage })
     } else if bad(dt) {
         Some(FaultReason::InvalidSample { input: "dt", value: dt })
+    } else if dc_voltage < limits.min_dc_voltage {
+        Some(FaultReason::Undervoltage { dc_voltage, limit: limits.min_dc_voltage })
+    } else if dc_voltage > limits.max_dc_voltage {
+        Some(FaultReason::Overvoltage { dc_voltage, limit: limits.max_dc_voltage })
     } else {
         None
+    }
+}
+
+/// The plausibility checks of the current sensors, run on every closed-loop sample.
+///
+/// - **Clipping**: a reading at the end of the range says only that the current is at least that large;
+///   it is treated as an overcurrent.
+/// - **Phase sum**: the currents of a star winding with a floating neutral sum to zero exactly; a gain
+///   error, an inverted or a lost channel makes the sum follow one phase's current.
+/// - **Stuck channel**: with the current vector turning, every reading changes from sample to sample
+///   (the noise alone moves it by an LSB or more); one that repeats for many samples is stuck.
+/// - **Offset**: over many electrical periods each phase current averages zero; a drifting offset
+///   does not. Two first-order stages of `offset_time` attenuate the fundamental as `(ω τ)⁻²`.
+/// - **Open phase**: a healthy phase stays near zero for a few percent of an electrical period at each
+///   crossing; a phase that stays below a tenth of the current vector for a quarter of a period carries
+///   nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SensorMonitor<T> {
+    phase_sum_count: u16,
+    last: Abc<T>,
+    unchanged: [u16; 3],
+    /// The two stages of each phase's running mean.
+    mean: [[T; 3]; 2],
+    /// Time turning above the check speed since the means were last unsettled (s).
+    turning: T,
+    /// Time each phase has stayed near zero (s).
+    quiet: [T; 3],
+}
+
+impl<T: Scalar> SensorMonitor<T> {
+    pub(crate) fn new() -> Self {
+        let z = T::zero();
+        Self {
+            phase_sum_count: 0,
+            last: Abc::new(z, z, z),
+            unchanged: [0; 3],
+            mean: [[z; 3]; 2],
+            turning: z,
+            quiet: [z; 3],
+        }
+    }
+
+    /// Checks one sample of finite currents `i_abc` against `limits`, with the estimated electrical speed
+    /// `omega` and the time step `dt`.
+    pub(crate) fn check(
+        &mut self,
+        limits: &MonitorConfig<T>,
+        full_scale: T,
+        i_abc: Abc<T>,
+        omega: T,
+        dt: T,
+    ) -> Option<FaultReason<T>> {
+        let i = i_abc.to_array();
+        let clip = full_scale * T::of(0.999);
+        if let Some(k) = (0..3).find(|&k| Float::abs(i[k]) >= clip) {
+            return Some(FaultReason::SensorClipped { phase: k as u8, current: i[k] });
+        }
+        let sum = i[0] + i[1] + i[2];
+        self.phase_sum_count = if Float::abs(sum) > limits.phase_sum { self.phase_sum_count + 1 } else { 0 };
+        if self.phase_sum_count >= limits.phase_sum_samples {
+            return Some(FaultReason::Sensor { check: SensorCheck::PhaseSum, phase: None, value: sum });
+        }
+        let amplitude = i_abc.to_alpha_beta().norm();
+        let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
+        let last = self.last.to_array();
+        self.last = i_abc;
+        let k_mean = Float::min(dt / limits.offset_time, T::one());
+        for k in 0..3 {
+            self.unchanged[k] = if turning && i[k] == last[k] { self.unchanged[k] + 1 } else { 0 };
+            self.mean[0][k] = self.mean[0][k] + k_mean * (i[k] - self.mean[0][k]);
+            self.mean[1][k] = self.mean[1][k] + k_mean * (self.mean[0][k] - self.mean[1][k]);
+            let near_zero = Float::abs(i[k]) < T::of(0.1) * amplitude;
+            self.quiet[k] = if turning && near_zero { self.quiet[k] + dt } else { T::zero() };
+        }
+        self.turning = if Float::abs(omega) > limits.check_speed { self.turning + dt } else { T::zero() };
+        if let Some(k) = (0..3).find(|&k| self.unchanged[k] >= limits.stuck_samples) {
+            return Some(FaultReason::Sensor {
+                check: SensorCheck::Stuck,
+                phase: Some(k as u8),
+                value: i[k],
+            });
+        }
+        let quarter_period = T::of(0.25) * T::TAU() / Float::max(Float::abs(omega), T::of(1e-3));
+        if let Some(k) = (0..3).find(|&k| self.quiet[k] > Float::max(quarter_period, T::of(3.0) * dt)) {
+            return Some(FaultReason::OpenPhase { phase: k as u8 });
+        }
+        if self.turning > T::of(5.0) * limits.offset_time
+            && let Some(k) = (0..3).find(|&k| Float::abs(self.mean[1][k]) > limits.offset)
+        {
+            return Some(FaultReason::Sensor {
+                check: SensorCheck::Offset,
+                phase: Some(k as u8),
+                value: self.mean[1][k],
+            });
+        }
+        None
+    }
+}
+
+/// The overload and stall checks: the torque at its limit while the speed moves against it, or while
+/// the rotor stays stopped although the reference asks for motion.
+///
+/// "Against the torque" is measured from the speed at which the limit was reached, so a drive that
+/// accelerates or decelerates at its limit in the direction of its torque (a speed step, a reversal)
+/// never trips; a load larger than the limit torque trips as soon as it has pulled the speed
+/// `overload_speed` the other way — before the rotor can turn backwards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MotionMonitor<T> {
+    /// Speed when the limit was reached, and the torque's sign then.
+    limited_from: Option<(T, T)>,
+    /// Time the speed has stayed `overload_speed` against the torque (s).
+    against: T,
+    stalled: T,
+}
+
+impl<T: Scalar> MotionMonitor<T> {
+    pub(crate) fn new() -> Self {
+        Self { limited_from: None, against: T::zero(), stalled: T::zero() }
+    }
+
+    /// One closed-loop sample: the reference and estimated speed (electrical rad/s), whether the current
+    /// limit acted, the torque-producing current reference `i_q_ref` (A) and the time step.
+    pub(crate) fn check(
+        &mut self,
+        limits: &MonitorConfig<T>,
+        speed_ref: T,
+        omega: T,
+        limited: bool,
+        i_q_ref: T,
+        dt: T,
+    ) -> Option<FaultReason<T>> {
+        if !limited {
+            *self = Self::new();
+            return None;
+        }
+        let (start, torque) = *self.limited_from.get_or_insert((omega, Float::signum(i_q_ref)));
+        let falling_away = torque * (omega - start) < -limits.overload_speed;
+        self.against = if falling_away { self.against + dt } else { T::zero() };
+        if falling_away && self.against >= limits.overload_time {
+            return Some(FaultReason::Overload { speed: omega, speed_ref });
+        }
+        let stopped =
+            Float::abs(omega) < limits.overload_speed && Float::abs(speed_ref) > limits.overload_speed;
+        self.stalled = if stopped { self.stalled + dt } else { T::zero() };
+        (self.stalled >= limits.stall_time).then_some(FaultReason::Stall { speed: omega })
     }
 }
 

@@ -5,13 +5,12 @@
 
 use foc_controller::FocConfig;
 use pmsm_model::FieldError;
-use pmsm_model::error::non_negative;
 use pmsm_model::params::MotorParams;
 use pulse_position::{Detector, DetectorConfig};
 
 use crate::commission::CommissionSettings;
 use crate::model::{EkfTuning, Scalar};
-use crate::protection::{MonitorConfig, RestartPolicy};
+use crate::protection::{MonitorConfig, RestartPolicy, SensorSettings};
 
 /// The drive core's settings. Fields are public: start from [`DriveSettings::chbeb2009`] and change
 /// what your motor and board need; [`Drive::new`](crate::Drive::new) validates them.
@@ -28,9 +27,8 @@ pub struct DriveSettings<T> {
     pub monitor: MonitorConfig<T>,
     /// The initial-position test.
     pub detector: DetectorConfig<T>,
-    /// The current sensor's noise (A rms per phase), from which the detected angle's standard deviation
-    /// is estimated for the seed.
-    pub sensor_noise: T,
+    /// The current sensors: their noise (for the seed's uncertainty) and range (for clipping).
+    pub sensor: SensorSettings<T>,
     /// Standstill measurement of `Rs` between the pulse test and the seed; `None` skips it.
     pub commission: Option<CommissionSettings<T>>,
     /// When the drive leaves the fault phase by itself.
@@ -55,7 +53,7 @@ impl<T: Scalar> DriveSettings<T> {
             foc: FocConfig::chbeb2009().with_strategy(foc_controller::CurrentStrategy::Mtpa),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
-            sensor_noise: noise,
+            sensor: SensorSettings { noise_rms: noise, full_scale: T::of(20.0) },
             commission: None,
             restart: RestartPolicy::chbeb2009(),
         }
@@ -82,7 +80,7 @@ impl<T: Scalar> DriveSettings<T> {
         self.ekf.validate().map_err(|e| e.within("ekf"))?;
         self.monitor.validate().map_err(|e| e.within("monitor"))?;
         Detector::new(self.detector).map_err(|e| e.within("detector"))?;
-        non_negative("sensor_noise", self.sensor_noise)?;
+        self.sensor.validate(self.monitor.overcurrent).map_err(|e| e.within("sensor"))?;
         if let Some(c) = &self.commission {
             c.validate(self.foc.max_current).map_err(|e| e.within("commission"))?;
         }

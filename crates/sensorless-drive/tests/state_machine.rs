@@ -172,8 +172,11 @@ fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
 #[test]
 fn innovations_far_beyond_the_model_trip_the_divergence_monitor() {
     // Currents that no motor at standstill with zero voltage history could produce: a rotating 10 A
-    // vector at 50 Hz seen by a filter seeded at rest.
-    let mut d = drive();
+    // vector at 50 Hz seen by a filter seeded at rest. (The estimate it drags along would also trip the
+    // overload check, which is set out of the way here.)
+    let mut settings = DriveSettings::chbeb2009();
+    settings.monitor.overload_speed = 1e9;
+    let mut d = Drive::new(settings).unwrap();
     d.seed(0.0, 0.01).unwrap();
     let mut tripped = None;
     for k in 0..200_u32 {

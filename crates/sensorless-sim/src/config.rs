@@ -11,7 +11,9 @@ use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::DetectorConfig;
-use sensorless_drive::{CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy};
+use sensorless_drive::{
+    CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
+};
 
 use crate::error::ConfigError;
 use crate::scenario::Mismatch;
@@ -233,7 +235,7 @@ impl SimConfig {
             foc: self.foc_config(),
             monitor: self.monitor,
             detector: self.detector,
-            sensor_noise: self.sensor.noise_rms,
+            sensor: SensorSettings { noise_rms: self.sensor.noise_rms, full_scale: self.sensor.full_scale },
             commission: self.commission_resistance,
             restart: RestartPolicy {
                 max_restarts: self.max_restarts,

@@ -113,10 +113,41 @@ struct Recorder {
     seed_time: Option<f64>,
     /// Time and unwrapped angle at the start of the resistance measurement in progress.
     commissioning: Option<(f64, f64)>,
-    theta_start: f64,
+    backward: BackwardTravel,
+}
+
+/// The rotor's travel against the commanded direction (the sign of the speed reference; a zero
+/// reference keeps the last sign), counted on the plant's unwrapped angle.
+#[derive(Debug, Default)]
+struct BackwardTravel {
     direction: f64,
-    same_direction: bool,
-    max_backward: f64,
+    /// Unwrapped angle of the previous period (rad electrical).
+    last: f64,
+    /// The furthest point reached in the commanded direction since it was last set (rad electrical).
+    anchor: f64,
+    /// Every backward movement added up (rad electrical).
+    total: f64,
+    /// The largest excursion behind the anchor (rad electrical).
+    largest: f64,
+}
+
+impl BackwardTravel {
+    fn new(direction: f64, angle: f64) -> Self {
+        Self { direction, last: angle, anchor: angle, ..Self::default() }
+    }
+
+    /// The rotor at unwrapped `angle` while the reference is `speed_ref`.
+    fn update(&mut self, speed_ref: f64, angle: f64) {
+        if speed_ref != 0.0 && speed_ref.signum() != self.direction {
+            self.direction = speed_ref.signum();
+            self.anchor = self.last;
+        }
+        let d = self.direction;
+        self.total += (-d * (angle - self.last)).max(0.0);
+        self.anchor = if d > 0.0 { self.anchor.max(angle) } else { self.anchor.min(angle) };
+        self.largest = self.largest.max(d * (self.anchor - angle));
+        self.last = angle;
+    }
 }
 
 impl<'a, M: MagneticModel<f64> + Clone, E: Estimator<f64>, C: CurrentControl<f64>> Runner<'a, M, E, C>
@@ -136,7 +167,10 @@ where
         let mut sim = Simulator::new(config.motor, magnetics, RotorMode::Free);
         sim.set_max_substep(config.plant.max_substep);
         sim.set_angle(scenario.initial_angle);
-        let theta_start = sim.angle_unwrapped();
+        let backward = BackwardTravel::new(
+            scenario.speed_profile.iter().map(|p| p.1).find(|n| *n != 0.0).unwrap_or(1.0).signum(),
+            sim.angle_unwrapped(),
+        );
         let seeded = matches!(scenario.start, Start::Seeded { .. });
         if let Start::Seeded { offset, sigma } = scenario.start {
             drive.seed(sim.angle() + offset, sigma)?;
@@ -145,8 +179,6 @@ where
         let board = SimBoard::new(sim, config.inverter, config.plant.pwm, config.sensor, config.seed, seeded)
             .map_err(sensor_err)?;
         let fast_sensor = board.sensor_stream(config.seed ^ 0x5851_f42d_4c95_7f2d).map_err(sensor_err)?;
-        let direction =
-            scenario.speed_profile.iter().map(|p| p.1).find(|n| *n != 0.0).unwrap_or(1.0).signum();
         let capacity = (scenario.duration / config.sample_time()).round() as usize;
         Ok(Self {
             scenario,
@@ -156,13 +188,7 @@ where
             board,
             fast_sensor,
             substep: config.plant.max_substep,
-            recorder: Recorder {
-                records: Vec::with_capacity(capacity),
-                theta_start,
-                direction,
-                same_direction: true,
-                ..Recorder::default()
-            },
+            recorder: Recorder { records: Vec::with_capacity(capacity), backward, ..Recorder::default() },
         })
     }
 
@@ -205,18 +231,14 @@ where
             self.record(&out, speed_ref, load);
             self.plant_step(out.command);
         }
-        self.track_backward_travel();
+        self.track_motion(speed_ref);
     }
 
     /// The speed reference (rpm) and the load for the time since the closed loop started (the
     /// references of `t = 0` hold until then).
     fn references(&mut self) -> (f64, Load<f64>) {
         let tr = self.recorder.run_start.map_or(0.0, |t0| self.board.simulator().time() - t0);
-        let speed_ref = self.scenario.speed_ref_rpm(tr);
-        if speed_ref * self.recorder.direction < 0.0 {
-            self.recorder.same_direction = false;
-        }
-        (speed_ref, self.scenario.load(tr))
+        (self.scenario.speed_ref_rpm(tr), self.scenario.load(tr))
     }
 
     /// The drive's step on the board's measurements (the whole pulse test when the drive asks for it).
@@ -351,8 +373,8 @@ where
     }
 
     /// After the plant step: the resistance measurement's duration and rotor movement, and the travel
-    /// against the first commanded direction.
-    fn track_backward_travel(&mut self) {
+    /// against the commanded direction.
+    fn track_motion(&mut self, speed_ref: f64) {
         let sim = self.board.simulator();
         let np = self.motor.np();
         let r = &mut self.recorder;
@@ -361,21 +383,20 @@ where
             c.rotor_movement_mech_deg = c.rotor_movement_mech_deg.max(moved);
             c.duration = sim.time() - t0;
         }
-        if r.same_direction {
-            let back = r.direction * (r.theta_start - sim.angle_unwrapped());
-            r.max_backward = r.max_backward.max(back.to_degrees() / np);
-        }
+        r.backward.update(speed_ref, sim.angle_unwrapped());
     }
 
     /// The trace of what ran.
     pub fn finish(self) -> Trace {
         let r = self.recorder;
+        let np = self.motor.np();
+        let backward = (r.backward.largest.to_degrees() / np, r.backward.total.to_degrees() / np);
         let summary = summarise(
             self.scenario,
             &r.records,
             r.run_start,
             r.seed_time,
-            r.max_backward,
+            backward,
             r.events,
             self.drive.phase(),
         );

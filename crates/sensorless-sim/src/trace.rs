@@ -140,9 +140,11 @@ pub struct Summary {
     pub speed_error_rms_rpm: Option<f64>,
     /// Mean of estimated minus true speed over the steady window (rpm).
     pub speed_estimate_bias_rpm: Option<f64>,
-    /// Largest rotation against the first commanded direction, while the reference keeps that direction
-    /// (degrees mechanical).
+    /// Largest excursion against the commanded direction (the sign of the speed reference): how far the
+    /// rotor fell behind the furthest point it had reached that way (degrees mechanical).
     pub max_backward_mech_deg: f64,
+    /// Every movement against the commanded direction added up (degrees mechanical).
+    pub backward_travel_mech_deg: f64,
     /// Speed at the end (rpm).
     pub final_speed_rpm: f64,
     /// Estimated speed at the end (rpm).
@@ -183,7 +185,7 @@ pub(crate) fn summarise(
     records: &[Record],
     run_start: Option<f64>,
     seed_time: Option<f64>,
-    max_backward_mech_deg: f64,
+    (max_backward_mech_deg, backward_travel_mech_deg): (f64, f64),
     events: Events,
     phase: PhaseKind,
 ) -> Summary {
@@ -233,6 +235,7 @@ pub(crate) fn summarise(
         speed_error_rms_rpm: stat(&|r| (r.speed_rpm - r.speed_ref_rpm).powi(2)).map(|s| s.0.sqrt()),
         speed_estimate_bias_rpm: stat(&|r| r.speed_hat_rpm - r.speed_rpm).map(|s| s.0),
         max_backward_mech_deg,
+        backward_travel_mech_deg,
         final_speed_rpm: last.map_or(0.0, |r| r.speed_rpm),
         final_speed_hat_rpm: last.map_or(0.0, |r| r.speed_hat_rpm),
         nis_mean: stat(&|r| r.nis).map(|s| s.0),

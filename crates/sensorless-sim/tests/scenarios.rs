@@ -27,6 +27,19 @@ fn print(s: &Summary) {
     );
 }
 
+/// Whether `reason` is one of the two monitors that see a filter on the wrong side of the rotor: the NIS
+/// window, or the estimated speed running against the torque at its limit (which trips first when the
+/// seed is far off: the estimate then "sees" the rotor pushed the wrong way).
+fn lost_the_rotor(reason: &FaultReason<f64>) -> bool {
+    matches!(reason, FaultReason::Divergence { .. } | FaultReason::Overload { .. })
+}
+
+/// Turns off both monitors that stop a drive whose estimate has lost the rotor.
+fn unmonitored(cfg: &mut SimConfig) {
+    cfg.monitor.nis_limit = 1e12;
+    cfg.monitor.overload_speed = 1e12;
+}
+
 #[test]
 fn fig5_seeded_at_the_true_angle() {
     let s = run_default(&Scenario::fig5()).summary;
@@ -45,7 +58,7 @@ fn fig6_seeded_90_degrees_off() {
     let s = run_default(&Scenario::fig6()).summary;
     print(&s);
     let first = &s.faults[0];
-    assert!(matches!(first.reason, FaultReason::Divergence { .. }) && first.t < 0.05, "{first:?}");
+    assert!(lost_the_rotor(&first.reason) && first.t < 0.05, "{first:?}");
     assert_eq!(s.detections.len(), 1);
     assert!(s.detections[0].error_deg.unwrap().abs() < 5.0);
     assert_eq!(s.final_phase, PhaseKind::Run);
@@ -54,7 +67,7 @@ fn fig6_seeded_90_degrees_off() {
 
     // Without it the drive runs away backwards until the overcurrent trip.
     let mut cfg = SimConfig::chbeb2009();
-    cfg.monitor.nis_limit = 1e12;
+    unmonitored(&mut cfg);
     cfg.max_restarts = 0;
     let s = run(&cfg, &Scenario::fig6()).unwrap().summary;
     print(&s);
@@ -65,7 +78,7 @@ fn fig6_seeded_90_degrees_off() {
 #[test]
 fn wrong_polarity_seed_turns_the_rotor_backwards() {
     let mut cfg = SimConfig::chbeb2009();
-    cfg.monitor.nis_limit = 1e12;
+    unmonitored(&mut cfg);
     let unmonitored = run(&cfg, &Scenario::wrong_polarity()).unwrap().summary;
     print(&unmonitored);
     let monitored = run_default(&Scenario::wrong_polarity()).summary;
@@ -79,7 +92,7 @@ fn wrong_polarity_seed_turns_the_rotor_backwards() {
     // The counter-case: a start 180° off turns the rotor the wrong way, far beyond the 1° allowed.
     assert!(unmonitored.max_backward_mech_deg > 10.0, "{}", unmonitored.max_backward_mech_deg);
     assert!(monitored.max_backward_mech_deg > 10.0);
-    assert!(matches!(monitored.faults[0].reason, FaultReason::Divergence { .. }));
+    assert!(lost_the_rotor(&monitored.faults[0].reason), "{:?}", monitored.faults);
 }
 
 #[test]
@@ -241,7 +254,7 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
             // The limit of the uncommissioned drive: at standstill and low speed the back-EMF is smaller
             // than a 30 % error of the resistive drop, the filter loses the rotor in the first 30 ms of the
             // start and the monitor stops the drive (every restart fails the same way).
-            assert!(matches!(s.faults[0].reason, FaultReason::Divergence { .. }) && s.faults[0].t < 0.05);
+            assert!(lost_the_rotor(&s.faults[0].reason) && s.faults[0].t < 0.05, "{:?}", s.faults);
             continue;
         }
         assert!(s.faults.is_empty(), "{name}: {:?}", s.faults);
@@ -268,7 +281,7 @@ fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
     use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
     let rs30 = Scenario::mismatch(Mismatch { rs: 1.3, ..Mismatch::NONE });
     let default = run_default(&rs30).summary;
-    assert!(matches!(default.faults[0].reason, FaultReason::Divergence { .. }) && default.faults[0].t < 0.05);
+    assert!(lost_the_rotor(&default.faults[0].reason) && default.faults[0].t < 0.05, "{:?}", default.faults);
 
     let mut cfg = SimConfig::chbeb2009();
     let tuning = Tuning { speed_spacing: 8.0, ..Tuning::chbeb2009() };
