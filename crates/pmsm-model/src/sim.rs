@@ -41,6 +41,8 @@ pub struct Simulator<T, M> {
     x: [T; 4],
     time: T,
     max_substep: T,
+    /// Resistance of each phase when they differ (a fault); `None` while all equal `Rs`.
+    phase_resistance: Option<Abc<T>>,
 }
 
 impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
@@ -66,7 +68,32 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
             x: [psi0.d, psi0.q, T::zero(), T::zero()],
             time: T::zero(),
             max_substep: T::of(DEFAULT_MAX_SUBSTEP),
+            phase_resistance: None,
         }
+    }
+
+    /// Gives the phases their own resistances (Ω): a bad connection, or an open phase as a resistance
+    /// far above `Rs` (the current through it then vanishes; its time constant `L/R` must stay above
+    /// about half the sub-step for RK4 to remain stable). `None` returns to `Rs` in every phase.
+    ///
+    /// With a floating neutral the neutral voltage is the mean of the terminal voltages less that of
+    /// the resistive drops, so only the αβ part of the drops acts: `dψαβ/dt = vαβ − Clarke(R_k i_k)`.
+    ///
+    /// ```
+    /// use pmsm_model::frames::Abc;
+    /// use pmsm_model::magnetics::Linear;
+    /// use pmsm_model::params::MotorParams;
+    /// use pmsm_model::sim::{RotorMode, Simulator};
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
+    /// sim.set_phase_resistances(Some(Abc::new(p.rs(), p.rs(), 500.0)));
+    /// sim.set_max_substep(2e-6);
+    /// sim.step_voltages(Abc::new(20.0, -10.0, -10.0), 5e-3);
+    /// let i = sim.currents();
+    /// assert!(i.c.abs() < 0.01 * i.a.abs() && (i.a + i.b).abs() < 0.01 * i.a.abs());
+    /// ```
+    pub fn set_phase_resistances(&mut self, r: Option<Abc<T>>) {
+        self.phase_resistance = r.filter(|r| r.to_array().iter().all(|x| x.is_finite() && *x >= T::zero()));
     }
 
     /// Sets the largest RK4 sub-step (s); non-positive or non-finite values are ignored.
@@ -191,7 +218,14 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
             }
             RotorMode::Locked | RotorMode::FixedSpeed => T::zero(),
         };
-        [v.alpha - self.params.rs() * i_ab.alpha, v.beta - self.params.rs() * i_ab.beta, domega, x[2]]
+        let drop = match self.phase_resistance {
+            None => i_ab * self.params.rs(),
+            Some(r) => {
+                let i = i_ab.to_abc();
+                Abc::new(r.a * i.a, r.b * i.b, r.c * i.c).to_alpha_beta()
+            }
+        };
+        [v.alpha - drop.alpha, v.beta - drop.beta, domega, x[2]]
     }
 
     /// Applies phase-to-neutral voltages `v` (held constant) for `dt` seconds.

@@ -30,8 +30,15 @@ fn torque_in_dq_alpha_beta_and_from_abc_co_energy_agree() {
 }
 
 fn power_balance<M: MagneticModel<f64> + Clone>(mag: M) -> (f64, f64, f64) {
+    power_balance_with(mag, None)
+}
+
+/// The balance with phase resistances `r` (Ω; `None`: `Rs` in every phase).
+fn power_balance_with<M: MagneticModel<f64> + Clone>(mag: M, r: Option<Abc<f64>>) -> (f64, f64, f64) {
     let p = MotorParams::<f64>::chbeb2009();
     let mut sim = Simulator::new(p, mag, RotorMode::Free);
+    sim.set_phase_resistances(r);
+    let r = r.unwrap_or(Abc::new(p.rs(), p.rs(), p.rs()));
     sim.set_load(Load { constant: 0.5, viscous: 1e-3 });
     sim.set_max_substep(2e-6);
     let w0 = sim.magnetic_energy();
@@ -40,7 +47,7 @@ fn power_balance<M: MagneticModel<f64> + Clone>(mag: M) -> (f64, f64, f64) {
     let sample = |sim: &Simulator<f64, M>, v: Abc<f64>| {
         let i = sim.currents();
         let p_in = v.a * i.a + v.b * i.b + v.c * i.c;
-        let p_cu = p.rs() * (i.a * i.a + i.b * i.b + i.c * i.c);
+        let p_cu = r.a * i.a * i.a + r.b * i.b * i.b + r.c * i.c * i.c;
         (p_in, p_cu, sim.torque() * sim.speed_mech())
     };
     for k in 0..50_000 {
@@ -71,4 +78,18 @@ fn power_balance_holds_for_linear_and_saturating_magnetics() {
         );
         assert!(rel < 1e-6, "{name}: in {input} J vs accounted {accounted} J (rel {rel:e})");
     }
+}
+
+#[test]
+fn unequal_phase_resistances_dissipate_their_own_losses() {
+    // A bad connection in phase b (+3 Ω) and a nearly open phase c (60 Ω, L/R ≈ 0.1 ms ≫ the 2 µs step):
+    // the neutral shifts, and the balance must still close with Σ R_k i_k².
+    let p = MotorParams::<f64>::chbeb2009();
+    let r = Abc::new(p.rs(), p.rs() + 3.0, 60.0);
+    let (input, accounted, mech) = power_balance_with(Linear::new(&p), Some(r));
+    let rel = (input - accounted).abs() / input.abs();
+    println!(
+        "unequal phases: input {input:.6} J, accounted {accounted:.6} J, mechanical {mech:.4} J, rel {rel:.1e}"
+    );
+    assert!(rel < 1e-6, "in {input} J vs accounted {accounted} J (rel {rel:e})");
 }
