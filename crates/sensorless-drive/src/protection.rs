@@ -60,8 +60,8 @@ impl<T: Scalar> MonitorConfig<T> {
     ///   mismatch scenarios settle at, far below the thousands of a filter that has lost the rotor;
     /// - `overcurrent` = 18 A: 1.2 × Im, inside the ±20 A sensor range;
     /// - DC link within 60 %…130 % of 316 V;
-    /// - phase sum below 0.5 A for 4 samples: 14 σ of the sum of three channels with 20 mA noise, so a
-    ///   gain error of 5 % at 10 A or an inverted channel shows within 2 ms;
+    /// - phase sum below 0.5 A for 2 samples: 14 σ of the sum of three channels with 20 mA noise, so a
+    ///   gain error of 5 % at 10 A, an inverted or a clipping channel shows within a millisecond;
     /// - no channel unchanged for 40 samples (20 ms) at speed;
     /// - phase means below 0.2 A over 0.1 s, above 100 rad/s electrical (190 rpm), where two first-order
     ///   stages of 0.1 s leave 1 mA of a 10 A fundamental;
@@ -74,7 +74,7 @@ impl<T: Scalar> MonitorConfig<T> {
             min_dc_voltage: T::of(0.6 * 316.0),
             max_dc_voltage: T::of(1.3 * 316.0),
             phase_sum: T::of(0.5),
-            phase_sum_samples: 4,
+            phase_sum_samples: 2,
             stuck_samples: 40,
             offset: T::of(0.2),
             offset_time: T::of(0.1),
@@ -211,39 +211,59 @@ pub(crate) fn sample_fault<T: Scalar>(
 /// The plausibility checks of the current sensors, run on every closed-loop sample.
 ///
 /// - **Clipping**: a reading at the end of the range says only that the current is at least that large;
-///   it is treated as an overcurrent.
+///   it is treated as an overcurrent. An ADC whose range has shrunk (a sagging reference) clips below
+///   the configured range: its channel then sits flat at its largest reading while the phase sum fails.
 /// - **Phase sum**: the currents of a star winding with a floating neutral sum to zero exactly; a gain
 ///   error, an inverted or a lost channel makes the sum follow one phase's current.
 /// - **Stuck channel**: with the current vector turning, every reading changes from sample to sample
-///   (the noise alone moves it by an LSB or more); one that repeats for many samples is stuck.
+///   (the noise alone moves it by an LSB or more); one that repeats for many samples is stuck. With three
+///   channels the phase sum fails first, and the channel that has not moved meanwhile is named.
 /// - **Offset**: over many electrical periods each phase current averages zero; a drifting offset
 ///   does not. Two first-order stages of `offset_time` attenuate the fundamental as `(ω τ)⁻²`.
-/// - **Open phase**: a healthy phase stays near zero for a few percent of an electrical period at each
-///   crossing; a phase that stays below a tenth of the current vector for a quarter of a period carries
-///   nothing.
+/// - **Open phase**: a healthy phase stays below a tenth of the current vector's length for 3 % of an
+///   electrical period at each zero crossing; one that stays there for an eighth of a period (and three
+///   samples) carries nothing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SensorMonitor<T> {
     phase_sum_count: u16,
-    last: Abc<T>,
-    unchanged: [u16; 3],
-    /// The two stages of each phase's running mean.
-    mean: [[T; 3]; 2],
+    channels: [Channel<T>; 3],
     /// Time turning above the check speed since the means were last unsettled (s).
     turning: T,
-    /// Time each phase has stayed near zero (s).
-    quiet: [T; 3],
+}
+
+/// What the monitor remembers of one current channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Channel<T> {
+    last: T,
+    /// Samples in a row with exactly the previous reading, while turning.
+    unchanged: u16,
+    /// The two stages of the running mean.
+    mean: [T; 2],
+    /// Time the phase has stayed near zero, while turning (s).
+    quiet: T,
 }
 
 impl<T: Scalar> SensorMonitor<T> {
     pub(crate) fn new() -> Self {
         let z = T::zero();
-        Self {
-            phase_sum_count: 0,
-            last: Abc::new(z, z, z),
-            unchanged: [0; 3],
-            mean: [[z; 3]; 2],
-            turning: z,
-            quiet: [z; 3],
+        let channel = Channel { last: z, unchanged: 0, mean: [z; 2], quiet: z };
+        Self { phase_sum_count: 0, channels: [channel; 3], turning: z }
+    }
+
+    /// What a failed phase sum says about the channels: one that has not moved while the sum went wrong
+    /// is the culprit — clipped if it sits at the largest reading of the three and above half the trip
+    /// (an ADC at its rail, wherever that rail now is), stuck otherwise; with none, a gain error.
+    fn diagnose(&self, limits: &MonitorConfig<T>, i: [T; 3], sum: T) -> FaultReason<T> {
+        // Flat over the failing samples: unchanged at every one but the first.
+        let flat = limits.phase_sum_samples.saturating_sub(1).max(1);
+        let Some(k) = (0..3).find(|&k| self.channels[k].unchanged >= flat) else {
+            return FaultReason::Sensor { check: SensorCheck::PhaseSum, phase: None, value: sum };
+        };
+        let largest = i.iter().all(|x| Float::abs(*x) <= Float::abs(i[k]));
+        if largest && Float::abs(i[k]) > T::of(0.5) * limits.overcurrent {
+            FaultReason::SensorClipped { phase: k as u8, current: i[k] }
+        } else {
+            FaultReason::Sensor { check: SensorCheck::Stuck, phase: Some(k as u8), value: i[k] }
         }
     }
 
@@ -262,42 +282,42 @@ impl<T: Scalar> SensorMonitor<T> {
         if let Some(k) = (0..3).find(|&k| Float::abs(i[k]) >= clip) {
             return Some(FaultReason::SensorClipped { phase: k as u8, current: i[k] });
         }
+        let amplitude = i_abc.to_alpha_beta().norm();
+        let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
+        let k_mean = Float::min(dt / limits.offset_time, T::one());
+        for (c, &x) in self.channels.iter_mut().zip(&i) {
+            c.unchanged = if turning && x == c.last { c.unchanged + 1 } else { 0 };
+            c.last = x;
+            c.mean[0] = c.mean[0] + k_mean * (x - c.mean[0]);
+            c.mean[1] = c.mean[1] + k_mean * (c.mean[0] - c.mean[1]);
+            let near_zero = Float::abs(x) < T::of(0.1) * amplitude;
+            c.quiet = if turning && near_zero { c.quiet + dt } else { T::zero() };
+        }
         let sum = i[0] + i[1] + i[2];
         self.phase_sum_count = if Float::abs(sum) > limits.phase_sum { self.phase_sum_count + 1 } else { 0 };
         if self.phase_sum_count >= limits.phase_sum_samples {
-            return Some(FaultReason::Sensor { check: SensorCheck::PhaseSum, phase: None, value: sum });
-        }
-        let amplitude = i_abc.to_alpha_beta().norm();
-        let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
-        let last = self.last.to_array();
-        self.last = i_abc;
-        let k_mean = Float::min(dt / limits.offset_time, T::one());
-        for k in 0..3 {
-            self.unchanged[k] = if turning && i[k] == last[k] { self.unchanged[k] + 1 } else { 0 };
-            self.mean[0][k] = self.mean[0][k] + k_mean * (i[k] - self.mean[0][k]);
-            self.mean[1][k] = self.mean[1][k] + k_mean * (self.mean[0][k] - self.mean[1][k]);
-            let near_zero = Float::abs(i[k]) < T::of(0.1) * amplitude;
-            self.quiet[k] = if turning && near_zero { self.quiet[k] + dt } else { T::zero() };
+            return Some(self.diagnose(limits, i, sum));
         }
         self.turning = if Float::abs(omega) > limits.check_speed { self.turning + dt } else { T::zero() };
-        if let Some(k) = (0..3).find(|&k| self.unchanged[k] >= limits.stuck_samples) {
+        let c = &self.channels;
+        if let Some(k) = (0..3).find(|&k| c[k].unchanged >= limits.stuck_samples) {
             return Some(FaultReason::Sensor {
                 check: SensorCheck::Stuck,
                 phase: Some(k as u8),
                 value: i[k],
             });
         }
-        let quarter_period = T::of(0.25) * T::TAU() / Float::max(Float::abs(omega), T::of(1e-3));
-        if let Some(k) = (0..3).find(|&k| self.quiet[k] > Float::max(quarter_period, T::of(3.0) * dt)) {
+        let eighth_period = T::of(0.125) * T::TAU() / Float::max(Float::abs(omega), T::of(1e-3));
+        if let Some(k) = (0..3).find(|&k| c[k].quiet > Float::max(eighth_period, T::of(2.5) * dt)) {
             return Some(FaultReason::OpenPhase { phase: k as u8 });
         }
         if self.turning > T::of(5.0) * limits.offset_time
-            && let Some(k) = (0..3).find(|&k| Float::abs(self.mean[1][k]) > limits.offset)
+            && let Some(k) = (0..3).find(|&k| Float::abs(c[k].mean[1]) > limits.offset)
         {
             return Some(FaultReason::Sensor {
                 check: SensorCheck::Offset,
                 phase: Some(k as u8),
-                value: self.mean[1][k],
+                value: c[k].mean[1],
             });
         }
         None

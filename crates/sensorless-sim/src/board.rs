@@ -24,6 +24,15 @@ use pulse_position::sim::{SimProbe, SimProbeError};
 use pulse_position::{PhaseCurrents, Probe, SwitchVector};
 use sensorless_drive::{Measurement, PowerStage};
 
+use crate::scenario::Injection;
+
+/// The series resistance that stands for an open phase (Ω): its current is a few tenths of an ampere
+/// at most while the others carry amperes.
+const OPEN_PHASE_RESISTANCE: f64 = 500.0;
+
+/// The plant's sub-step once a phase is open (s).
+const OPEN_PHASE_SUBSTEP: f64 = 2e-6;
+
 /// What the inverter holds until the runner's next [`SimBoard::hold`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Gates {
@@ -48,6 +57,40 @@ pub struct SimBoard<M> {
     carrier_running: bool,
     testing: bool,
     gates: Gates,
+    faults: SensorFaults,
+}
+
+/// Faults of the current sensing, applied to each conversion of the run sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SensorFaults {
+    /// The range readings clip at (A); `None`: the sensor's own.
+    full_scale: Option<f64>,
+    gain: [f64; 3],
+    /// A channel that repeats this reading.
+    stuck: [Option<f64>; 3],
+    /// The last reading of each channel.
+    last: [f64; 3],
+}
+
+impl Default for SensorFaults {
+    fn default() -> Self {
+        Self { full_scale: None, gain: [1.0; 3], stuck: [None; 3], last: [0.0; 3] }
+    }
+}
+
+impl SensorFaults {
+    fn apply(&mut self, reading: Abc<f64>) -> Abc<f64> {
+        let mut r = reading.to_array();
+        for k in 0..3 {
+            r[k] *= self.gain[k];
+            if let Some(fs) = self.full_scale {
+                r[k] = r[k].clamp(-fs, fs);
+            }
+            r[k] = self.stuck[k].unwrap_or(r[k]);
+            self.last[k] = r[k];
+        }
+        Abc::new(r[0], r[1], r[2])
+    }
 }
 
 impl<M: MagneticModel<f64>> SimBoard<M> {
@@ -77,7 +120,38 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
             carrier_running,
             testing: false,
             gates: Gates::Duties(Abc::new(0.5, 0.5, 0.5)),
+            faults: SensorFaults::default(),
         })
+    }
+
+    /// Injects `fault` from now on.
+    pub fn inject(&mut self, fault: Injection) {
+        let f = &mut self.faults;
+        match fault {
+            Injection::SensorRange { full_scale } => f.full_scale = Some(full_scale),
+            Injection::SensorGain { phase, gain } => f.gain[usize::from(phase) % 3] = gain,
+            Injection::SensorStuck { phase } => {
+                let k = usize::from(phase) % 3;
+                f.stuck[k] = Some(f.last[k]);
+            }
+            Injection::OpenPhase { phase } => {
+                let rs = self.simulator().params().rs();
+                let mut r = [rs; 3];
+                r[usize::from(phase) % 3] = OPEN_PHASE_RESISTANCE;
+                let sim = self.simulator_mut();
+                sim.set_phase_resistances(Some(Abc::new(r[0], r[1], r[2])));
+                // L/R of the open phase is 11 µs on the built-in motor: RK4 needs sub-steps below it.
+                sim.set_max_substep(OPEN_PHASE_SUBSTEP);
+            }
+            Injection::DcLink { voltage } => {
+                self.dc_voltage = voltage;
+                if let Ok(i) =
+                    InverterParams::new(voltage, self.inverter.pwm_frequency(), self.inverter.dead_time())
+                {
+                    self.inverter = i;
+                }
+            }
+        }
     }
 
     /// The plant.
@@ -127,7 +201,8 @@ impl<M: MagneticModel<f64>> PowerStage<f64> for SimBoard<M> {
 
     fn measure(&mut self) -> Result<Measurement<f64>, Infallible> {
         let i = self.simulator().currents();
-        let currents = if self.carrier_running && !self.testing { self.sensor.measure(i) } else { i };
+        let currents =
+            if self.carrier_running && !self.testing { self.faults.apply(self.sensor.measure(i)) } else { i };
         Ok(Measurement { currents, dc_voltage: self.dc_voltage, fault_input: false })
     }
 

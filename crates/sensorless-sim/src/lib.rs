@@ -35,5 +35,5 @@ pub use board::SimBoard;
 pub use config::{CurrentLoop, DEAD_TIME_BAND, Magnetics, PlantOptions, SimConfig};
 pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};
-pub use scenario::{Mismatch, Scenario, Start};
+pub use scenario::{Injection, Mismatch, Scenario, Start};
 pub use trace::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};

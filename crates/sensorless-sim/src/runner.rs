@@ -114,6 +114,8 @@ struct Recorder {
     /// Time and unwrapped angle at the start of the resistance measurement in progress.
     commissioning: Option<(f64, f64)>,
     backward: BackwardTravel,
+    /// Injections of the scenario applied so far.
+    injected: usize,
 }
 
 /// The rotor's travel against the commanded direction (the sign of the speed reference; a zero
@@ -129,6 +131,8 @@ struct BackwardTravel {
     total: f64,
     /// The largest excursion behind the anchor (rad electrical).
     largest: f64,
+    /// The largest excursion before the first fault (rad electrical); `None` until then.
+    before_fault: Option<f64>,
 }
 
 impl BackwardTravel {
@@ -218,6 +222,7 @@ where
     /// One sampling instant: references, the control step, the record, the plant over `Ts`.
     pub fn period(&mut self) {
         let (speed_ref, load) = self.references();
+        self.inject_due();
         // The load acts from the first control period on; the first pulse test runs unloaded, and
         // one after a fault under the load of the last period.
         if self.drive.phase() != PhaseKind::Detect {
@@ -232,6 +237,19 @@ where
             self.plant_step(out.command);
         }
         self.track_motion(speed_ref);
+    }
+
+    /// Injects the scenario's faults whose time (since the closed loop started) has come.
+    fn inject_due(&mut self) {
+        let Some(t0) = self.recorder.run_start else { return };
+        let t = self.board.simulator().time() - t0;
+        while let Some(&(at, fault)) = self.scenario.injections.get(self.recorder.injected) {
+            if at > t {
+                break;
+            }
+            self.board.inject(fault);
+            self.recorder.injected += 1;
+        }
     }
 
     /// The speed reference (rpm) and the load for the time since the closed loop started (the
@@ -306,6 +324,9 @@ where
             }
             Some(Event::Restarted) => r.seed_time = None,
             None => {}
+        }
+        if out.fault.is_some() && r.backward.before_fault.is_none() {
+            r.backward.before_fault = Some(r.backward.largest);
         }
         if let Some(reason) = out.fault {
             let t = if out.command == Command::Resync { sim.time() } else { before.0 };
@@ -390,7 +411,9 @@ where
     pub fn finish(self) -> Trace {
         let r = self.recorder;
         let np = self.motor.np();
-        let backward = (r.backward.largest.to_degrees() / np, r.backward.total.to_degrees() / np);
+        let b = &r.backward;
+        let mech = |x: f64| x.to_degrees() / np;
+        let backward = (mech(b.largest), mech(b.total), mech(b.before_fault.unwrap_or(b.largest)));
         let summary = summarise(
             self.scenario,
             &r.records,

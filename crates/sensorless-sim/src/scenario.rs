@@ -24,6 +24,39 @@ pub enum Start {
     },
 }
 
+/// A fault injected into the simulated board or motor at a given time of a [`Scenario`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Injection {
+    /// The current sensors' range falls to `full_scale` (A): readings beyond it clip (an ADC
+    /// reference fault).
+    SensorRange {
+        /// The new range (A).
+        full_scale: f64,
+    },
+    /// One current channel's gain becomes `gain` (1 = exact; −1 an inverted channel).
+    SensorGain {
+        /// The phase (0 = a, 1 = b, 2 = c).
+        phase: u8,
+        /// Its gain.
+        gain: f64,
+    },
+    /// One current channel repeats its last reading from now on.
+    SensorStuck {
+        /// The phase (0 = a, 1 = b, 2 = c).
+        phase: u8,
+    },
+    /// One phase opens (modelled as 500 Ω in series: its current vanishes).
+    OpenPhase {
+        /// The phase (0 = a, 1 = b, 2 = c).
+        phase: u8,
+    },
+    /// The DC link steps to `voltage` (V).
+    DcLink {
+        /// The new link voltage (V).
+        voltage: f64,
+    },
+}
+
 /// Multiplicative errors of the EKF's motor model (1 = exact).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mismatch {
@@ -92,6 +125,8 @@ pub struct Scenario {
     /// `(from, to)` (s, from the start of the closed loop) over which the steady-state errors are
     /// reported.
     pub steady_window: Option<(f64, f64)>,
+    /// Faults injected at `(time s, fault)`; times count from the start of the closed loop.
+    pub injections: Vec<(f64, Injection)>,
 }
 
 /// Rated torque of the built-in motor (N m).
@@ -132,6 +167,7 @@ impl Scenario {
             start: Start::Detect,
             mismatch: Mismatch::NONE,
             steady_window: None,
+            injections: Vec::new(),
         }
     }
 
@@ -357,6 +393,45 @@ impl Scenario {
             }
             if !(sigma.is_finite() && sigma > 0.0) {
                 return Err(ConfigError::new("scenario.start.sigma", sigma, "finite and > 0 (rad)"));
+            }
+        }
+        for (k, (t, injection)) in self.injections.iter().enumerate() {
+            if !(t.is_finite() && *t >= 0.0) {
+                return Err(ConfigError::new(
+                    format!("scenario.injections[{k}].time"),
+                    *t,
+                    "finite and >= 0 s",
+                ));
+            }
+            let phase = match *injection {
+                Injection::SensorGain { phase, gain } => {
+                    if !gain.is_finite() {
+                        return Err(ConfigError::new(
+                            format!("scenario.injections[{k}].gain"),
+                            gain,
+                            "finite",
+                        ));
+                    }
+                    Some(phase)
+                }
+                Injection::SensorStuck { phase } | Injection::OpenPhase { phase } => Some(phase),
+                Injection::SensorRange { full_scale: v } | Injection::DcLink { voltage: v } => {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(ConfigError::new(
+                            format!("scenario.injections[{k}].value"),
+                            v,
+                            "finite and > 0",
+                        ));
+                    }
+                    None
+                }
+            };
+            if let Some(p) = phase.filter(|p| *p > 2) {
+                return Err(ConfigError::new(
+                    format!("scenario.injections[{k}].phase"),
+                    f64::from(p),
+                    "0, 1 or 2",
+                ));
             }
         }
         if let Some((a, b)) = self.steady_window

@@ -145,6 +145,9 @@ pub struct Summary {
     pub max_backward_mech_deg: f64,
     /// Every movement against the commanded direction added up (degrees mechanical).
     pub backward_travel_mech_deg: f64,
+    /// [`max_backward_mech_deg`](Self::max_backward_mech_deg) up to the first fault: how far the rotor
+    /// turned the wrong way before the drive noticed (degrees mechanical).
+    pub backward_before_fault_mech_deg: f64,
     /// Speed at the end (rpm).
     pub final_speed_rpm: f64,
     /// Estimated speed at the end (rpm).
@@ -185,7 +188,7 @@ pub(crate) fn summarise(
     records: &[Record],
     run_start: Option<f64>,
     seed_time: Option<f64>,
-    (max_backward_mech_deg, backward_travel_mech_deg): (f64, f64),
+    (max_backward_mech_deg, backward_travel_mech_deg, backward_before_fault_mech_deg): (f64, f64, f64),
     events: Events,
     phase: PhaseKind,
 ) -> Summary {
@@ -236,6 +239,7 @@ pub(crate) fn summarise(
         speed_estimate_bias_rpm: stat(&|r| r.speed_hat_rpm - r.speed_rpm).map(|s| s.0),
         max_backward_mech_deg,
         backward_travel_mech_deg,
+        backward_before_fault_mech_deg,
         final_speed_rpm: last.map_or(0.0, |r| r.speed_rpm),
         final_speed_hat_rpm: last.map_or(0.0, |r| r.speed_hat_rpm),
         nis_mean: stat(&|r| r.nis).map(|s| s.0),

@@ -137,6 +137,7 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         start: Start::Detect,
         mismatch: Mismatch::NONE,
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
+        injections: Vec::new(),
     };
     run(cfg, &sc).unwrap().summary
 }

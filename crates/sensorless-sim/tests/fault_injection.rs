@@ -1,0 +1,97 @@
+//! Faults injected into the simulated board and motor: each ends in its named fault within a stated
+//! time, and the rotor never turns the wrong way by more than 1° mechanical before the drive notices.
+//!
+//! Every case starts from standstill through the pulse test, runs at 1000 rpm against a load
+//! proportional to speed (rated torque at 1000 rpm), and gets its fault at 0.2 s of closed loop.
+
+use pmsm_model::mechanics::Load;
+use sensorless_drive::{FaultReason, SensorCheck};
+use sensorless_sim::scenario::{RATED_TORQUE, viscous_load};
+use sensorless_sim::sweep::parallel_map;
+use sensorless_sim::{Injection, Scenario, SimConfig, Summary, run};
+
+const AT: f64 = 0.2;
+
+fn base(name: &str) -> Scenario {
+    let mut s = Scenario::standstill(1.0, true);
+    s.name = name.to_string();
+    s.duration = 0.45;
+    s
+}
+
+struct Case {
+    scenario: Scenario,
+    /// Whether the first fault is the expected one.
+    expected: fn(&FaultReason<f64>) -> bool,
+    /// Longest time from the fault to its detection (s).
+    within: f64,
+}
+
+fn cases() -> Vec<Case> {
+    let mut overload = base("overload");
+    // 8 N m: more than the 6.9 N m that Im = 15 A gives.
+    overload.load_profile = vec![(0.0, viscous_load(RATED_TORQUE, 1000.0)), (AT, Load::constant(8.0))];
+    let mut clipping = base("adc_clipping");
+    // The ADC reference sags: the range falls to 12 A; a speed step to 3000 rpm then drives 15 A.
+    clipping.injections = vec![(AT, Injection::SensorRange { full_scale: 12.0 })];
+    clipping.speed_profile = vec![(0.0, 1000.0), (AT + 0.02, 1000.0), (AT + 0.02, 3000.0)];
+    let mut gain = base("sensor_gain");
+    gain.injections = vec![(AT, Injection::SensorGain { phase: 1, gain: 1.25 })];
+    let mut stuck = base("stuck_sensor");
+    stuck.injections = vec![(AT, Injection::SensorStuck { phase: 0 })];
+    let mut open = base("open_phase");
+    open.injections = vec![(AT, Injection::OpenPhase { phase: 2 })];
+    let mut collapse = base("dc_collapse");
+    collapse.injections = vec![(AT, Injection::DcLink { voltage: 158.0 })];
+    vec![
+        Case { scenario: overload, expected: |r| matches!(r, FaultReason::Overload { .. }), within: 0.1 },
+        Case {
+            scenario: clipping,
+            expected: |r| matches!(r, FaultReason::SensorClipped { .. }),
+            // The current reaches 12 A within a few ms of the speed step at AT + 20 ms.
+            within: 0.03,
+        },
+        Case {
+            scenario: gain,
+            expected: |r| matches!(r, FaultReason::Sensor { check: SensorCheck::PhaseSum, .. }),
+            within: 0.01,
+        },
+        Case {
+            scenario: stuck,
+            expected: |r| matches!(r, FaultReason::Sensor { check: SensorCheck::Stuck, phase: Some(0), .. }),
+            within: 0.01,
+        },
+        Case { scenario: open, expected: |r| matches!(r, FaultReason::OpenPhase { phase: 2 }), within: 0.01 },
+        Case {
+            scenario: collapse,
+            expected: |r| matches!(r, FaultReason::Undervoltage { .. }),
+            within: 0.001,
+        },
+    ]
+}
+
+#[test]
+fn each_injected_fault_ends_in_its_named_fault_in_time() {
+    let cases = cases();
+    let results: Vec<Summary> =
+        parallel_map(&cases, |c| run(&SimConfig::chbeb2009(), &c.scenario).unwrap().summary);
+    for (c, s) in cases.iter().zip(&results) {
+        let name = &c.scenario.name;
+        let first = s.faults.first().unwrap_or_else(|| panic!("{name}: no fault"));
+        let delay = first.t - s.run_start.unwrap() - AT;
+        println!(
+            "{name}: {} after {:.1} ms; backwards before it {:.3}° mech (in all {:.1}°)",
+            first.reason,
+            1e3 * delay,
+            s.backward_before_fault_mech_deg,
+            s.max_backward_mech_deg
+        );
+        assert!((c.expected)(&first.reason), "{name}: {:?}", s.faults);
+        assert!((0.0..=c.within).contains(&delay), "{name}: detected {delay} s after the fault");
+        assert!(
+            s.backward_before_fault_mech_deg < 1.0,
+            "{name}: {}° backwards",
+            s.backward_before_fault_mech_deg
+        );
+    }
+}
