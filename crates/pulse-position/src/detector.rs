@@ -18,6 +18,17 @@ pub enum AngleMethod {
     Table,
 }
 
+/// Which rotor axis has the smaller inductance and so draws the larger short-pulse peak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Saliency {
+    /// `Lq > Ld`: the interior-magnet machine of the paper; the largest peak lies on the d axis.
+    #[default]
+    QAboveD,
+    /// `Ld > Lq` (inverse saliency, some flux-concentrating rotors): the largest peak lies on the q
+    /// axis, and the d axis 90° from it.
+    DAboveQ,
+}
+
 /// Which vectors the short-pulse sets use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum VectorSet {
@@ -59,6 +70,8 @@ pub struct DetectorConfig<T> {
     pub angle_method: AngleMethod,
     /// Polarity rule. Default opposite pairs.
     pub polarity_rule: PolarityRule,
+    /// Which axis the largest short-pulse peak marks. Default `Lq > Ld`.
+    pub saliency: Saliency,
     /// Any read-back phase current above this (A) aborts the test. Default 15 A.
     pub max_current: T,
     /// A mean short-pulse peak below this (A) means no winding responds. Default 0.1 A.
@@ -80,6 +93,7 @@ impl<T: Scalar> Default for DetectorConfig<T> {
             vectors: VectorSet::All,
             angle_method: AngleMethod::ClosedForm,
             polarity_rule: PolarityRule::OppositePairs,
+            saliency: Saliency::QAboveD,
             max_current: of(15.0),
             min_current: of(0.1),
             min_saliency: of(0.02),
@@ -184,6 +198,8 @@ pub struct Detection<T> {
     pub vectors: VectorSet,
     /// The short-pulse time used (s), kept for [`Detection::inductances`].
     pub short_pulse: T,
+    /// Which axis the largest short-pulse peak was taken to mark.
+    pub saliency: Saliency,
     /// Pulses applied.
     pub pulses: u16,
     /// Total test time: pulses plus decay waits (s).
@@ -203,7 +219,12 @@ impl<T: Scalar> Detection<T> {
     /// Ld and Lq from the short pulses, for DC-link voltage `dc_voltage` (V) and stator resistance
     /// `resistance` (Ω, 0 to ignore the resistive drop). See [`SaliencyFit::inductances`].
     pub fn inductances(&self, dc_voltage: T, resistance: T) -> Result<Inductances<T>, IdentifyError> {
-        self.short.inductances(self.short_pulse, dc_voltage, resistance)
+        let l = self.short.inductances(self.short_pulse, dc_voltage, resistance)?;
+        Ok(match self.saliency {
+            Saliency::QAboveD => l,
+            // The fit's larger admittance lies on q.
+            Saliency::DAboveQ => Inductances { ld: l.lq, lq: l.ld },
+        })
     }
 }
 

@@ -38,7 +38,7 @@ pub mod sim;
 pub mod table;
 mod vector;
 
-pub use detector::{AngleMethod, Detection, Detector, DetectorConfig, Error, VectorSet};
+pub use detector::{AngleMethod, Detection, Detector, DetectorConfig, Error, Saliency, VectorSet};
 pub use pmsm_model::FieldError;
 pub use polarity::{Polarity, PolarityDecision, PolarityRule};
 pub use probe::{Probe, ProbeError, ProbeErrorKind};

@@ -8,7 +8,9 @@
 
 use crate::polarity::Votes;
 use crate::saliency::{PeakSet, SaliencyFit};
-use crate::{AngleMethod, Detection, Detector, DetectorConfig, Error, PhaseCurrents, Scalar, SwitchVector};
+use crate::{
+    AngleMethod, Detection, Detector, DetectorConfig, Error, PhaseCurrents, Saliency, Scalar, SwitchVector,
+};
 use core::convert::Infallible;
 
 /// One pulse the caller must apply: `vector` for `duration` seconds from zero current, then the phase
@@ -242,6 +244,7 @@ impl<T: Scalar> DetectionSequence<T> {
                             method: cfg.angle_method,
                             vectors: cfg.vectors,
                             short_pulse: cfg.short_pulse,
+                            saliency: cfg.saliency,
                             pulses: self.pulses,
                             test_time: self.elapsed,
                         });
@@ -290,9 +293,16 @@ fn long_stage<T: Scalar>(
     if fit.saliency_ratio().is_nan() || fit.saliency_ratio() < cfg.min_saliency {
         return Err(Error::InsufficientSaliency { ratio: fit.saliency_ratio(), min: cfg.min_saliency });
     }
-    let angle_mod_pi = match cfg.angle_method {
+    let peak_axis = match cfg.angle_method {
         AngleMethod::ClosedForm => fit.angle_mod_pi,
         AngleMethod::Table => fit.table_angle(),
+    };
+    let angle_mod_pi = match cfg.saliency {
+        Saliency::QAboveD => peak_axis,
+        Saliency::DAboveQ => {
+            let d = peak_axis + T::FRAC_PI_2();
+            if d >= T::PI() { d - T::PI() } else { d }
+        }
     };
     Ok(Stage::Long { fit, angle_mod_pi, votes: Votes::new(), peaks: [T::zero(); 6], at: Cursor::START })
 }

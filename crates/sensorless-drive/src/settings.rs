@@ -6,7 +6,7 @@
 use foc_controller::FocConfig;
 use pmsm_model::FieldError;
 use pmsm_model::params::MotorParams;
-use pulse_position::{Detector, DetectorConfig};
+use pulse_position::{Detector, DetectorConfig, Saliency};
 
 use crate::commission::CommissionSettings;
 use crate::model::{EkfTuning, Scalar};
@@ -36,6 +36,66 @@ pub struct DriveSettings<T> {
 }
 
 impl<T: Scalar> DriveSettings<T> {
+    /// Whether the pulse test can work on this motor and link, in closed form on the linear model
+    /// (a pulse of `t` along an axis of inductance `L` from rest reaches about `(2/3) Vdc t / L`):
+    /// - the saliency must be there, and on the side the detector is told;
+    /// - the short pulses must draw a measurable current below saturation;
+    /// - the long pulses must reach about half the current limit, where the magnet's saturation shows.
+    ///
+    /// ```
+    /// use pulse_position::Saliency;
+    /// let mut s = sensorless_drive::DriveSettings::<f64>::chbeb2009();
+    /// s.motor = pmsm_model::params::MotorParams::new(pmsm_model::params::MotorSpec {
+    ///     ld: 7.58e-3,
+    ///     lq: 5.47e-3,
+    ///     ..s.motor.spec()
+    /// })
+    /// .unwrap();
+    /// assert_eq!(s.validate().unwrap_err().field, "detector.saliency");
+    /// s.detector.saliency = Saliency::DAboveQ;
+    /// assert!(s.validate().is_ok());
+    /// ```
+    fn pulse_test_fits_motor(&self) -> Result<(), FieldError> {
+        use num_traits::Float;
+        let (ld, lq) = (self.motor.ld(), self.motor.lq());
+        let d = &self.detector;
+        let ratio = Float::abs(lq - ld) / (lq + ld);
+        if !(ratio >= T::of(1.5) * d.min_saliency) {
+            return Err(FieldError::new(
+                "motor.lq",
+                lq.to_f64(),
+                "to differ from motor.ld by enough for the pulse test to read the angle: \
+                 |lq - ld| / (lq + ld) >= 1.5 x detector.min_saliency",
+            ));
+        }
+        let inverse = ld > lq;
+        if inverse != (d.saliency == Saliency::DAboveQ) {
+            let expected = if inverse { "d-above-q for a motor with ld > lq" } else { "q-above-d for a motor with lq > ld" };
+            return Err(FieldError::new("detector.saliency", (ld / lq).to_f64(), expected));
+        }
+        let v = T::of(2.0 / 3.0) * self.foc.dc_voltage;
+        let im = self.foc.max_current;
+        let short = v * d.short_pulse / Float::max(ld, lq);
+        if !(short >= T::of(2.0) * d.min_current && short <= T::of(0.25) * im) {
+            return Err(FieldError::new(
+                "detector.short_pulse",
+                d.short_pulse.to_f64(),
+                "to draw between 2 x detector.min_current and a quarter of the current limit: \
+                 (2/3) Vdc short_pulse / L in that range",
+            ));
+        }
+        let long = v * d.long_pulse / ld;
+        if !(long >= T::of(0.5) * im) {
+            return Err(FieldError::new(
+                "detector.long_pulse",
+                d.long_pulse.to_f64(),
+                "long enough to drive half the current limit along d, where saturation shows: \
+                 at least 0.75 ld max_current / Vdc",
+            ));
+        }
+        Ok(())
+    }
+
     /// The built-in motor (Table III) with the project's tuning, a 20 mA rms, 12-bit ±20 A current
     /// sensor, the paper's pulse test with the robust polarity rule, MTPA current references, no
     /// resistance measurement, and two restarts after 0.2 s at standstill.
@@ -80,6 +140,7 @@ impl<T: Scalar> DriveSettings<T> {
         self.ekf.validate().map_err(|e| e.within("ekf"))?;
         self.monitor.validate().map_err(|e| e.within("monitor"))?;
         Detector::new(self.detector).map_err(|e| e.within("detector"))?;
+        self.pulse_test_fits_motor()?;
         self.sensor.validate(self.monitor.overcurrent).map_err(|e| e.within("sensor"))?;
         if let Some(c) = &self.commission {
             c.validate(self.foc.max_current).map_err(|e| e.within("commission"))?;

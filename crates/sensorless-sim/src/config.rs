@@ -10,7 +10,7 @@ use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocContro
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
-use pulse_position::DetectorConfig;
+use pulse_position::{DetectorConfig, Saliency};
 use sensorless_drive::{
     CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
 };
@@ -234,7 +234,11 @@ impl SimConfig {
             ekf: self.ekf,
             foc: self.foc_config(),
             monitor: self.monitor,
-            detector: self.detector,
+            // The simulated user knows which way their motor's saliency goes.
+            detector: DetectorConfig {
+                saliency: if self.motor.ld() > self.motor.lq() { Saliency::DAboveQ } else { Saliency::QAboveD },
+                ..self.detector
+            },
             sensor: SensorSettings { noise_rms: self.sensor.noise_rms, full_scale: self.sensor.full_scale },
             commission: self.commission_resistance,
             restart: RestartPolicy {
