@@ -160,8 +160,9 @@ pub struct Output<T> {
     pub phase: PhaseKind,
     /// What happened at this step.
     pub event: Option<Event<T>>,
-    /// Why the drive stopped, at the step that stopped it (entered the fault phase, or tripped again
-    /// in it); `None` at every other step, when [`Drive::fault`] still tells.
+    /// Why the drive stopped, at the step that stopped it or changed the reason it is stopped by (a
+    /// hardware trip while already in the fault phase); `None` at every other step, when
+    /// [`Drive::fault`] still tells.
     pub fault: Option<FaultReason<T>>,
     /// What the loop computed.
     pub telemetry: Telemetry<T>,

@@ -401,7 +401,11 @@ impl<T: Scalar> EkfTuning<T> {
             q_current: T::of(4e-4),
             q_speed: T::of(4.0),
             q_angle: T::of(1e-6),
-            r_current: num_traits::Float::max(phase_var * T::of(2.0 / 3.0), T::of(1e-8)),
+            // A floor for a noise-free, unquantised sensor; a NaN input stays NaN for `validate`.
+            r_current: {
+                let r = phase_var * T::of(2.0 / 3.0);
+                if r < T::of(1e-8) { T::of(1e-8) } else { r }
+            },
             p0_current: T::of(1e-2),
             p0_speed: T::of(1.0),
             min_seed_sigma: T::of(5f64.to_radians()),

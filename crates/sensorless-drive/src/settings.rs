@@ -70,7 +70,11 @@ impl<T: Scalar> DriveSettings<T> {
         }
         let inverse = ld > lq;
         if inverse != (d.saliency == Saliency::DAboveQ) {
-            let expected = if inverse { "d-above-q for a motor with ld > lq" } else { "q-above-d for a motor with lq > ld" };
+            let expected = if inverse {
+                "d-above-q for a motor with ld > lq"
+            } else {
+                "q-above-d for a motor with lq > ld"
+            };
             return Err(FieldError::new("detector.saliency", (ld / lq).to_f64(), expected));
         }
         let v = T::of(2.0 / 3.0) * self.foc.dc_voltage;
@@ -106,14 +110,16 @@ impl<T: Scalar> DriveSettings<T> {
     /// assert_eq!(s.sample_time(), 500e-6);
     /// ```
     pub fn chbeb2009() -> Self {
-        let noise = T::of(0.02);
+        let sensor = SensorSettings::<T>::chbeb2009();
+        // A 12-bit ADC across the sensor's ±full scale.
+        let lsb = T::of(2.0) * sensor.full_scale / T::of(4096.0);
         Self {
             motor: MotorParams::chbeb2009(),
-            ekf: EkfTuning::chbeb2009(noise, T::of(40.0 / 4096.0)),
+            ekf: EkfTuning::chbeb2009(sensor.noise_rms, lsb),
             foc: FocConfig::chbeb2009().with_strategy(foc_controller::CurrentStrategy::Mtpa),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
-            sensor: SensorSettings { noise_rms: noise, full_scale: T::of(20.0) },
+            sensor,
             commission: None,
             restart: RestartPolicy::chbeb2009(),
         }
