@@ -1,39 +1,25 @@
 //! The program's configuration file: TOML sections that override the built-in motor (Table III of the
-//! source paper) field by field, validated into the libraries' types with errors that name the field.
+//! source paper) field by field, validated into the libraries' types.
 //!
+//! One path validates for every subcommand ([`Config::validate`]): each key's range ([`crate::keys`]),
+//! the library constructors (their errors mapped to the user's key), a set-up of the simulation for
+//! zero time (so `config` refuses whatever `run` would), the work estimate and the `[derived]` values.
 //! `data/motor-chbeb2009.toml` in the repository is itself a valid configuration (the defaults).
 
+use crate::keys::{self, KEYS, MAX_PROFILE_ENTRIES, Rule};
+use crate::source::{ConfigError, Origins};
+use crate::work::{self, Work};
+use clap::ValueEnum;
 use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
-use pmsm_model::FieldError;
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
-use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
+use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
-use sensorless_drive::model::{Discretisation, MAX_SUBSTEPS};
-use sensorless_drive::{CommissionSettings, EkfTuning};
-use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig};
+use sensorless_drive::model::Discretisation;
+use sensorless_drive::{CommissionSettings, EkfTuning, MonitorConfig};
+use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
 use serde::{Deserialize, Serialize};
-use std::fmt;
-
-/// A configuration error: the TOML key and what is wrong with its value.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct ConfigError {
-    pub(crate) key: String,
-    pub(crate) message: String,
-}
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "configuration: `{}` {}", self.key, self.message)
-    }
-}
-
-impl std::error::Error for ConfigError {}
-
-fn err(key: &str, message: impl Into<String>) -> ConfigError {
-    ConfigError { key: key.to_string(), message: message.into() }
-}
 
 /// `[motor]`: Table III's keys.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,11 +60,18 @@ impl Default for MotorSection {
     }
 }
 
-/// `[derived]`: the magnet flux, if given, must agree with `Kt / (1.5 np)`, from which it is taken.
+/// `[derived]`: values that follow from the other keys. `config` prints them; a file may state them, and
+/// each stated one must agree with what the other keys give.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct DerivedSection {
     pub(crate) magnet_flux: Option<f64>,
+    pub(crate) current_d_kp: Option<f64>,
+    pub(crate) current_d_ki: Option<f64>,
+    pub(crate) current_q_kp: Option<f64>,
+    pub(crate) current_q_ki: Option<f64>,
+    pub(crate) speed_kp: Option<f64>,
+    pub(crate) speed_ki: Option<f64>,
 }
 
 /// `[inverter]`.
@@ -109,6 +102,27 @@ impl Default for ControlSection {
     }
 }
 
+/// The polarity decision of the pulse test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum PolarityRuleName {
+    /// Opposite vectors compared pairwise (robust).
+    #[default]
+    OppositePairs,
+    /// The paper's Table 2.
+    Paper,
+}
+
+/// How the pulse test reads the angle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum AngleMethodName {
+    #[default]
+    ClosedForm,
+    /// The paper's 15° sectors.
+    Table,
+}
+
 /// `[pulse_test]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -117,10 +131,12 @@ pub(crate) struct PulseSection {
     pub(crate) long_pulse: f64,
     pub(crate) short_repeats: u16,
     pub(crate) long_repeats: u16,
-    /// `opposite-pairs` (robust, default) or `paper` (Table 2).
-    pub(crate) polarity_rule: String,
-    /// `closed-form` (default) or `table` (the paper's 15° sectors).
-    pub(crate) angle_method: String,
+    pub(crate) decay_timeout: f64,
+    pub(crate) min_current: f64,
+    pub(crate) min_saliency: f64,
+    pub(crate) ambiguity_margin: f64,
+    pub(crate) polarity_rule: PolarityRuleName,
+    pub(crate) angle_method: AngleMethodName,
 }
 
 impl Default for PulseSection {
@@ -131,8 +147,12 @@ impl Default for PulseSection {
             long_pulse: TABLE_III.long_pulse,
             short_repeats: d.short_repeats,
             long_repeats: d.long_repeats,
-            polarity_rule: "opposite-pairs".into(),
-            angle_method: "closed-form".into(),
+            decay_timeout: d.decay_timeout,
+            min_current: d.min_current,
+            min_saliency: d.min_saliency,
+            ambiguity_margin: d.ambiguity_margin,
+            polarity_rule: PolarityRuleName::default(),
+            angle_method: AngleMethodName::default(),
         }
     }
 }
@@ -151,53 +171,94 @@ pub(crate) struct SensorSection {
 
 impl Default for SensorSection {
     fn default() -> Self {
-        Self { noise_rms: 0.02, adc_bits: 12, full_scale: 20.0, gain: 1.0, offset: 0.0, seed: 1 }
+        let s = DriveConfig::chbeb2009();
+        Self {
+            noise_rms: s.sensor.noise_rms,
+            adc_bits: s.sensor.adc_bits,
+            full_scale: s.sensor.full_scale,
+            gain: s.sensor.gain,
+            offset: s.sensor.offset,
+            seed: s.seed,
+        }
     }
+}
+
+/// Which magnetic model the plant uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum Magnetics {
+    Linear,
+    #[default]
+    Saturating,
+}
+
+impl Magnetics {
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Magnetics::Linear => "linear",
+            Magnetics::Saturating => "saturating",
+        }
+    }
+}
+
+/// How the plant's inverter is simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum PwmName {
+    #[default]
+    Switching,
+    Averaged,
 }
 
 /// `[plant]`: how the simulated motor is modelled.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct PlantSection {
-    /// `saturating` (default) or `linear`.
-    pub(crate) magnetics: String,
-    /// `switching` (default) or `averaged`.
-    pub(crate) pwm: String,
+    pub(crate) magnetics: Magnetics,
+    pub(crate) pwm: PwmName,
+    pub(crate) max_substep: f64,
 }
 
 impl Default for PlantSection {
     fn default() -> Self {
-        Self { magnetics: "saturating".into(), pwm: "switching".into() }
+        let p = DriveConfig::chbeb2009().plant;
+        Self { magnetics: Magnetics::default(), pwm: PwmName::default(), max_substep: p.max_substep }
     }
+}
+
+/// The current references.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum StrategyName {
+    #[default]
+    Mtpa,
+    /// The paper's `id = 0`.
+    Id0,
 }
 
 /// `[controller]`: tuning of the field-oriented controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct ControllerSection {
-    /// Closed-loop bandwidth of the current loops (rad/s).
     pub(crate) current_bandwidth: f64,
-    /// Symmetric-optimum spacing of the speed loop (> 1).
     pub(crate) speed_spacing: f64,
-    /// `mtpa` (default) or `id0` (the paper's id = 0).
-    pub(crate) strategy: String,
-    /// Inverse-Park angle advance in samples of ω·Ts (0.5 without computation delay).
+    pub(crate) strategy: StrategyName,
     pub(crate) angle_advance: f64,
-    /// Measure Rs at standstill after the pulse test and give it to the EKF (`false` by default).
+    pub(crate) modulation_limit: f64,
     pub(crate) commission_resistance: bool,
-    /// Current band (A) of the dead-time compensation, used when `inverter.dead_time` > 0; 0 turns the
-    /// compensation off.
     pub(crate) dead_time_band: f64,
 }
 
 impl Default for ControllerSection {
     fn default() -> Self {
         let t = Tuning::<f64>::chbeb2009();
+        let foc = FocConfig::<f64>::chbeb2009();
         Self {
             current_bandwidth: t.current_bandwidth,
             speed_spacing: t.speed_spacing,
-            strategy: "mtpa".into(),
-            angle_advance: 0.5,
+            strategy: StrategyName::default(),
+            angle_advance: foc.angle_advance,
+            modulation_limit: foc.modulation_limit,
             commission_resistance: false,
             dead_time_band: sensorless_sim::DEAD_TIME_BAND,
         }
@@ -208,47 +269,88 @@ impl Default for ControllerSection {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct EkfSection {
-    /// RK4 sub-steps per sample (1–16), or 0 for the forward-Euler baseline.
     pub(crate) rk4_substeps: Option<u8>,
-    /// Process noise of each current (A² per sample).
     pub(crate) q_current: Option<f64>,
-    /// Process noise of the speed ((rad/s)² per sample).
     pub(crate) q_speed: Option<f64>,
-    /// Process noise of the angle (rad² per sample).
     pub(crate) q_angle: Option<f64>,
-    /// Measurement noise of iα and iβ (A²); default from `[sensor]`.
     pub(crate) r_current: Option<f64>,
+    pub(crate) p0_current: Option<f64>,
+    pub(crate) p0_speed: Option<f64>,
+    pub(crate) min_seed_sigma_deg: Option<f64>,
+}
+
+/// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
+/// stall) keep their built-in limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub(crate) struct ProtectionSection {
+    pub(crate) max_restarts: u32,
+    pub(crate) restart_delay: f64,
+    pub(crate) overcurrent: f64,
+    pub(crate) nis_limit: f64,
+    /// Default: the built-in window's fractions of the built-in link, applied to `inverter.dc_voltage`.
+    pub(crate) min_dc_voltage: Option<f64>,
+    pub(crate) max_dc_voltage: Option<f64>,
+}
+
+impl Default for ProtectionSection {
+    fn default() -> Self {
+        let d = DriveConfig::chbeb2009();
+        Self {
+            max_restarts: d.max_restarts,
+            restart_delay: d.restart_delay,
+            overcurrent: d.monitor.overcurrent,
+            nis_limit: d.monitor.nis_limit,
+            min_dc_voltage: None,
+            max_dc_voltage: None,
+        }
+    }
+}
+
+/// The scenario presets (the harness's, spelled in kebab-case like every name of the program).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum Preset {
+    #[default]
+    Paper,
+    Fig5,
+    Fig6,
+    Standstill,
+    WrongPolarity,
+    Steps,
+    LoadStep,
+    Reversal,
+    Mismatch,
+    LowSpeed,
+}
+
+impl Preset {
+    /// The name as files, flags and outputs spell it.
+    pub(crate) fn name(self) -> String {
+        self.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()
+    }
+
+    /// The harness's scenario of this name.
+    fn scenario(self) -> Result<Scenario, SimError> {
+        let mut s = Scenario::preset(&self.name().replace('-', "_"))?;
+        s.name = self.name();
+        Ok(s)
+    }
 }
 
 /// `[scenario]`: which run, and overrides of the preset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct ScenarioSection {
-    /// A preset name (see `run --help`).
-    pub(crate) preset: String,
-    /// Simulated time (s).
+    pub(crate) preset: Preset,
     pub(crate) duration: Option<f64>,
-    /// Rotor angle at the start (electrical degrees).
     pub(crate) initial_angle_deg: Option<f64>,
-    /// Speed reference breakpoints `[[time s, rpm], ...]` from the start of the closed loop.
-    pub(crate) speed_profile: Option<Vec<[f64; 2]>>,
-    /// Constant load torques `[[time s, N m], ...]` from the start of the closed loop.
-    pub(crate) load_steps: Option<Vec<[f64; 2]>>,
-    /// Factors on the EKF's model parameters (1 = exact): `{ rs, psi_f, ld, lq }`.
+    /// `[time s, rpm]` entries; lists rather than pairs so that an entry of another length is reported
+    /// instead of being cut to two.
+    pub(crate) speed_profile: Option<Vec<Vec<f64>>>,
+    /// `[time s, N m]` or `[time s, N m, N m s/rad]` entries.
+    pub(crate) load_steps: Option<Vec<Vec<f64>>>,
     pub(crate) ekf_mismatch: Option<MismatchSection>,
-}
-
-impl Default for ScenarioSection {
-    fn default() -> Self {
-        Self {
-            preset: "paper".into(),
-            duration: None,
-            initial_angle_deg: None,
-            speed_profile: None,
-            load_steps: None,
-            ekf_mismatch: None,
-        }
-    }
 }
 
 /// Parameter factors of the EKF's model.
@@ -263,7 +365,8 @@ pub(crate) struct MismatchSection {
 
 impl Default for MismatchSection {
     fn default() -> Self {
-        Self { rs: 1.0, psi_f: 1.0, ld: 1.0, lq: 1.0 }
+        let m = Mismatch::NONE;
+        Self { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq }
     }
 }
 
@@ -280,166 +383,233 @@ pub(crate) struct Config {
     pub(crate) plant: PlantSection,
     pub(crate) controller: ControllerSection,
     pub(crate) ekf: EkfSection,
+    pub(crate) protection: ProtectionSection,
     pub(crate) scenario: ScenarioSection,
-}
-
-/// Which magnetic model the plant uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Magnetics {
-    Linear,
-    Saturating,
 }
 
 /// The configuration as validated library values.
 #[derive(Debug, Clone)]
 pub(crate) struct Validated {
-    pub(crate) motor: MotorParams<f64>,
-    pub(crate) inverter: InverterParams<f64>,
-    pub(crate) detector: DetectorConfig<f64>,
-    pub(crate) sensor: CurrentSensorSpec<f64>,
-    pub(crate) seed: u64,
-    /// The whole drive, for `run`.
+    /// The whole drive.
     pub(crate) drive: DriveConfig,
     /// The scenario of `run`, with the file's overrides applied.
     pub(crate) scenario: Scenario,
+    /// Every key with the value in force, `[derived]` included: what `config` prints and
+    /// `summary.json` records. Read back as a file, it validates to the same values.
+    pub(crate) effective: Config,
+    /// The work of `run` with this configuration.
+    pub(crate) work: Work,
+    /// Where each key was set, for errors found after validation.
+    pub(crate) origins: Origins,
 }
 
-/// TOML key of a [`MotorSpec`] or [`InverterParams`] field named in a [`FieldError`].
-fn motor_key(field: &str) -> &'static str {
-    match field {
-        "pole_pairs" => "motor.pole_pairs",
-        "rs" => "motor.stator_resistance",
-        "ld" => "motor.ld",
-        "lq" => "motor.lq",
-        "psi_f" => "motor.torque_constant",
-        "inertia" => "motor.inertia",
-        "friction" => "motor.friction",
-        "leakage" => "motor.leakage",
-        "dc_voltage" => "inverter.dc_voltage",
-        "pwm_frequency" => "inverter.pwm_frequency",
-        "dead_time" => "inverter.dead_time",
-        "noise_rms" => "sensor.noise_rms",
-        "full_scale" => "sensor.full_scale",
-        "adc_bits" => "sensor.adc_bits",
-        "gain" => "sensor.gain",
-        "offset" => "sensor.offset",
-        _ => "(unknown)",
+/// The value at the dotted `key` (with `[i]` for a list entry) of a serialised configuration.
+pub(crate) fn lookup<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let mut parts = key.split('.');
+    let mut v = table.get(parts.next()?)?;
+    for p in parts {
+        v = match p.split_once('[') {
+            Some((name, index)) => {
+                let i: usize = index.trim_end_matches(']').parse().ok()?;
+                v.as_table()?.get(name)?.as_array()?.get(i)?
+            }
+            None => v.as_table()?.get(p)?,
+        };
+    }
+    Some(v)
+}
+
+/// `value` as an error message shows it: floats in Rust's short form (`1e300`, not 301 digits), the
+/// special ones as TOML spells them.
+fn show(value: &toml::Value) -> String {
+    match value {
+        toml::Value::Float(f) if f.is_finite() => format!("{f:?}"),
+        other => other.to_string(),
     }
 }
 
-/// TOML key of a controller field named by the controller's configuration error.
-fn controller_key(field: &str) -> String {
-    match field {
-        "sample_time" => "control.sampling_period".into(),
-        "max_current" => "motor.max_phase_current".into(),
-        "dc_voltage" => "inverter.dc_voltage".into(),
-        other => format!("controller.{other}"),
-    }
-}
-
-fn from_param(e: FieldError) -> ConfigError {
-    err(motor_key(e.field.name()), format!("= {}: must be {}", e.value, e.expected))
-}
-
-fn positive(key: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(key, format!("= {v}: must be finite and > 0"))) }
-}
-
-fn within(key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(v)
-    } else {
-        Err(err(key, format!("= {v}: must be in [{lo}, {hi}]")))
+/// `value` as a number, if it is one.
+fn number(value: &toml::Value) -> Option<f64> {
+    match value {
+        toml::Value::Float(f) => Some(*f),
+        toml::Value::Integer(i) => Some(*i as f64),
+        _ => None,
     }
 }
 
 impl Config {
-    /// Parses a TOML document (unknown keys are errors, so typos do not pass silently).
-    pub(crate) fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| {
-            let msg = e.message().to_string();
-            err("file", format!("does not parse: {msg}"))
-        })
+    /// Parses a TOML document: unknown keys, duplicate keys and wrong types are errors naming the key
+    /// and its line.
+    pub(crate) fn from_toml(text: &str) -> Result<(Self, Origins), ConfigError> {
+        crate::source::parse(text, keys::is_file_key)
     }
 
-    /// Validates every value and builds the library types.
-    pub(crate) fn validate(&self) -> Result<Validated, ConfigError> {
-        let m = &self.motor;
-        if m.pole_pairs == 0 || m.pole_pairs > 100 {
-            return Err(err("motor.pole_pairs", format!("= {}: must be in [1, 100]", m.pole_pairs)));
+    fn table(&self) -> Result<toml::Table, ConfigError> {
+        toml::Table::try_from(self).map_err(|e| ConfigError::new("", format!("cannot be represented: {e}")))
+    }
+
+    /// How the value of `key` reads in this configuration (`built-in` when the file leaves it to the
+    /// drive's default).
+    pub(crate) fn shown(&self, key: &str) -> String {
+        match self.table().ok().as_ref().and_then(|t| lookup(t, key)) {
+            Some(v) => show(v),
+            None => "(built-in)".into(),
         }
-        let kt = positive("motor.torque_constant", m.torque_constant)?;
-        let psi_from_kt = kt / (1.5 * f64::from(m.pole_pairs));
-        // ψf follows from Kt (SPEC: amplitude-invariant frame); a stated magnet flux is only checked.
-        if let Some(psi) = self.derived.magnet_flux {
+    }
+
+    /// A library's rejection of `field`, told with the user's key and value.
+    pub(crate) fn rejected(&self, e: sensorless_sim::ConfigError) -> ConfigError {
+        let internal = if e.value.is_nan() {
+            format!("`{}`", e.field)
+        } else {
+            format!("`{}` = {:?}", e.field, e.value)
+        };
+        match keys::user_key(&e.field) {
+            Some((key, also)) if key == e.field => {
+                ConfigError::of(&key, self.shown(&key), format!("expected {}", e.expected)).also(also)
+            }
+            Some((key, also)) => {
+                ConfigError::of(&key, self.shown(&key), format!("gives {internal}, expected {}", e.expected))
+                    .also(also)
+            }
+            None => ConfigError::new(
+                "",
+                format!(
+                    "the drive rejects {internal}, expected {} (no configuration key is known for it)",
+                    e.expected
+                ),
+            ),
+        }
+    }
+
+    fn rejected_sim(&self, e: SimError) -> ConfigError {
+        match e {
+            SimError::Config(c) => self.rejected(c),
+            SimError::Drive(sensorless_drive::DriveError::Config(f)) => self.rejected(f.into()),
+            SimError::Drive(sensorless_drive::DriveError::Filter(f)) => self.rejected(
+                sensorless_sim::ConfigError::new("ekf", f64::NAN, format!("noise the filter accepts ({f})")),
+            ),
+            SimError::Drive(other) => ConfigError::new("", format!("the drive refuses the set-up: {other}")),
+        }
+    }
+
+    /// Validates every value and builds the library types (see the module documentation).
+    pub(crate) fn validate(&self) -> Result<Validated, ConfigError> {
+        self.check_ranges()?;
+        let drive = self.drive()?;
+        let scenario = self.scenario()?;
+        // The set-up of `run` for no simulated time: every check the harness, the drive core and the
+        // plant make before the first period, and nothing `run` would reject is left unchecked here.
+        scenario.validate().map_err(|e| self.rejected(e))?;
+        let set_up = Scenario { duration: 1e-12, ..scenario.clone() };
+        sensorless_sim::run(&drive, &set_up).map_err(|e| self.rejected_sim(e))?;
+        let work = work::run(&drive, &scenario)?;
+        let effective = self.effective(&drive, &scenario);
+        self.check_derived(&effective.derived)?;
+        Ok(Validated { drive, scenario, effective, work, origins: Origins::default() })
+    }
+
+    /// Each key's own range ([`KEYS`]) and the shape of the lists.
+    fn check_ranges(&self) -> Result<(), ConfigError> {
+        let table = self.table()?;
+        for k in KEYS {
+            let Some(v) = lookup(&table, k.name) else { continue };
+            if let (Rule::Real { .. } | Rule::Int { .. }, Some(x)) = (k.rule, number(v))
+                && !k.rule.accepts(x)
             {
-                positive("derived.magnet_flux", psi)?;
-                if (psi - psi_from_kt).abs() > 1e-3 * psi_from_kt {
-                    return Err(err(
-                        "derived.magnet_flux",
-                        format!(
-                            "= {psi}: must equal motor.torque_constant / (1.5 motor.pole_pairs) = {psi_from_kt:.6} \
-                             (within 0.1 %), or be left out"
-                        ),
-                    ));
-                }
+                return Err(ConfigError::of(
+                    k.name,
+                    show(v),
+                    format!("must be {} ({})", k.rule.expected(), k.doc),
+                ));
             }
         }
-        let psi_f = psi_from_kt;
+        let lists = [
+            ("scenario.speed_profile", &self.scenario.speed_profile, 1, [2, 2], "[time s, rpm]"),
+            (
+                "scenario.load_steps",
+                &self.scenario.load_steps,
+                0,
+                [2, 3],
+                "[time s, N m] or [time s, N m, N m s/rad]",
+            ),
+        ];
+        for (key, list, min_len, widths, shape) in lists {
+            let Some(list) = list else { continue };
+            if list.len() < min_len || list.len() > MAX_PROFILE_ENTRIES {
+                return Err(ConfigError::new(
+                    key,
+                    format!("has {} entries: must have {min_len} to {MAX_PROFILE_ENTRIES}", list.len()),
+                ));
+            }
+            if let Some((i, e)) =
+                list.iter().enumerate().find(|(_, e)| !(widths[0]..=widths[1]).contains(&e.len()))
+            {
+                return Err(ConfigError::of(
+                    format!("{key}[{i}]"),
+                    format!("{e:?}"),
+                    format!("has {} values, must be {shape}", e.len()),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The drive: the library types built from the sections (ranges already checked).
+    fn drive(&self) -> Result<DriveConfig, ConfigError> {
+        let m = &self.motor;
         let motor = MotorParams::new(MotorSpec {
             pole_pairs: m.pole_pairs,
             rs: m.stator_resistance,
             ld: m.ld,
             lq: m.lq,
-            psi_f,
+            // ψf follows from Kt (SPEC: amplitude-invariant frame).
+            psi_f: m.torque_constant / (1.5 * f64::from(m.pole_pairs)),
             inertia: m.inertia,
             friction: m.friction,
             leakage: m.leakage,
         })
-        .map_err(from_param)?;
-        let max_current = positive("motor.max_phase_current", m.max_phase_current)?;
-        positive("motor.rated_torque", m.rated_torque)?;
-        positive("motor.max_speed_rpm", m.max_speed_rpm)?;
+        .map_err(|e| self.rejected(e.within("motor").into()))?;
         let inv = &self.inverter;
-        let inverter =
-            InverterParams::new(inv.dc_voltage, inv.pwm_frequency, inv.dead_time).map_err(from_param)?;
-        let sampling_period = within("control.sampling_period", self.control.sampling_period, 1e-6, 0.1)?;
-
+        let inverter = InverterParams::new(inv.dc_voltage, inv.pwm_frequency, inv.dead_time)
+            .map_err(|e| self.rejected(e.within("inverter").into()))?;
+        let c = &self.controller;
+        let tuning = Tuning { current_bandwidth: c.current_bandwidth, speed_spacing: c.speed_spacing };
+        let mut foc = FocConfig::tuned(
+            Machine::from_params(&motor),
+            inverter.dc_voltage(),
+            self.control.sampling_period,
+            m.max_phase_current,
+            tuning,
+        )
+        .map_err(|e| self.rejected(e.within("foc").into()))?
+        .with_strategy(match c.strategy {
+            StrategyName::Mtpa => CurrentStrategy::Mtpa,
+            StrategyName::Id0 => CurrentStrategy::ZeroD,
+        });
+        foc.angle_advance = c.angle_advance;
+        foc.modulation_limit = c.modulation_limit;
         let p = &self.pulse_test;
-        let polarity_rule = match p.polarity_rule.as_str() {
-            "opposite-pairs" => PolarityRule::OppositePairs,
-            "paper" => PolarityRule::PaperTable2,
-            other => {
-                return Err(err(
-                    "pulse_test.polarity_rule",
-                    format!("= {other:?}: must be \"opposite-pairs\" or \"paper\""),
-                ));
-            }
-        };
-        let angle_method = match p.angle_method.as_str() {
-            "closed-form" => AngleMethod::ClosedForm,
-            "table" => AngleMethod::Table,
-            other => {
-                return Err(err(
-                    "pulse_test.angle_method",
-                    format!("= {other:?}: must be \"closed-form\" or \"table\""),
-                ));
-            }
-        };
         let detector = DetectorConfig {
-            short_pulse: within("pulse_test.short_pulse", p.short_pulse, 1e-6, 1e-3)?,
-            long_pulse: within("pulse_test.long_pulse", p.long_pulse, 1e-6, 5e-3)?,
+            short_pulse: p.short_pulse,
+            long_pulse: p.long_pulse,
             short_repeats: p.short_repeats,
             long_repeats: p.long_repeats,
-            polarity_rule,
-            angle_method,
-            max_current,
+            decay_timeout: p.decay_timeout,
+            min_current: p.min_current,
+            min_saliency: p.min_saliency,
+            ambiguity_margin: p.ambiguity_margin,
+            polarity_rule: match p.polarity_rule {
+                PolarityRuleName::OppositePairs => PolarityRule::OppositePairs,
+                PolarityRuleName::Paper => PolarityRule::PaperTable2,
+            },
+            angle_method: match p.angle_method {
+                AngleMethodName::ClosedForm => AngleMethod::ClosedForm,
+                AngleMethodName::Table => AngleMethod::Table,
+            },
+            max_current: m.max_phase_current,
             ..DetectorConfig::default()
         };
-        pulse_position::Detector::new(detector).map_err(|e| {
-            err(&format!("pulse_test.{}", e.field), format!("= {}: expected {}", e.value, e.expected))
-        })?;
-
         let s = &self.sensor;
         let sensor = CurrentSensorSpec {
             gain: s.gain,
@@ -448,162 +618,437 @@ impl Config {
             adc_bits: s.adc_bits,
             full_scale: s.full_scale,
         };
-        CurrentSensor::new(sensor, s.seed).map_err(from_param)?;
-        let magnetics = match self.plant.magnetics.as_str() {
-            "saturating" => Magnetics::Saturating,
-            "linear" => Magnetics::Linear,
-            other => {
-                return Err(err(
-                    "plant.magnetics",
-                    format!("= {other:?}: must be \"saturating\" or \"linear\""),
-                ));
-            }
-        };
-        let pwm = match self.plant.pwm.as_str() {
-            "switching" => PwmMode::Switching,
-            "averaged" => PwmMode::Averaged,
-            other => {
-                return Err(err("plant.pwm", format!("= {other:?}: must be \"switching\" or \"averaged\"")));
-            }
-        };
-
-        let c = &self.controller;
-        let strategy = match c.strategy.as_str() {
-            "mtpa" => CurrentStrategy::Mtpa,
-            "id0" => CurrentStrategy::ZeroD,
-            other => {
-                return Err(err("controller.strategy", format!("= {other:?}: must be \"mtpa\" or \"id0\"")));
-            }
-        };
-        let tuning = Tuning { current_bandwidth: c.current_bandwidth, speed_spacing: c.speed_spacing };
-        let machine = Machine::from_params(&motor);
-        let mut foc = FocConfig::tuned(machine, inverter.dc_voltage(), sampling_period, max_current, tuning)
-            .map_err(|e| {
-                err(&controller_key(&e.field.to_string()), format!("= {}: must be {}", e.value, e.expected))
-            })?
-            .with_strategy(strategy);
-        foc.angle_advance = within("controller.angle_advance", c.angle_advance, 0.0, 4.0)?;
-
+        let pr = &self.protection;
         let mut drive = DriveConfig::chbeb2009();
         drive.motor = motor;
         drive.inverter = inverter;
         drive.foc = foc;
-        drive.ekf = self.ekf_tuning(&sensor)?;
+        drive.ekf = self.ekf_tuning(&sensor);
         drive.detector = detector;
         drive.sensor = sensor;
         drive.seed = s.seed;
-        drive.plant.magnetics = match magnetics {
+        drive.plant.magnetics = match self.plant.magnetics {
             Magnetics::Linear => sensorless_sim::Magnetics::Linear,
             Magnetics::Saturating => sensorless_sim::Magnetics::Saturating,
         };
-        drive.plant.pwm = pwm;
-        drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
-        drive.dead_time_compensation = match within("controller.dead_time_band", c.dead_time_band, 0.0, 15.0)?
-        {
-            0.0 => None,
-            band => Some(band),
+        drive.plant.pwm = match self.plant.pwm {
+            PwmName::Switching => PwmMode::Switching,
+            PwmName::Averaged => PwmMode::Averaged,
         };
-        drive.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
-        let scenario = self.scenario()?;
-        // The EKF's model with the scenario's mismatch must itself be a valid motor.
-        drive
-            .drive_settings(&scenario.mismatch)
-            .map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
-        Ok(Validated { motor, inverter, detector, sensor, seed: s.seed, drive, scenario })
+        drive.plant.max_substep = self.plant.max_substep;
+        drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
+        drive.dead_time_compensation = (c.dead_time_band > 0.0).then_some(c.dead_time_band);
+        let built_in = MonitorConfig::<f64>::chbeb2009();
+        let link =
+            |stated: Option<f64>, built: f64| stated.unwrap_or(built / TABLE_III.dc_voltage * inv.dc_voltage);
+        drive.monitor = MonitorConfig {
+            nis_limit: pr.nis_limit,
+            overcurrent: pr.overcurrent,
+            min_dc_voltage: link(pr.min_dc_voltage, built_in.min_dc_voltage),
+            max_dc_voltage: link(pr.max_dc_voltage, built_in.max_dc_voltage),
+            ..drive.monitor
+        };
+        drive.max_restarts = pr.max_restarts;
+        drive.restart_delay = pr.restart_delay;
+        Ok(drive)
     }
 
     /// The filter tuning: the built-in one for the sensor, with the file's overrides.
-    fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> Result<EkfTuning<f64>, ConfigError> {
+    fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> EkfTuning<f64> {
         let e = &self.ekf;
         let mut t = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
         match e.rk4_substeps {
             None => {}
             Some(0) => t.discretisation = Discretisation::ForwardEuler,
-            Some(n) if n <= MAX_SUBSTEPS => t.discretisation = Discretisation::Rk4 { substeps: n },
-            Some(n) => return Err(err("ekf.rk4_substeps", format!("= {n}: must be in [0, {MAX_SUBSTEPS}]"))),
+            Some(n) => t.discretisation = Discretisation::Rk4 { substeps: n },
         }
-        for (key, value, slot) in [
-            ("ekf.q_current", e.q_current, &mut t.q_current),
-            ("ekf.q_speed", e.q_speed, &mut t.q_speed),
-            ("ekf.q_angle", e.q_angle, &mut t.q_angle),
-            ("ekf.r_current", e.r_current, &mut t.r_current),
+        for (value, slot) in [
+            (e.q_current, &mut t.q_current),
+            (e.q_speed, &mut t.q_speed),
+            (e.q_angle, &mut t.q_angle),
+            (e.r_current, &mut t.r_current),
+            (e.p0_current, &mut t.p0_current),
+            (e.p0_speed, &mut t.p0_speed),
+            (e.min_seed_sigma_deg.map(f64::to_radians), &mut t.min_seed_sigma),
         ] {
             if let Some(v) = value {
-                *slot = positive(key, v)?;
+                *slot = v;
             }
         }
-        Ok(t)
+        t
     }
 
     /// The scenario: the preset with the file's overrides.
     fn scenario(&self) -> Result<Scenario, ConfigError> {
         let sc = &self.scenario;
-        let mut s = Scenario::preset(&sc.preset)
-            .map_err(|e| err("scenario.preset", format!("= {:?}: must be {}", sc.preset, e.expected)))?;
+        let mut s = sc.preset.scenario().map_err(|e| self.rejected_sim(e))?;
         if let Some(d) = sc.duration {
-            s.duration = within("scenario.duration", d, 1e-3, 60.0)?;
+            s.duration = d;
         }
         if let Some(a) = sc.initial_angle_deg {
-            s.initial_angle = within("scenario.initial_angle_deg", a, -3600.0, 3600.0)?.to_radians();
+            s.initial_angle = a.to_radians();
         }
         if let Some(p) = &sc.speed_profile {
-            if p.is_empty() {
-                return Err(err("scenario.speed_profile", "= []: needs at least one [time, rpm] breakpoint"));
-            }
-            s.speed_profile = p.iter().map(|[t, rpm]| (*t, *rpm)).collect();
+            s.speed_profile = p.iter().map(|e| (e[0], e[1])).collect();
         }
         if let Some(l) = &sc.load_steps {
-            s.load_profile = l.iter().map(|[t, torque]| (*t, Load::constant(*torque))).collect();
+            let load = |e: &Vec<f64>| Load { constant: e[1], viscous: e.get(2).copied().unwrap_or(0.0) };
+            s.load_profile = l.iter().map(|e| (e[0], load(e))).collect();
         }
         if let Some(m) = sc.ekf_mismatch {
             s.mismatch = Mismatch { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq };
         }
-        s.validate().map_err(|e| err(&e.field, format!("= {}: must be {}", e.value, e.expected)))?;
         Ok(s)
     }
+
+    /// Every key with its value in force.
+    fn effective(&self, drive: &DriveConfig, scenario: &Scenario) -> Config {
+        let foc = &drive.foc;
+        let t = &drive.ekf;
+        let m = scenario.mismatch;
+        let e = &self.ekf;
+        Config {
+            derived: DerivedSection {
+                magnet_flux: Some(drive.motor.psi_f()),
+                current_d_kp: Some(foc.current_d.kp),
+                current_d_ki: Some(foc.current_d.ki),
+                current_q_kp: Some(foc.current_q.kp),
+                current_q_ki: Some(foc.current_q.ki),
+                speed_kp: Some(foc.speed.kp),
+                speed_ki: Some(foc.speed.ki),
+            },
+            protection: ProtectionSection {
+                min_dc_voltage: Some(drive.monitor.min_dc_voltage),
+                max_dc_voltage: Some(drive.monitor.max_dc_voltage),
+                ..self.protection.clone()
+            },
+            ekf: EkfSection {
+                rk4_substeps: Some(match t.discretisation {
+                    Discretisation::ForwardEuler => 0,
+                    Discretisation::Rk4 { substeps } => substeps,
+                }),
+                q_current: Some(t.q_current),
+                q_speed: Some(t.q_speed),
+                q_angle: Some(t.q_angle),
+                r_current: Some(t.r_current),
+                p0_current: Some(t.p0_current),
+                p0_speed: Some(t.p0_speed),
+                // The file's degrees as written, so that reading the output back gives the same radians.
+                min_seed_sigma_deg: Some(e.min_seed_sigma_deg.unwrap_or(t.min_seed_sigma.to_degrees())),
+            },
+            scenario: ScenarioSection {
+                preset: self.scenario.preset,
+                duration: Some(scenario.duration),
+                initial_angle_deg: Some(
+                    self.scenario.initial_angle_deg.unwrap_or(scenario.initial_angle.to_degrees()),
+                ),
+                speed_profile: Some(scenario.speed_profile.iter().map(|&(t, n)| vec![t, n]).collect()),
+                load_steps: Some(
+                    scenario
+                        .load_profile
+                        .iter()
+                        .map(|(t, l)| {
+                            if l.viscous == 0.0 {
+                                vec![*t, l.constant]
+                            } else {
+                                vec![*t, l.constant, l.viscous]
+                            }
+                        })
+                        .collect(),
+                ),
+                ekf_mismatch: Some(MismatchSection { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq }),
+            },
+            ..self.clone()
+        }
+    }
+
+    /// Each stated `[derived]` value against the one the other keys give.
+    fn check_derived(&self, computed: &DerivedSection) -> Result<(), ConfigError> {
+        let (s, c) = (&self.derived, computed);
+        for (name, stated, value, from) in [
+            ("derived.magnet_flux", s.magnet_flux, c.magnet_flux, keys::FLUX),
+            ("derived.current_d_kp", s.current_d_kp, c.current_d_kp, keys::CURRENT_GAINS),
+            ("derived.current_d_ki", s.current_d_ki, c.current_d_ki, keys::CURRENT_GAINS),
+            ("derived.current_q_kp", s.current_q_kp, c.current_q_kp, keys::CURRENT_GAINS),
+            ("derived.current_q_ki", s.current_q_ki, c.current_q_ki, keys::CURRENT_GAINS),
+            ("derived.speed_kp", s.speed_kp, c.speed_kp, keys::SPEED_GAINS),
+            ("derived.speed_ki", s.speed_ki, c.speed_ki, keys::SPEED_GAINS),
+        ] {
+            if let (Some(stated), Some(value)) = (stated, value)
+                && !((stated - value).abs() <= 1e-3 * value.abs())
+            {
+                let rule = keys::key(name).map(|k| k.rule.expected()).unwrap_or_default();
+                return Err(ConfigError::of(
+                    name,
+                    format!("{stated:?}"),
+                    format!("must be {rule}; it is {value:.6e}"),
+                )
+                .also(from));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads, overrides and validates: `text` (none: the built-in configuration), then `set` applies the
+/// command line's overrides and records them in the origins. Every error is located.
+pub(crate) fn load(
+    text: Option<&str>,
+    set: impl FnOnce(&mut Config, &mut Origins),
+) -> Result<Validated, ConfigError> {
+    let (mut config, mut origins) = match text {
+        Some(t) => Config::from_toml(t)?,
+        None => (Config::default(), Origins::default()),
+    };
+    set(&mut config, &mut origins);
+    let v = config.validate().map_err(|e| origins.locate(e, |k| config.shown(k)))?;
+    Ok(Validated { origins, ..v })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_shipped_motor_file_is_the_default() {
-        let text = include_str!("../../../data/motor-chbeb2009.toml");
-        let c = Config::from_toml(text).unwrap();
-        let v = c.validate().unwrap();
-        assert_eq!(v.motor, MotorParams::chbeb2009());
-        assert_eq!(c.motor, MotorSection::default());
-        assert!(Config::default().validate().is_ok());
+    fn validate(text: &str) -> Result<Validated, ConfigError> {
+        load(Some(text), |_, _| {})
     }
 
     #[test]
-    fn bad_values_name_the_key_and_the_range() {
+    fn the_shipped_motor_file_is_the_default() {
+        let text = include_str!("../../../data/motor-chbeb2009.toml");
+        let (c, _) = Config::from_toml(text).unwrap();
+        let v = c.validate().unwrap();
+        assert_eq!(v.drive.motor, MotorParams::chbeb2009());
+        assert_eq!(c.motor, MotorSection::default());
+        let d = Config::default().validate().unwrap();
+        assert_eq!(d.drive, DriveConfig::chbeb2009());
+    }
+
+    #[test]
+    fn bad_values_name_the_key_the_line_and_the_range() {
         let cases = [
-            ("[motor]\nstator_resistance = -1.0", "motor.stator_resistance", "> 0"),
-            ("[motor]\nld = 0.0", "motor.ld", "> 0"),
-            ("[inverter]\ndead_time = 1.0", "inverter.dead_time", "half a PWM period"),
-            ("[control]\nsampling_period = 5.0", "control.sampling_period", "[0.000001, 0.1]"),
-            ("[pulse_test]\npolarity_rule = \"coin\"", "pulse_test.polarity_rule", "opposite-pairs"),
-            ("[pulse_test]\nshort_repeats = 0", "pulse_test.short_repeats", "at least 1"),
-            ("[sensor]\nnoise_rms = -0.1", "sensor.noise_rms", ">= 0"),
-            ("[derived]\nmagnet_flux = 0.1", "derived.magnet_flux", "0.061467"),
-            ("[plant]\nmagnetics = \"wet\"", "plant.magnetics", "saturating"),
-            ("[controller]\nstrategy = \"fw\"", "controller.strategy", "mtpa"),
-            ("[ekf]\nq_speed = 0.0", "ekf.q_speed", "> 0"),
-            ("[controller]\ndead_time_band = -1.0", "controller.dead_time_band", "[0, 15]"),
-            ("[ekf]\nrk4_substeps = 40", "ekf.rk4_substeps", "[0, 16]"),
-            ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", "> 0"),
-            ("[scenario]\npreset = \"fig7\"", "scenario.preset", "paper"),
-            ("[scenario]\nduration = 1e9", "scenario.duration", "[0.001, 60]"),
-            ("[scenario]\nekf_mismatch = { rs = -1.0 }", "scenario.mismatch.rs", "(0, 10]"),
+            ("[motor]\nstator_resistance = -1.0", "motor.stator_resistance", 2, "[0.0001, 1000.0]"),
+            ("[motor]\nld = 0.0", "motor.ld", 2, "[1e-6, 1.0]"),
+            (
+                "[inverter]\ndead_time = 1e-4\npwm_frequency = 1e4",
+                "inverter.dead_time",
+                2,
+                "half a PWM period",
+            ),
+            ("[control]\nsampling_period = 5.0", "control.sampling_period", 2, "[1e-6, 0.1]"),
+            ("[pulse_test]\npolarity_rule = \"coin\"", "pulse_test.polarity_rule", 2, "opposite-pairs"),
+            ("[pulse_test]\nshort_repeats = 0", "pulse_test.short_repeats", 2, "[1, 50]"),
+            ("[sensor]\nnoise_rms = -0.1", "sensor.noise_rms", 2, "[0.0, 10.0]"),
+            ("[derived]\nmagnet_flux = 0.1", "derived.magnet_flux", 2, "6.146667e-2"),
+            ("[plant]\nmagnetics = \"wet\"", "plant.magnetics", 2, "saturating"),
+            ("[controller]\nstrategy = \"fw\"", "controller.strategy", 2, "mtpa"),
+            ("[ekf]\nq_speed = 0.0", "ekf.q_speed", 2, "(0.0, 1000000.0]"),
+            ("[controller]\ndead_time_band = -1.0", "controller.dead_time_band", 2, "[0.0, 15.0]"),
+            ("[ekf]\nrk4_substeps = 40", "ekf.rk4_substeps", 2, "[0, 16]"),
+            ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", 2, "[1.0, 100000.0]"),
+            ("[scenario]\npreset = \"fig7\"", "scenario.preset", 2, "wrong-polarity"),
+            ("[scenario]\nduration = 1e9", "scenario.duration", 2, "[0.001, 60.0]"),
+            ("[scenario]\nekf_mismatch = { rs = -1.0 }", "scenario.ekf_mismatch.rs", 2, "(0.0, 10.0]"),
+            ("[motor]\nld = \"big\"", "motor.ld", 2, "wrong type: string \"big\", expected a number"),
+            ("[motor]\nresistance = 1.0", "motor.resistance", 2, "unknown field"),
+            ("\n[motor]\nld = 0.01\nld = 0.02", "motor.ld", 4, "duplicate key"),
+            ("[scenario]\nspeed_profile = [[0.0, 500.0, 99.0]]", "scenario.speed_profile[0]", 2, "3 values"),
+            (
+                "[scenario]\nspeed_profile = [\n [0.0, 9.0],\n [0.1, \"x\"],\n]",
+                "scenario.speed_profile[1]",
+                4,
+                "wrong type",
+            ),
+            (
+                "[scenario]\nload_steps = [[0.1, 1.0], [0.0, 1.0]]",
+                "scenario.load_steps[1]",
+                2,
+                "previous time",
+            ),
+            (
+                "[motor]\nld = 0.1\nlq = 0.2\n[pulse_test]\nshort_pulse = 6e-4\nlong_pulse = 4e-3",
+                "motor.ld",
+                2,
+                "`motor.a`",
+            ),
+            ("[motor]\nleakage = 0.006", "motor.leakage", 2, "smaller than min(ld, lq)"),
+            (
+                "[motor]\nmax_phase_current = 1.5\n[pulse_test]\nshort_pulse = 1.2e-5\n[controller]\ncommission_resistance = true",
+                "controller.commission_resistance",
+                6,
+                "max_current",
+            ),
         ];
-        for (text, key, hint) in cases {
-            let e = Config::from_toml(text).unwrap().validate().unwrap_err();
-            assert_eq!(e.key, key, "{text}");
-            assert!(e.to_string().contains(hint), "{e}");
+        for (text, key, line, hint) in cases {
+            let e = validate(text).unwrap_err();
+            assert_eq!(e.key, key, "{text}: {e}");
+            assert!(e.to_string().contains(&format!("(line {line})")), "{text}: {e}");
+            assert!(e.to_string().contains(hint), "{text}: {e}");
         }
-        let e = Config::from_toml("[motor]\nresistance = 1.0").unwrap_err();
-        assert!(e.to_string().contains("resistance"), "{e}");
+        let e = validate("[motor]\ntorque_constant = 0.5\n[derived]\nmagnet_flux = 0.0666").unwrap();
+        assert_eq!(e.effective.derived.magnet_flux, Some(0.5 / 7.5));
+    }
+
+    #[test]
+    fn the_effective_configuration_reads_back_to_itself() {
+        for preset in Preset::value_variants() {
+            let text =
+                format!("[scenario]\npreset = \"{}\"\n[ekf]\nmin_seed_sigma_deg = 3.3\n", preset.name());
+            let v = validate(&text).unwrap();
+            let out = toml::to_string(&v.effective).unwrap();
+            let again = validate(&out).unwrap();
+            assert_eq!(again.effective, v.effective, "{out}");
+            assert_eq!(again.drive, v.drive);
+            assert_eq!(again.scenario, v.scenario);
+        }
+    }
+
+    #[test]
+    fn every_preset_of_the_harness_has_a_name() {
+        let names: Vec<String> =
+            Preset::value_variants().iter().map(|p| p.name().replace('-', "_")).collect();
+        assert_eq!(names, Scenario::PRESETS);
+    }
+
+    /// The libraries' own names: each setting the program hands them, made invalid, comes back under a
+    /// name the table of `keys` turns into a key a file can hold.
+    #[test]
+    fn every_field_the_libraries_report_maps_to_a_key() {
+        let base = Config::default().validate().unwrap();
+        type Edit = fn(&mut DriveConfig, &mut Scenario);
+        let edits: &[Edit] = &[
+            |d, _| d.foc.sample_time = f64::NAN,
+            |d, _| d.foc.dc_voltage = f64::NAN,
+            |d, _| d.foc.modulation_limit = f64::NAN,
+            |d, _| d.foc.machine.rs = f64::NAN,
+            |d, _| d.foc.machine.ld = f64::NAN,
+            |d, _| d.foc.machine.lq = f64::NAN,
+            |d, _| d.foc.machine.psi_f = f64::NAN,
+            |d, _| d.foc.machine.pole_pairs = f64::NAN,
+            |d, _| d.foc.machine.inertia = f64::NAN,
+            |d, _| d.foc.max_current = f64::NAN,
+            |d, _| d.foc.angle_advance = f64::NAN,
+            |d, _| d.foc.current_d.kp = f64::NAN,
+            |d, _| d.foc.current_d.ki = f64::NAN,
+            |d, _| d.foc.current_q.kp = f64::NAN,
+            |d, _| d.foc.current_q.ki = f64::NAN,
+            |d, _| d.foc.speed.kp = f64::NAN,
+            |d, _| d.foc.speed.ki = f64::NAN,
+            |d, _| d.dead_time_compensation = Some(f64::NAN),
+            |d, _| {
+                *d = d.clone().with_dead_time(1e-6).unwrap();
+                d.dead_time_compensation = Some(0.0);
+            },
+            |d, _| d.ekf.q_current = f64::NAN,
+            |d, _| d.ekf.q_speed = f64::NAN,
+            |d, _| d.ekf.q_angle = f64::NAN,
+            |d, _| d.ekf.r_current = f64::NAN,
+            |d, _| d.ekf.p0_current = f64::NAN,
+            |d, _| d.ekf.p0_speed = f64::NAN,
+            |d, _| d.ekf.min_seed_sigma = f64::NAN,
+            |d, _| d.ekf.discretisation = Discretisation::Rk4 { substeps: 0 },
+            |d, _| d.monitor.nis_limit = f64::NAN,
+            |d, _| d.monitor.overcurrent = f64::NAN,
+            |d, _| d.detector.short_pulse = f64::NAN,
+            |d, _| d.detector.long_pulse = f64::NAN,
+            |d, _| d.detector.short_repeats = 0,
+            |d, _| d.detector.long_repeats = 0,
+            |d, _| d.detector.decay_timeout = f64::NAN,
+            |d, _| d.detector.max_current = f64::NAN,
+            |d, _| d.detector.min_current = f64::NAN,
+            |d, _| d.detector.min_saliency = f64::NAN,
+            |d, _| d.detector.ambiguity_margin = f64::NAN,
+            |d, _| d.sensor.gain = f64::NAN,
+            |d, _| d.sensor.offset = f64::NAN,
+            |d, _| d.sensor.noise_rms = f64::NAN,
+            |d, _| d.sensor.full_scale = f64::NAN,
+            |d, _| d.sensor.adc_bits = 99,
+            |d, _| d.plant.max_substep = f64::NAN,
+            |d, _| d.restart_delay = f64::NAN,
+            |d, _| {
+                d.commission_resistance =
+                    Some(CommissionSettings { current: f64::NAN, ..CommissionSettings::chbeb2009() })
+            },
+            |d, _| {
+                d.commission_resistance =
+                    Some(CommissionSettings { settle: f64::NAN, ..CommissionSettings::chbeb2009() })
+            },
+            |d, _| {
+                d.commission_resistance =
+                    Some(CommissionSettings { average: f64::NAN, ..CommissionSettings::chbeb2009() })
+            },
+            |d, _| {
+                let s = d.motor.spec();
+                d.motor = MotorParams::new(MotorSpec { ld: 0.2, lq: 0.3, ..s }).unwrap();
+            },
+            |_, s| s.duration = f64::NAN,
+            |_, s| s.initial_angle = f64::NAN,
+            |_, s| s.speed_profile.clear(),
+            |_, s| s.speed_profile = vec![(f64::NAN, 0.0)],
+            |_, s| s.speed_profile = vec![(0.0, f64::NAN)],
+            |_, s| s.load_profile = vec![(f64::NAN, Load::none())],
+            |_, s| s.load_profile = vec![(0.0, Load::constant(f64::NAN))],
+            |_, s| s.load_profile = vec![(0.0, Load { constant: 0.0, viscous: f64::NAN })],
+            |_, s| s.start = sensorless_sim::Start::Seeded { offset: f64::NAN, sigma: 1.0 },
+            |_, s| s.start = sensorless_sim::Start::Seeded { offset: 0.0, sigma: f64::NAN },
+            |_, s| s.steady_window = Some((f64::NAN, 1.0)),
+            |_, s| s.mismatch.rs = f64::NAN,
+            |_, s| s.mismatch.psi_f = f64::NAN,
+            |_, s| s.mismatch.ld = f64::NAN,
+            |_, s| s.mismatch.lq = f64::NAN,
+            |d, s| {
+                let spec = d.motor.spec();
+                d.motor = MotorParams::new(MotorSpec { leakage: 0.005, ..spec }).unwrap();
+                s.mismatch.ld = 0.5;
+            },
+        ];
+        let mut seen = Vec::new();
+        for (i, edit) in edits.iter().enumerate() {
+            let (mut d, mut s) = (base.drive.clone(), base.scenario.clone());
+            edit(&mut d, &mut s);
+            if !s.duration.is_nan() {
+                s.duration = 1e-12;
+            }
+            let e = sensorless_sim::run(&d, &s).expect_err(&format!("edit {i} is rejected"));
+            let field = match e {
+                SimError::Config(c) => c.field,
+                SimError::Drive(sensorless_drive::DriveError::Config(f)) => f.field.to_string(),
+                other => panic!("edit {i}: {other}"),
+            };
+            let (key, _) = keys::user_key(&field).unwrap_or_else(|| panic!("edit {i}: `{field}` has no key"));
+            assert!(keys::is_file_key(&key), "{field} → {key}");
+            seen.push(field);
+        }
+        // The library-side constructors the program calls itself.
+        let spec = MotorParams::<f64>::chbeb2009().spec();
+        for bad in [
+            MotorSpec { pole_pairs: 0, ..spec },
+            MotorSpec { rs: f64::NAN, ..spec },
+            MotorSpec { ld: f64::NAN, ..spec },
+            MotorSpec { lq: f64::NAN, ..spec },
+            MotorSpec { psi_f: f64::NAN, ..spec },
+            MotorSpec { inertia: f64::NAN, ..spec },
+            MotorSpec { friction: f64::NAN, ..spec },
+            MotorSpec { leakage: f64::NAN, ..spec },
+        ] {
+            seen.push(MotorParams::new(bad).unwrap_err().within("motor").field.to_string());
+        }
+        for (v, f, t) in [(f64::NAN, 5e3, 0.0), (316.0, f64::NAN, 0.0), (316.0, 5e3, f64::NAN)] {
+            seen.push(InverterParams::new(v, f, t).unwrap_err().within("inverter").field.to_string());
+        }
+        let machine = Machine::from_params(&MotorParams::<f64>::chbeb2009());
+        let tuning = Tuning::<f64>::chbeb2009();
+        for e in [
+            FocConfig::tuned(machine, 316.0, f64::NAN, 15.0, tuning),
+            FocConfig::tuned(machine, 316.0, 5e-4, 15.0, Tuning { current_bandwidth: f64::NAN, ..tuning }),
+            FocConfig::tuned(machine, 316.0, 5e-4, 15.0, Tuning { speed_spacing: f64::NAN, ..tuning }),
+        ] {
+            seen.push(e.unwrap_err().within("foc").field.to_string());
+        }
+        for field in &seen {
+            let (key, _) = keys::user_key(field).unwrap_or_else(|| panic!("`{field}` has no key"));
+            assert!(keys::is_file_key(&key), "{field} → {key}");
+        }
+        assert!(seen.len() > 70, "{seen:?}");
     }
 }

@@ -4,24 +4,30 @@
 //! Each detection runs on a fresh locked-rotor simulator behind the detector's probe trait, with the
 //! configured current sensor (noise seeded per trial, so a sweep is reproducible).
 
-use crate::config::{Magnetics, Validated};
-use crate::output::{Progress, write_file};
+use crate::config::{Config, Magnetics, Validated};
+use crate::output::{Progress, Staging, polarity_name};
 use crate::plot::{Series, line_chart};
-use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use crate::source::ConfigError;
+use crate::work::{self, Work};
+use pmsm_model::magnetics::{CHBEB2009_B, Linear, MagneticModel, SATURATION_EXPONENT, SaturatingD};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::sim::SimProbe;
 use pulse_position::{Detector, Polarity};
 use serde::Serialize;
-use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// The files `detect` writes into its output directory.
+pub(crate) const FILES: &[&str] = &["detection.csv", "detection_error.svg", "detection_summary.json"];
+
 /// Sweep settings from the command line.
+#[derive(Debug, Clone, Serialize)]
 pub(crate) struct SweepArgs {
     pub(crate) step_deg: f64,
     pub(crate) noise_ma: Vec<f64>,
     pub(crate) trials: u32,
     pub(crate) models: Vec<Magnetics>,
+    #[serde(skip)]
     pub(crate) threads: usize,
 }
 
@@ -55,11 +61,18 @@ pub(crate) struct SweepSummary {
     max_test_time_ms: f64,
 }
 
-fn model_name(m: Magnetics) -> &'static str {
-    match m {
-        Magnetics::Linear => "linear",
-        Magnetics::Saturating => "saturating",
-    }
+/// The rotor angles of the sweep (degrees), `[0, 360)` in steps of `step_deg`.
+fn angle_count(step_deg: f64) -> f64 {
+    (360.0 / step_deg - 1e-9).ceil()
+}
+
+/// The work of the sweep, checked against the limits before anything is allocated.
+pub(crate) fn plan(cfg: &Validated, args: &SweepArgs) -> Result<Work, String> {
+    let tests = args.models.len() as f64
+        * args.noise_ma.len() as f64
+        * angle_count(args.step_deg)
+        * f64::from(args.trials);
+    work::sweep(tests, &cfg.drive.detector, cfg.drive.plant.max_substep)
 }
 
 fn detect_once<M: MagneticModel<f64>>(
@@ -70,19 +83,34 @@ fn detect_once<M: MagneticModel<f64>>(
     sensor: CurrentSensorSpec<f64>,
     seed: u64,
 ) -> Option<(f64, Polarity, f64, f64)> {
-    let mut sim = Simulator::new(cfg.motor, mag, RotorMode::Locked);
+    let d = &cfg.drive;
+    let mut sim = Simulator::new(d.motor, mag, RotorMode::Locked);
+    sim.set_max_substep(d.plant.max_substep);
     sim.set_angle(theta);
     let sensor = CurrentSensor::new(sensor, seed).ok()?;
-    let mut probe = SimProbe::new(sim, cfg.inverter.dc_voltage()).with_sensor(sensor);
+    let mut probe = SimProbe::new(sim, d.inverter.dc_voltage()).with_sensor(sensor);
     let r = detector.detect(&mut probe).ok()?;
     Some((r.angle_mod_pi, r.polarity.polarity, r.polarity.margin, r.test_time))
 }
 
-/// Runs the sweep on `threads` threads and returns the rows in a deterministic order.
+/// The saturating plant of the configured motor, as the run's plant builds it.
+fn saturating_plant(cfg: &Validated) -> Result<SaturatingD<f64>, ConfigError> {
+    SaturatingD::with_ld_and_b(&cfg.drive.motor, CHBEB2009_B, SATURATION_EXPONENT).map_err(|e| {
+        cfg.origins.locate(cfg.effective.rejected(e.within("motor").into()), |k| cfg.effective.shown(k))
+    })
+}
+
+/// Runs the sweep (planned by [`plan`]) on `threads` threads and returns the rows in a deterministic
+/// order; `None` for a detection that failed.
 pub(crate) fn sweep(cfg: &Validated, args: &SweepArgs) -> Result<Vec<Option<Row>>, String> {
-    let detector = Detector::new(cfg.detector).map_err(|e| e.to_string())?;
+    let detector = Detector::new(cfg.drive.detector).map_err(|e| e.to_string())?;
+    let saturating = if args.models.contains(&Magnetics::Saturating) {
+        Some(saturating_plant(cfg).map_err(|e| e.to_string())?)
+    } else {
+        None
+    };
     let angles: Vec<f64> =
-        (0..).map(|k| k as f64 * args.step_deg).take_while(|a| *a < 360.0 - 1e-9).collect();
+        (0..angle_count(args.step_deg) as usize).map(|k| k as f64 * args.step_deg).collect();
     let mut jobs = Vec::new();
     for &model in &args.models {
         for &noise in &args.noise_ma {
@@ -105,15 +133,22 @@ pub(crate) fn sweep(cfg: &Validated, args: &SweepArgs) -> Result<Vec<Option<Row>
                         let k = next.fetch_add(1, Ordering::Relaxed);
                         let Some(&(model, noise, deg, trial)) = jobs.get(k) else { break };
                         let theta = deg.to_radians();
-                        let sensor = CurrentSensorSpec { noise_rms: noise * 1e-3, ..cfg.sensor };
-                        let seed = cfg.seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                        let r = match model {
-                            Magnetics::Linear => {
-                                detect_once(cfg, &detector, Linear::new(&cfg.motor), theta, sensor, seed)
+                        let sensor = CurrentSensorSpec { noise_rms: noise * 1e-3, ..cfg.drive.sensor };
+                        // The same noise for a test whichever models the sweep compares.
+                        let same_test = k % (jobs.len() / args.models.len()).max(1);
+                        let seed = cfg.drive.seed ^ (same_test as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                        let r = match (model, saturating) {
+                            (Magnetics::Saturating, Some(m)) => {
+                                detect_once(cfg, &detector, m, theta, sensor, seed)
                             }
-                            Magnetics::Saturating => {
-                                detect_once(cfg, &detector, SaturatingD::chbeb2009(), theta, sensor, seed)
-                            }
+                            _ => detect_once(
+                                cfg,
+                                &detector,
+                                Linear::new(&cfg.drive.motor),
+                                theta,
+                                sensor,
+                                seed,
+                            ),
                         };
                         out.push((
                             k,
@@ -152,19 +187,19 @@ fn row(
     let err = (est_deg - deg + 90.0).rem_euclid(180.0) - 90.0;
     // The true polarity: is the magnet north within 90° of the estimate θ̂ (mod 360)?
     let true_flipped = ((deg - est_deg).rem_euclid(360.0) - 180.0).abs() < 90.0;
-    let (name, correct) = match pol {
-        Polarity::AsEstimated => ("as-estimated", !true_flipped),
-        Polarity::Flipped => ("flipped", true_flipped),
-        Polarity::Ambiguous => ("ambiguous", false),
+    let correct = match pol {
+        Polarity::AsEstimated => !true_flipped,
+        Polarity::Flipped => true_flipped,
+        Polarity::Ambiguous => false,
     };
     Row {
         theta_deg: deg,
         noise_ma: noise,
-        model: model_name(model),
+        model: model.name(),
         trial,
         estimate_mod180_deg: est_deg,
         error_mod180_deg: err,
-        polarity: name,
+        polarity: polarity_name(pol),
         polarity_correct: correct,
         margin,
         test_time_ms: time * 1e3,
@@ -172,7 +207,7 @@ fn row(
 }
 
 /// Figures per (model, noise) group.
-pub(crate) fn summarise(args: &SweepArgs, rows: &[Option<Row>]) -> Vec<SweepSummary> {
+fn summarise(args: &SweepArgs, rows: &[Option<Row>]) -> Vec<SweepSummary> {
     let mut out = Vec::new();
     let per_group = rows.len() / (args.models.len() * args.noise_ma.len()).max(1);
     for (g, chunk) in rows.chunks(per_group.max(1)).enumerate() {
@@ -181,7 +216,7 @@ pub(crate) fn summarise(args: &SweepArgs, rows: &[Option<Row>]) -> Vec<SweepSumm
         let ok: Vec<&Row> = chunk.iter().flatten().collect();
         let n = ok.len().max(1) as f64;
         out.push(SweepSummary {
-            model: model_name(model),
+            model: model.name(),
             noise_ma: noise,
             detections: chunk.len(),
             failed: chunk.len() - ok.len(),
@@ -197,12 +232,52 @@ pub(crate) fn summarise(args: &SweepArgs, rows: &[Option<Row>]) -> Vec<SweepSumm
     out
 }
 
-/// Writes `detection.csv`, `detection_error.svg` and `detection_summary.json` into `out`.
+/// The JSON summary of a sweep: the figures per group and what produced them.
+#[derive(Serialize)]
+pub(crate) struct DetectJson<'a> {
+    program: &'static str,
+    version: &'static str,
+    seed: u64,
+    /// Detections that found no angle: the drive could not have started from them.
+    failed: usize,
+    sweep: &'a SweepArgs,
+    groups: Vec<SweepSummary>,
+    work: Work,
+    configuration: &'a Config,
+}
+
+/// The summary of the sweep `rows` of `cfg` with `args`.
+pub(crate) fn summary<'a>(
+    cfg: &'a Validated,
+    args: &'a SweepArgs,
+    work: Work,
+    rows: &[Option<Row>],
+) -> DetectJson<'a> {
+    DetectJson {
+        program: env!("CARGO_PKG_NAME"),
+        version: env!("CARGO_PKG_VERSION"),
+        seed: cfg.drive.seed,
+        failed: rows.iter().filter(|r| r.is_none()).count(),
+        sweep: args,
+        groups: summarise(args, rows),
+        work,
+        configuration: &cfg.effective,
+    }
+}
+
+impl DetectJson<'_> {
+    /// Whether every detection found an angle.
+    pub(crate) fn all_detected(&self) -> bool {
+        self.failed == 0
+    }
+}
+
+/// Stages the files of [`FILES`]: the rows, the error plot and `json`, the summary.
 pub(crate) fn write_outputs(
-    out: &Path,
+    staging: &Staging,
     args: &SweepArgs,
     rows: &[Option<Row>],
-    summary: &[SweepSummary],
+    json: &str,
 ) -> Result<(), String> {
     let mut csv = String::from(
         "theta_deg,noise_ma,model,trial,estimate_mod180_deg,error_mod180_deg,polarity,polarity_correct,margin,test_time_ms\n",
@@ -222,15 +297,15 @@ pub(crate) fn write_outputs(
             r.test_time_ms
         ));
     }
-    write_file(&out.join("detection.csv"), &csv)?;
+    staging.write("detection.csv", &csv)?;
     let mut series = Vec::new();
     let names: Vec<String> = args
         .models
         .iter()
-        .flat_map(|m| args.noise_ma.iter().map(move |n| format!("{} {n} mA", model_name(*m))))
+        .flat_map(|m| args.noise_ma.iter().map(move |n| format!("{} {n} mA", m.name())))
         .collect();
     for (g, name) in names.iter().enumerate() {
-        let model = model_name(args.models[g / args.noise_ma.len()]);
+        let model = args.models[g / args.noise_ma.len()].name();
         let noise = args.noise_ma[g % args.noise_ma.len()];
         // Worst error over the trials at each angle.
         let mut worst: std::collections::BTreeMap<i64, f64> = std::collections::BTreeMap::new();
@@ -247,9 +322,8 @@ pub(crate) fn write_outputs(
         "|error| (electrical degrees)",
         &series,
     );
-    write_file(&out.join("detection_error.svg"), &svg)?;
-    let json = serde_json::to_string_pretty(summary).map_err(|e| e.to_string())?;
-    write_file(&out.join("detection_summary.json"), &json)
+    staging.write("detection_error.svg", &svg)?;
+    staging.write("detection_summary.json", json)
 }
 
 /// The verified table as Markdown.

@@ -1,15 +1,27 @@
 //! `sensorless`: runs the sensorless PMSM drive and its initial-position detector on the built-in motor
 //! (Table III of Chbeb et al. 2009) or on a motor described in a TOML file, and writes CSV time series,
 //! SVG plots and a JSON summary.
+//!
+//! The contract scripts rely on (see `README.md`): standard output carries only the command's result
+//! (the JSON summary of `run` and `detect`, the TOML of `config`, the table of `tables`); everything else
+//! goes to standard error. Exit code 0: done, and for `run` the drive ends in closed-loop control; 2:
+//! the results are written but the drive ends in a fault or never started (`run`), or a detection
+//! failed (`detect`); 1: bad input, configuration or I/O, and nothing is written.
 
 mod config;
 mod detect;
+mod keys;
 mod output;
 mod plot;
+#[cfg(test)]
+mod props;
 mod run;
+mod source;
+mod work;
 
 use clap::{Parser, Subcommand, ValueEnum};
-use config::{Config, Magnetics};
+use config::{Magnetics, Preset, Validated};
+use output::Staging;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -20,7 +32,7 @@ use std::process::ExitCode;
     about = "Sensorless salient-PMSM drive: EKF speed/position and pulse-test initial position"
 )]
 struct Cli {
-    /// TOML file overriding the built-in motor, inverter, controller, sensor and plant settings.
+    /// TOML file overriding the built-in motor, inverter, controller, sensor, plant and scenario settings.
     #[arg(long, global = true)]
     config: Option<PathBuf>,
     #[command(subcommand)]
@@ -36,25 +48,26 @@ enum ModelArg {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a drive scenario on the simulated motor (default: the paper's experiment).
+    /// Run a drive scenario on the simulated motor (default: the paper's experiment). Prints the JSON
+    /// summary; exit code 2 when the drive does not end in closed-loop control.
     Run {
-        /// Scenario preset: paper, fig5, fig6, standstill, wrong_polarity, steps, load_step, reversal,
-        /// mismatch, low_speed. Overrides `scenario.preset` of the configuration file.
-        #[arg(long)]
-        scenario: Option<String>,
-        /// Output directory.
+        /// Scenario preset; overrides `scenario.preset` of the configuration file.
+        #[arg(long, value_enum)]
+        scenario: Option<Preset>,
+        /// Output directory (replaced whole by the new outputs).
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
-        /// Simulated time (s), overriding the scenario's.
+        /// Simulated time (s), overriding `scenario.duration`.
         #[arg(long)]
         duration: Option<f64>,
         /// Seed of the sensor noise, overriding `sensor.seed`.
-        #[arg(long)]
+        #[arg(long, value_parser = clap::value_parser!(u64).range(0..=i64::MAX as u64))]
         seed: Option<u64>,
     },
-    /// Sweep the initial-position detector over rotor angle and current noise.
+    /// Sweep the initial-position detector over rotor angle and current noise. Prints the JSON summary;
+    /// exit code 2 when a detection found no angle.
     Detect {
-        /// Output directory.
+        /// Output directory (replaced whole by the new outputs).
         #[arg(long, default_value = "out/detect")]
         out: PathBuf,
         /// Angle step (electrical degrees).
@@ -72,7 +85,8 @@ enum Command {
     },
     /// Print the verified detection table (θ modulo 180° in 15° sectors).
     Tables,
-    /// Print the effective configuration (the built-in motor unless --config overrides it).
+    /// Print the effective configuration as TOML: every key with the value in force, the `[derived]`
+    /// values and the work estimate of `run`. Checks the file exactly as `run` does.
     Config,
 }
 
@@ -80,41 +94,62 @@ fn threads() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }
 
-fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
-    match path {
-        None => Ok(Config::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            Config::from_toml(&text).map_err(|e| e.to_string())
-        }
-    }
+/// The configuration file (or the built-in one) with `set` applied, validated.
+fn load(
+    path: Option<&PathBuf>,
+    set: impl FnOnce(&mut config::Config, &mut source::Origins),
+) -> Result<Validated, String> {
+    let text = path
+        .map(|p| std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display())))
+        .transpose()?;
+    config::load(text.as_deref(), set).map_err(|e| match path {
+        Some(p) => format!("configuration {}: {e}", p.display()),
+        None => format!("configuration: {e}"),
+    })
 }
 
-fn real_main() -> Result<(), String> {
-    let cli = Cli::parse();
-    let mut config = load_config(cli.config.as_ref())?;
-    if let Command::Run { scenario, duration, seed, .. } = &cli.command {
-        if let Some(name) = scenario {
-            config.scenario.preset = name.clone();
-        }
-        if duration.is_some() {
-            config.scenario.duration = *duration;
-        }
-        if let Some(seed) = seed {
-            config.sensor.seed = *seed;
-        }
-    }
-    let validated = config.validate().map_err(|e| e.to_string())?;
+fn json<T: serde::Serialize>(value: &T) -> Result<String, String> {
+    serde_json::to_string_pretty(value).map_err(|e| e.to_string())
+}
+
+fn real_main(cli: Cli) -> Result<ExitCode, String> {
+    let path = cli.config.as_ref();
     match cli.command {
-        Command::Run { out, .. } => {
-            let trace =
-                sensorless_sim::run(&validated.drive, &validated.scenario).map_err(|e| e.to_string())?;
-            let json = run::write_outputs(&out, &validated.scenario, &trace)?;
-            println!("{json}");
-            println!(
-                "wrote {}/trace.csv, angle_startup.svg, angle.svg, angle_error.svg, speed.svg, currents.svg, summary.json",
-                out.display()
-            );
+        Command::Run { scenario, out, duration, seed } => {
+            let v = load(path, |c, origins| {
+                if let Some(p) = scenario {
+                    c.scenario.preset = p;
+                    origins.set_by_flag("scenario.preset", "--scenario");
+                }
+                if duration.is_some() {
+                    c.scenario.duration = duration;
+                    origins.set_by_flag("scenario.duration", "--duration");
+                }
+                if let Some(s) = seed {
+                    c.sensor.seed = s;
+                    origins.set_by_flag("sensor.seed", "--seed");
+                }
+            })?;
+            // Before the simulation, so that a bad --out costs nothing.
+            let staging = Staging::new(&out, run::FILES)?;
+            let trace = sensorless_sim::run(&v.drive, &v.scenario).map_err(|e| e.to_string())?;
+            let text = json(&run::summary(&v, &trace))?;
+            run::write_outputs(&staging, &trace, &text)?;
+            staging.commit()?;
+            println!("{text}");
+            eprintln!("wrote {} into {}", run::FILES.join(", "), out.display());
+            let outcome = run::Outcome::of(&trace.summary);
+            if outcome == run::Outcome::Running {
+                return Ok(ExitCode::SUCCESS);
+            }
+            let last = trace
+                .summary
+                .faults
+                .last()
+                .map(|f| format!(" (last fault: {})", f.reason))
+                .unwrap_or_default();
+            eprintln!("the drive ends in phase {}{last}", trace.summary.final_phase);
+            Ok(ExitCode::from(2))
         }
         Command::Detect { out, step_deg, noise_ma, trials, model } => {
             if !(step_deg > 0.0 && step_deg <= 90.0) {
@@ -126,29 +161,63 @@ fn real_main() -> Result<(), String> {
             if trials == 0 {
                 return Err("--trials = 0: must be at least 1".into());
             }
+            let v = load(path, |_, _| {})?;
             let models = match model {
                 ModelArg::Linear => vec![Magnetics::Linear],
                 ModelArg::Saturating => vec![Magnetics::Saturating],
                 ModelArg::Both => vec![Magnetics::Linear, Magnetics::Saturating],
             };
             let args = detect::SweepArgs { step_deg, noise_ma, trials, models, threads: threads() };
-            let rows = detect::sweep(&validated, &args)?;
-            let summary = detect::summarise(&args, &rows);
-            detect::write_outputs(&out, &args, &rows, &summary)?;
-            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
-            println!("wrote {}/detection.csv, detection_error.svg, detection_summary.json", out.display());
+            let work = detect::plan(&v, &args)?;
+            let staging = Staging::new(&out, detect::FILES)?;
+            let rows = detect::sweep(&v, &args)?;
+            let summary = detect::summary(&v, &args, work, &rows);
+            let text = json(&summary)?;
+            detect::write_outputs(&staging, &args, &rows, &text)?;
+            staging.commit()?;
+            println!("{text}");
+            eprintln!("wrote {} into {}", detect::FILES.join(", "), out.display());
+            if summary.all_detected() {
+                return Ok(ExitCode::SUCCESS);
+            }
+            eprintln!(
+                "{} of {} detections found no angle",
+                rows.iter().filter(|r| r.is_none()).count(),
+                rows.len()
+            );
+            Ok(ExitCode::from(2))
         }
-        Command::Tables => print!("{}", detect::table_markdown()),
+        Command::Tables => {
+            print!("{}", detect::table_markdown());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Config => {
-            print!("{}", toml::to_string(&config).map_err(|e| e.to_string())?);
+            let v = load(path, |_, _| {})?;
+            let toml = toml::to_string(&v.effective).map_err(|e| e.to_string())?;
+            print!(
+                "# The effective configuration of {} {}: every key with the value in force. Read back as a\n\
+                 # configuration file, it validates to the same values.\n\n{toml}\n{}",
+                env!("CARGO_PKG_NAME"),
+                env!("CARGO_PKG_VERSION"),
+                v.work.comment()
+            );
+            Ok(ExitCode::SUCCESS)
         }
     }
-    Ok(())
 }
 
 fn main() -> ExitCode {
-    match real_main() {
-        Ok(()) => ExitCode::SUCCESS,
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help and version go to standard output with 0; a usage error is bad input (1), not clap's 2,
+        // which this program keeps for a drive that did not start.
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::FAILURE } else { ExitCode::SUCCESS };
+        }
+    };
+    match real_main(cli) {
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

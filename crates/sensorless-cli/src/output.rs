@@ -1,16 +1,152 @@
-//! Output helpers: files in the chosen directory and a progress bar on standard error.
+//! Output helpers: a staging directory that replaces the output directory only once every file is
+//! written, the names the outputs give to the libraries' enums, and a progress bar on standard error.
 
-use std::io::Write;
-use std::path::Path;
+use pulse_position::Polarity;
+use sensorless_drive::FaultReason;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Writes `text` to `path`, creating the parent directory.
-pub(crate) fn write_file(path: &Path, text: &str) -> Result<(), String> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+/// A polarity verdict as every output spells it.
+pub(crate) fn polarity_name(p: Polarity) -> &'static str {
+    match p {
+        Polarity::AsEstimated => "as-estimated",
+        Polarity::Flipped => "flipped",
+        Polarity::Ambiguous => "ambiguous",
     }
-    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The kind of a fault in kebab-case (`overcurrent`, `ambiguous-polarity`, ...), a stable name beside
+/// the drive's stable code. Read from the variant's name, so that a kind the drive adds is named too.
+pub(crate) fn fault_kind(f: &FaultReason<f64>) -> String {
+    let debug = format!("{f:?}");
+    let variant = debug.split(|c: char| !c.is_alphanumeric()).next().unwrap_or_default();
+    let mut kind = String::new();
+    for (i, c) in variant.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            kind.push('-');
+        }
+        kind.push(c.to_ascii_lowercase());
+    }
+    kind
+}
+
+/// The files of one run, written into a hidden sibling of the output directory and moved into place
+/// by [`Staging::commit`], so that the output directory holds either the previous run's files or this
+/// run's, never a mixture. Dropped without a commit, it removes what it wrote.
+pub(crate) struct Staging {
+    out: PathBuf,
+    tmp: PathBuf,
+    old: PathBuf,
+    committed: bool,
+}
+
+impl Staging {
+    /// Prepares `out` for the files `names`. An existing `out` must be a directory holding none but
+    /// such files: it is replaced whole, and nothing else may be lost with it.
+    pub(crate) fn new(out: &Path, names: &[&str]) -> Result<Self, String> {
+        let shown = out.display();
+        let name = out.file_name().ok_or_else(|| format!("--out {shown}: must name a directory"))?;
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        match std::fs::symlink_metadata(out) {
+            Ok(m) if !m.is_dir() => return Err(format!("--out {shown}: exists and is not a directory")),
+            Ok(_) => {
+                let entries = std::fs::read_dir(out).map_err(|e| format!("cannot read {shown}: {e}"))?;
+                for entry in entries {
+                    let entry = entry.map_err(|e| format!("cannot read {shown}: {e}"))?;
+                    let file = entry.file_name();
+                    if !names.iter().any(|n| file == *n) {
+                        return Err(format!(
+                            "--out {shown}: holds {}, which this command does not write; the directory is \
+                             replaced whole, so choose a new or an output directory",
+                            file.to_string_lossy()
+                        ));
+                    }
+                }
+            }
+            Err(_) => {}
+        }
+        std::fs::create_dir_all(&parent).map_err(|e| format!("cannot create {}: {e}", parent.display()))?;
+        let hidden = |what: &str| {
+            let mut n = std::ffi::OsString::from(".");
+            n.push(name);
+            n.push(format!(".{what}-{}", std::process::id()));
+            parent.join(n)
+        };
+        let (tmp, old) = (hidden("partial"), hidden("previous"));
+        // A leftover of a killed run with the same process id.
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir(&tmp).map_err(|e| format!("cannot create {}: {e}", tmp.display()))?;
+        Ok(Self { out: out.to_path_buf(), tmp, old, committed: false })
+    }
+
+    /// A buffered writer for the staged file `name`.
+    pub(crate) fn create(&self, name: &str) -> Result<Writer, String> {
+        let path = self.tmp.join(name);
+        let file = File::create(&path).map_err(|e| format!("cannot write {}: {e}", self.shown(name)))?;
+        Ok(Writer { inner: BufWriter::new(file), name: self.shown(name) })
+    }
+
+    /// Writes the staged file `name`.
+    pub(crate) fn write(&self, name: &str, text: &str) -> Result<(), String> {
+        let mut w = self.create(name)?;
+        w.write(text)?;
+        w.finish()
+    }
+
+    fn shown(&self, name: &str) -> String {
+        self.out.join(name).display().to_string()
+    }
+
+    /// Moves the staged files into place: the previous directory aside, the new one in, the previous
+    /// one removed (or put back if the new one cannot move in).
+    pub(crate) fn commit(mut self) -> Result<(), String> {
+        let shown = self.out.display().to_string();
+        let had_previous = self.out.exists();
+        if had_previous {
+            std::fs::rename(&self.out, &self.old).map_err(|e| format!("cannot replace {shown}: {e}"))?;
+        }
+        if let Err(e) = std::fs::rename(&self.tmp, &self.out) {
+            if had_previous {
+                let _ = std::fs::rename(&self.old, &self.out);
+            }
+            return Err(format!("cannot move the new files into {shown}: {e}"));
+        }
+        self.committed = true;
+        if had_previous && let Err(e) = std::fs::remove_dir_all(&self.old) {
+            eprintln!("warning: cannot remove the previous outputs {}: {e}", self.old.display());
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+/// A staged file being written; errors name the file as it will be called.
+pub(crate) struct Writer {
+    inner: BufWriter<File>,
+    name: String,
+}
+
+impl Writer {
+    pub(crate) fn write(&mut self, text: &str) -> Result<(), String> {
+        self.inner.write_all(text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", self.name))
+    }
+
+    pub(crate) fn finish(mut self) -> Result<(), String> {
+        self.inner.flush().map_err(|e| format!("cannot write {}: {e}", self.name))
+    }
 }
 
 /// A thread-safe progress bar that redraws only when the percentage changes.

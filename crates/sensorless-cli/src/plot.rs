@@ -20,6 +20,7 @@ const TOP: f64 = 40.0;
 const BOTTOM: f64 = 50.0;
 const COLOURS: [&str; 6] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"];
 const MAX_POINTS: usize = 4000;
+const MAX_TICKS: usize = 32;
 
 /// A "nice" tick step (1, 2 or 5 × 10^k) giving about `target` ticks over `span`.
 fn tick_step(span: f64, target: f64) -> f64 {
@@ -105,7 +106,12 @@ pub(crate) fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Se
     for (lo, hi, vertical) in [(x0, x1, true), (y0, y1, false)] {
         let step = tick_step(hi - lo, 8.0);
         let mut v = (lo / step).ceil() * step;
-        while v <= hi + 1e-9 * step {
+        // At most the ticks a nice step gives, also where `v += step` stops moving (a huge level with a
+        // small span) and the loop would never end.
+        for _ in 0..MAX_TICKS {
+            if !(v <= hi + 1e-9 * step) {
+                break;
+            }
             let label = fmt_tick(v, step);
             if vertical {
                 let x = sx(v);
@@ -208,6 +214,13 @@ mod tests {
         let d = decimate(&pts);
         assert!(d.len() <= MAX_POINTS + 2);
         assert!(d.iter().any(|p| p.1 == 9.0));
+    }
+
+    #[test]
+    fn a_huge_level_with_a_small_span_ends() {
+        let a = Series { name: "a", points: vec![(0.0, 1e17), (1.0, 1e17)] };
+        let svg = line_chart("t", "x", "y", &[a]);
+        assert!(svg.matches("<line").count() < 2 * MAX_TICKS + 8);
     }
 
     #[test]

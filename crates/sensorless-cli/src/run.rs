@@ -1,11 +1,49 @@
 //! `run`: one scenario of the sensorless drive on the simulated motor, written out as a CSV time series,
 //! SVG plots (angle, speed, currents, angle error) and a JSON summary.
 
-use crate::output::write_file;
+use crate::config::{Config, Validated};
+use crate::output::{Staging, fault_kind, polarity_name};
 use crate::plot::{Series, line_chart};
-use sensorless_sim::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Scenario, Summary, Trace};
+use crate::work::Work;
+use sensorless_drive::PhaseKind;
+use sensorless_sim::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};
 use serde::Serialize;
-use std::path::Path;
+
+/// The files `run` writes into its output directory.
+pub(crate) const FILES: &[&str] = &[
+    "trace.csv",
+    "angle_startup.svg",
+    "angle.svg",
+    "angle_error.svg",
+    "speed.svg",
+    "currents.svg",
+    "summary.json",
+];
+
+/// How a run ended, for scripts: the exit code follows from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum Outcome {
+    /// The drive ends in closed-loop control (exit 0).
+    Running,
+    /// The drive ends in the fault phase (exit 2).
+    Fault,
+    /// The closed loop never started (exit 2).
+    NotStarted,
+    /// The drive ran, faulted and is starting again when the run ends (exit 2).
+    Restarting,
+}
+
+impl Outcome {
+    pub(crate) fn of(s: &Summary) -> Self {
+        match (s.final_phase, s.run_start) {
+            (PhaseKind::Run, _) => Outcome::Running,
+            (PhaseKind::Fault, _) => Outcome::Fault,
+            (_, None) => Outcome::NotStarted,
+            (_, Some(_)) => Outcome::Restarting,
+        }
+    }
+}
 
 /// The JSON form of a pulse test.
 #[derive(Serialize)]
@@ -15,7 +53,7 @@ struct DetectionJson {
     angle_mod_180_deg: f64,
     angle_deg: Option<f64>,
     error_deg: Option<f64>,
-    polarity: String,
+    polarity: &'static str,
     margin: f64,
     seed_sigma_deg: Option<f64>,
     pulses: u16,
@@ -31,7 +69,7 @@ impl From<&DetectionSummary> for DetectionJson {
             angle_mod_180_deg: d.angle_mod_pi.to_degrees(),
             angle_deg: d.angle.map(f64::to_degrees),
             error_deg: d.error_deg,
-            polarity: format!("{:?}", d.polarity),
+            polarity: polarity_name(d.polarity),
             margin: d.margin,
             seed_sigma_deg: d.seed_sigma_deg,
             pulses: d.pulses,
@@ -66,19 +104,26 @@ impl From<&CommissioningSummary> for CommissioningJson {
 #[derive(Serialize)]
 struct FaultJson {
     t: f64,
+    /// The drive's stable number of the fault kind.
+    code: u8,
+    kind: String,
     reason: String,
 }
 
 impl From<&FaultRecord> for FaultJson {
     fn from(f: &FaultRecord) -> Self {
-        Self { t: f.t, reason: f.reason.to_string() }
+        Self { t: f.t, code: f.reason.code(), kind: fault_kind(&f.reason), reason: f.reason.to_string() }
     }
 }
 
-/// The JSON summary: the drive's figures plus what the scenario was.
+/// The JSON summary: the drive's figures, what the scenario was, and what produced them.
 #[derive(Serialize)]
-struct SummaryJson {
+pub(crate) struct SummaryJson<'a> {
+    program: &'static str,
+    version: &'static str,
+    outcome: Outcome,
     scenario: String,
+    seed: u64,
     duration_s: f64,
     initial_angle_deg: f64,
     sample_time_s: f64,
@@ -99,11 +144,19 @@ struct SummaryJson {
     detections: Vec<DetectionJson>,
     commissionings: Vec<CommissioningJson>,
     faults: Vec<FaultJson>,
+    work: Work,
+    configuration: &'a Config,
 }
 
-fn summary_json(s: &Summary, scenario: &Scenario, ts: f64) -> SummaryJson {
+/// The summary of `trace`, a run of `v`.
+pub(crate) fn summary<'a>(v: &'a Validated, trace: &Trace) -> SummaryJson<'a> {
+    let (s, scenario, ts) = (&trace.summary, &v.scenario, trace.sample_time);
     SummaryJson {
+        program: env!("CARGO_PKG_NAME"),
+        version: env!("CARGO_PKG_VERSION"),
+        outcome: Outcome::of(s),
         scenario: s.scenario.clone(),
+        seed: v.drive.seed,
         duration_s: scenario.duration,
         initial_angle_deg: scenario.initial_angle.to_degrees(),
         sample_time_s: ts,
@@ -127,18 +180,21 @@ fn summary_json(s: &Summary, scenario: &Scenario, ts: f64) -> SummaryJson {
         detections: s.detections.iter().map(DetectionJson::from).collect(),
         commissionings: s.commissionings.iter().map(CommissioningJson::from).collect(),
         faults: s.faults.iter().map(FaultJson::from).collect(),
+        work: v.work,
+        configuration: &v.effective,
     }
 }
 
-/// The CSV time series, one row per control period.
-fn csv(records: &[Record]) -> String {
-    let mut s = String::from(
+/// The CSV time series, one row per control period, streamed to the staged `trace.csv`.
+fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
+    let mut w = staging.create("trace.csv")?;
+    w.write(
         "t,phase,theta_deg,theta_hat_deg,angle_error_deg,speed_rpm,speed_hat_rpm,speed_ref_rpm,\
          i_alpha,i_beta,i_alpha_meas,i_beta_meas,i_d,i_q,i_d_meas,i_q_meas,i_d_ref,i_q_ref,\
          v_alpha,v_beta,duty_a,duty_b,duty_c,nis,torque,load_torque\n",
-    );
+    )?;
     for r in records {
-        s.push_str(&format!(
+        w.write(&format!(
             "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
              {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5}\n",
             r.t,
@@ -167,20 +223,20 @@ fn csv(records: &[Record]) -> String {
             r.nis,
             r.torque,
             r.load_torque
-        ));
+        ))?;
     }
-    s
+    w.finish()
 }
 
 fn series<'a>(name: &'a str, records: &[Record], f: impl Fn(&Record) -> f64) -> Series<'a> {
     Series { name, points: records.iter().map(|r| (r.t, f(r))).collect() }
 }
 
-/// Writes `trace.csv`, `angle_startup.svg`, `angle.svg`, `angle_error.svg`, `speed.svg`, `currents.svg` and `summary.json`.
-pub(crate) fn write_outputs(out: &Path, scenario: &Scenario, trace: &Trace) -> Result<String, String> {
+/// Stages the files of [`FILES`]: the trace, the plots and `json`, the summary.
+pub(crate) fn write_outputs(staging: &Staging, trace: &Trace, json: &str) -> Result<(), String> {
     let r = &trace.records;
-    write_file(&out.join("trace.csv"), &csv(r))?;
-    let title = |what: &str| format!("{} — scenario {}", what, scenario.name);
+    write_csv(staging, r)?;
+    let title = |what: &str| format!("{} — scenario {}", what, trace.summary.scenario);
     // The start-up in close-up: detection, seeding and the first 60 ms of closed loop.
     let start_end = trace.summary.run_start.unwrap_or(0.0) + 0.06;
     let startup: Vec<Record> = r.iter().filter(|x| x.t <= start_end).copied().collect();
@@ -247,10 +303,7 @@ pub(crate) fn write_outputs(out: &Path, scenario: &Scenario, trace: &Trace) -> R
         ),
     ];
     for (name, svg) in &charts {
-        write_file(&out.join(name), svg)?;
+        staging.write(name, svg)?;
     }
-    let json = serde_json::to_string_pretty(&summary_json(&trace.summary, scenario, trace.sample_time))
-        .map_err(|e| e.to_string())?;
-    write_file(&out.join("summary.json"), &json)?;
-    Ok(json)
+    staging.write("summary.json", json)
 }
