@@ -2,7 +2,6 @@
 //! written, the names the outputs give to the libraries' enums, and a progress bar on standard error.
 
 use pulse_position::Polarity;
-use sensorless_drive::FaultReason;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -16,21 +15,6 @@ pub(crate) fn polarity_name(p: Polarity) -> &'static str {
         Polarity::Flipped => "flipped",
         Polarity::Ambiguous => "ambiguous",
     }
-}
-
-/// The kind of a fault in kebab-case (`overcurrent`, `ambiguous-polarity`, ...), a stable name beside
-/// the drive's stable code. Read from the variant's name, so that a kind the drive adds is named too.
-pub(crate) fn fault_kind(f: &FaultReason<f64>) -> String {
-    let debug = format!("{f:?}");
-    let variant = debug.split(|c: char| !c.is_alphanumeric()).next().unwrap_or_default();
-    let mut kind = String::new();
-    for (i, c) in variant.chars().enumerate() {
-        if c.is_uppercase() && i > 0 {
-            kind.push('-');
-        }
-        kind.push(c.to_ascii_lowercase());
-    }
-    kind
 }
 
 /// The files of one run, written into a hidden sibling of the output directory and moved into place

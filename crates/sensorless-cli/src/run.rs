@@ -2,7 +2,7 @@
 //! SVG plots (angle, speed, currents, angle error) and a JSON summary.
 
 use crate::config::{Config, Validated};
-use crate::output::{Staging, fault_kind, polarity_name};
+use crate::output::{Staging, polarity_name};
 use crate::plot::{Series, line_chart};
 use crate::work::Work;
 use sensorless_drive::PhaseKind;
@@ -112,7 +112,12 @@ struct FaultJson {
 
 impl From<&FaultRecord> for FaultJson {
     fn from(f: &FaultRecord) -> Self {
-        Self { t: f.t, code: f.reason.code(), kind: fault_kind(&f.reason), reason: f.reason.to_string() }
+        Self {
+            t: f.t,
+            code: f.reason.code(),
+            kind: f.reason.name().to_string(),
+            reason: f.reason.to_string(),
+        }
     }
 }
 
@@ -137,6 +142,8 @@ pub(crate) struct SummaryJson<'a> {
     speed_error_rms_rpm: Option<f64>,
     speed_estimate_bias_rpm: Option<f64>,
     max_backward_mech_deg: f64,
+    backward_travel_mech_deg: f64,
+    backward_before_fault_mech_deg: f64,
     final_speed_rpm: f64,
     final_speed_hat_rpm: f64,
     nis_mean: Option<f64>,
@@ -173,6 +180,8 @@ pub(crate) fn summary<'a>(v: &'a Validated, trace: &Trace) -> SummaryJson<'a> {
         speed_error_rms_rpm: s.speed_error_rms_rpm,
         speed_estimate_bias_rpm: s.speed_estimate_bias_rpm,
         max_backward_mech_deg: s.max_backward_mech_deg,
+        backward_travel_mech_deg: s.backward_travel_mech_deg,
+        backward_before_fault_mech_deg: s.backward_before_fault_mech_deg,
         final_speed_rpm: s.final_speed_rpm,
         final_speed_hat_rpm: s.final_speed_hat_rpm,
         nis_mean: s.nis_mean,

@@ -172,6 +172,28 @@ impl SensorCheck {
 }
 
 impl<T: Copy> FaultReason<T> {
+    /// The kind of fault, as every output of the project writes it.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            FaultReason::Overcurrent { .. } => "overcurrent",
+            FaultReason::Divergence { .. } => "divergence",
+            FaultReason::AmbiguousPolarity { .. } => "ambiguous-polarity",
+            FaultReason::Detection(_) => "detection",
+            FaultReason::InvalidSample { .. } => "invalid-sample",
+            FaultReason::Estimator(_) => "estimator",
+            FaultReason::Controller(_) => "controller",
+            FaultReason::ResistanceMeasurement { .. } => "resistance-measurement",
+            FaultReason::HardwareTrip => "hardware-trip",
+            FaultReason::SensorClipped { .. } => "sensor-clipped",
+            FaultReason::Sensor { .. } => "sensor",
+            FaultReason::OpenPhase { .. } => "open-phase",
+            FaultReason::Undervoltage { .. } => "undervoltage",
+            FaultReason::Overvoltage { .. } => "overvoltage",
+            FaultReason::Overload { .. } => "overload",
+            FaultReason::Stall { .. } => "stall",
+        }
+    }
+
     /// A stable number for each kind of fault (the C ABI's `status.fault`; 0 is "no fault").
     pub const fn code(&self) -> u8 {
         match self {

@@ -247,23 +247,23 @@ pub extern "C" fn sl_fault_name(code: u32) -> *const c_char {
     fault_name(code).as_ptr()
 }
 
-/// The fault codes' names.
+/// The fault codes' names: those of `FaultReason::name`, which every output of the project writes.
 const FAULT_NAMES: [(u32, &CStr); 17] = [
     (SL_FAULT_NONE, c"none"),
     (SL_FAULT_OVERCURRENT, c"overcurrent"),
-    (SL_FAULT_DIVERGENCE, c"estimator divergence"),
-    (SL_FAULT_AMBIGUOUS_POLARITY, c"ambiguous magnet polarity"),
-    (SL_FAULT_DETECTION, c"pulse test failed"),
-    (SL_FAULT_INVALID_SAMPLE, c"invalid board sample"),
-    (SL_FAULT_ESTIMATOR, c"estimator refused a sample"),
-    (SL_FAULT_CONTROLLER, c"current controller refused an input"),
-    (SL_FAULT_RESISTANCE_MEASUREMENT, c"resistance measurement failed"),
-    (SL_FAULT_HARDWARE_TRIP, c"power stage fault input"),
-    (SL_FAULT_SENSOR_CLIPPED, c"current sensor clipped"),
-    (SL_FAULT_SENSOR, c"current sensor implausible"),
-    (SL_FAULT_OPEN_PHASE, c"open phase"),
-    (SL_FAULT_UNDERVOLTAGE, c"DC-link undervoltage"),
-    (SL_FAULT_OVERVOLTAGE, c"DC-link overvoltage"),
+    (SL_FAULT_DIVERGENCE, c"divergence"),
+    (SL_FAULT_AMBIGUOUS_POLARITY, c"ambiguous-polarity"),
+    (SL_FAULT_DETECTION, c"detection"),
+    (SL_FAULT_INVALID_SAMPLE, c"invalid-sample"),
+    (SL_FAULT_ESTIMATOR, c"estimator"),
+    (SL_FAULT_CONTROLLER, c"controller"),
+    (SL_FAULT_RESISTANCE_MEASUREMENT, c"resistance-measurement"),
+    (SL_FAULT_HARDWARE_TRIP, c"hardware-trip"),
+    (SL_FAULT_SENSOR_CLIPPED, c"sensor-clipped"),
+    (SL_FAULT_SENSOR, c"sensor"),
+    (SL_FAULT_OPEN_PHASE, c"open-phase"),
+    (SL_FAULT_UNDERVOLTAGE, c"undervoltage"),
+    (SL_FAULT_OVERVOLTAGE, c"overvoltage"),
     (SL_FAULT_OVERLOAD, c"overload"),
     (SL_FAULT_STALL, c"stall"),
 ];
@@ -376,7 +376,7 @@ mod tests {
         let mut codes: Vec<u32> = faults.iter().map(|f| u32::from(f.code())).collect();
         for (f, code) in faults.iter().zip(&codes) {
             assert_eq!(constant(f), *code, "{f}");
-            assert_ne!(fault_name(*code), c"unknown", "{f}");
+            assert_eq!(fault_name(*code).to_str(), Ok(f.name()), "{f}");
         }
         codes.sort_unstable();
         codes.dedup();

@@ -229,14 +229,15 @@ impl SimConfig {
     /// # Errors
     /// `scenario.mismatch.*` when a scaled parameter is invalid, or the setting the core rejects.
     pub fn drive_settings(&self, mismatch: &Mismatch) -> Result<DriveSettings<f64>, ConfigError> {
+        let motor = mismatch.apply(&self.motor)?;
         let settings = DriveSettings {
-            motor: mismatch.apply(&self.motor)?,
+            motor,
             ekf: self.ekf,
             foc: self.foc_config(),
             monitor: self.monitor,
-            // The simulated user knows which way their motor's saliency goes.
+            // The simulated user tells the detector the side of the saliency they believe in.
             detector: DetectorConfig {
-                saliency: if self.motor.ld() > self.motor.lq() { Saliency::DAboveQ } else { Saliency::QAboveD },
+                saliency: if motor.ld() > motor.lq() { Saliency::DAboveQ } else { Saliency::QAboveD },
                 ..self.detector
             },
             sensor: SensorSettings { noise_rms: self.sensor.noise_rms, full_scale: self.sensor.full_scale },

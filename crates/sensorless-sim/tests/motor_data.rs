@@ -43,7 +43,9 @@ fn an_inverse_saliency_rotor_starts_from_every_angle() {
 fn a_motor_without_saliency_is_refused_with_the_reason() {
     let t = MotorParams::<f64>::chbeb2009().spec();
     let cfg = with_motor(MotorSpec { lq: t.ld * 1.02, ..t });
-    let Err(SimError::Config(e)) = run(&cfg, &Scenario::paper()) else { panic!("a round rotor was accepted") };
+    let Err(SimError::Config(e)) = run(&cfg, &Scenario::paper()) else {
+        panic!("a round rotor was accepted")
+    };
     assert_eq!(e.field, "motor.lq");
     assert!(e.expected.contains("pulse test"), "{e}");
 }
