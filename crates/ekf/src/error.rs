@@ -119,6 +119,19 @@ pub enum Error {
         /// The size received.
         found: usize,
     },
+    /// A model's Jacobian contradicts the structure it declares ([`Pattern`](crate::Pattern)): entry
+    /// (`row`, `col`) is declared zero or one but is `value`. Reported only while the filter checks
+    /// declarations ([`Ekf::set_pattern_check`](crate::Ekf::set_pattern_check)).
+    PatternViolation {
+        /// The Jacobian ([`Quantity::ProcessJacobian`] or [`Quantity::MeasurementJacobian`]).
+        what: Quantity,
+        /// Row of the first contradicting entry (column-major order).
+        row: usize,
+        /// Column of that entry.
+        col: usize,
+        /// The entry itself.
+        value: f64,
+    },
     /// A parameter is outside its valid range.
     OutOfRange {
         /// The parameter.
@@ -136,6 +149,7 @@ impl Error {
             | Self::NotSymmetric { what, .. }
             | Self::NotPositiveDefinite { what, .. }
             | Self::DimensionMismatch { what, .. }
+            | Self::PatternViolation { what, .. }
             | Self::OutOfRange { what, .. } => what,
         }
     }
@@ -154,6 +168,9 @@ impl fmt::Display for Error {
             }
             Self::DimensionMismatch { what, expected, found } => {
                 write!(f, "{what} has dimension {found}, expected {expected}")
+            }
+            Self::PatternViolation { what, row, col, value } => {
+                write!(f, "{what} contradicts its declared pattern: entry ({row}, {col}) is {value:e}")
             }
             Self::OutOfRange { what, value } => write!(f, "{what} {value} is out of range"),
         }

@@ -3,15 +3,21 @@
 //! Every step is computed into temporaries and committed only when all of it succeeded, so an error
 //! (a NaN from a sensor, an innovation covariance that is not positive definite) leaves the filter exactly
 //! as it was and the caller can skip the sample and carry on.
+//!
+//! A step is computed first by a fast pass that tests only what decides whether it is sound (the inputs
+//! a model may ignore, the factorisation of `S`, the result), as one block of straight-line code; only
+//! when that fails is it computed again by a pass that tests every value in the documented order, whose
+//! error names the cause. See [`FAST`].
 
 use nalgebra::{RealField, SMatrix, SVector};
 
 use crate::error::{Error, Quantity};
 use crate::linalg::{
-    add_abt, add_abt_lower, all_finite, check_covariance, check_finite, check_finite_scalar, is_positive,
-    ldl, mirror_lower, mul, negative_zeros, report, symmetrise,
+    add_ab_rows, add_abt_lower, add_abt_rows, add_abt_structured, all_finite, check_covariance, check_finite,
+    check_finite_scalar, factor, finite_lower, finite_lower_diagonal_positive, is_positive, lower_start,
+    mirror_lower, mul, mul_covariance, mul_structured, negative_zeros, report, symmetrise,
 };
-use crate::model::{MeasurementModel, ProcessModel};
+use crate::model::{MeasurementModel, Pattern, ProcessModel};
 
 /// How the covariance is updated after a measurement, chosen at run time.
 ///
@@ -19,9 +25,13 @@ use crate::model::{MeasurementModel, ProcessModel};
 /// differ in how round-off propagates. See the crate documentation for measurements in `f32`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum CovarianceForm {
-    /// Joseph form `P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`: a sum of two positive semidefinite terms, so
-    /// `P⁺` stays positive semidefinite under round-off and errors in `K` enter only to second order.
-    /// About twice the work of the standard form. The default.
+    /// Joseph form `P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ`: a sum of two positive semidefinite terms,
+    /// valid for any gain, so errors in `K` enter only to second order, and a measurement much more
+    /// precise than the prior keeps the accuracy of its posterior variance (≈ `R`) where the standard
+    /// form keeps only its leading digits. Computed as `A + (K R − A Hᵀ) Kᵀ` with `A = (I − K H) P`, an
+    /// identity for any `K` in which the round-off of `A` cancels as in the congruence; about
+    /// `N·M·(M + N/2)` multiply-adds more than the standard form (`N·M·(1 + N/2)` with a diagonal `R`).
+    /// The default.
     #[default]
     Joseph,
     /// Standard form `P⁺ = P − K (P Hᵀ)ᵀ`, made exactly symmetric like every covariance the filter
@@ -47,6 +57,11 @@ pub struct Innovation<T: RealField + Copy, const M: usize> {
 /// The filter owns the estimate, its covariance, the process noise `Q` and the measurement noise `R` of
 /// its main measurement; further sensors with other dimensions use [`update_with`](Self::update_with).
 /// Everything lives on the stack; nothing is allocated.
+///
+/// A step that fails is computed a second time, with every check in order, to name the cause: the
+/// models are then evaluated twice, so they must give the same outputs for the same inputs (they are
+/// `&self`, and nothing is cached between calls). The models' declared structure ([`Pattern`]) is used
+/// as declared, or checked on every step first while [`pattern_check`](Self::pattern_check) is on.
 ///
 /// ```
 /// use ekf::{Ekf, MeasurementModel, ProcessModel};
@@ -83,6 +98,7 @@ pub struct Ekf<T: RealField + Copy, const N: usize, const M: usize> {
     q: SMatrix<T, N, N>,
     r: SMatrix<T, M, M>,
     form: CovarianceForm,
+    check_patterns: bool,
     innovation: Option<Innovation<T, M>>,
 }
 
@@ -107,7 +123,15 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         symmetrise(&mut p);
         symmetrise(&mut q);
         symmetrise(&mut r);
-        Ok(Self { x: x0, p, q, r, form: CovarianceForm::default(), innovation: None })
+        Ok(Self {
+            x: x0,
+            p,
+            q,
+            r,
+            form: CovarianceForm::default(),
+            check_patterns: cfg!(debug_assertions),
+            innovation: None,
+        })
     }
 
     /// The same filter with another covariance update form.
@@ -125,6 +149,32 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// The covariance update form in use.
     pub fn form(&self) -> CovarianceForm {
         self.form
+    }
+
+    /// The same filter with the check of the models' declared Jacobian patterns on or off (see
+    /// [`set_pattern_check`](Self::set_pattern_check)).
+    #[must_use]
+    pub fn with_pattern_check(mut self, on: bool) -> Self {
+        self.check_patterns = on;
+        self
+    }
+
+    /// Switches the check of the models' declared [`Pattern`]s: while it is on, every prediction and
+    /// update compares the Jacobian the model returns with its declaration and fails with
+    /// [`Error::PatternViolation`] (changing nothing) where a declared zero or one is not one (to
+    /// `√ε` relative, the accuracy of a central-difference Jacobian), or is not finite; a measurement
+    /// with a constant declaration is then asked for its Jacobian only to be compared. On by default in
+    /// builds with debug assertions (tests, development), off otherwise: the filter then trusts the
+    /// declaration, which [`check_process_jacobian`](crate::check_process_jacobian) and
+    /// [`check_measurement_jacobian`](crate::check_measurement_jacobian) verify against finite
+    /// differences. A model without declarations is never checked.
+    pub fn set_pattern_check(&mut self, on: bool) {
+        self.check_patterns = on;
+    }
+
+    /// True while the models' declared Jacobian patterns are checked on every step.
+    pub fn pattern_check(&self) -> bool {
+        self.check_patterns
     }
 
     /// The state estimate.
@@ -190,7 +240,8 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         Ok(())
     }
 
-    /// Time update: `x⁻ = f(x, u, dt)`, `P⁻ = F P Fᵀ + Q` with `F = ∂f/∂x` at the old estimate.
+    /// Time update: `x⁻ = f(x, u, dt)`, `P⁻ = F P Fᵀ + Q` with `F = ∂f/∂x` at the old estimate (read
+    /// through the model's [`PROCESS_PATTERN`](ProcessModel::PROCESS_PATTERN)).
     ///
     /// # Errors
     /// [`Error::NonFinite`] for a non-finite input, time step, model output or resulting covariance; on
@@ -199,10 +250,15 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     where
         P: ProcessModel<T, N, U> + ?Sized,
     {
-        let (x, p) = self.predicted(model, u, dt)?;
-        self.x = x;
-        self.p = p;
-        Ok(())
+        self.run(
+            self.check_patterns && P::PROCESS_PATTERN != Pattern::DENSE,
+            |f| {
+                let (x, p) = f.predicted::<P, U, FAST>(model, u, dt)?;
+                if finite_lower(&x, &p) { Ok((x, p)) } else { Err(FAILED) }
+            },
+            |f| f.predicted::<P, U, DIAGNOSE>(model, u, dt),
+            |f, (x, p)| (f.x, f.p) = (x, p),
+        )
     }
 
     /// Measurement update with the main measurement model and the filter's `R`. Returns (and stores) the
@@ -216,11 +272,12 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     where
         H: MeasurementModel<T, N, M> + ?Sized,
     {
-        let (x, p, innovation) = updated(&self.x, &self.p, self.form, model, z, &self.r)?;
-        self.x = x;
-        self.p = p;
-        self.innovation = Some(innovation);
-        Ok(innovation)
+        self.run(
+            self.check_patterns && H::MEASUREMENT_PATTERN != Pattern::DENSE,
+            |f| posterior::<T, H, N, M, FAST>(&f.x, &f.p, f.form, false, model, z, &f.r),
+            |f| posterior::<T, H, N, M, DIAGNOSE>(&f.x, &f.p, f.form, f.check_patterns, model, z, &f.r),
+            Self::commit,
+        )
     }
 
     /// Measurement update with another sensor of dimension `K` and its noise `r` (checked on each call
@@ -239,17 +296,22 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         H: MeasurementModel<T, N, K> + ?Sized,
     {
         check_covariance(r, Quantity::MeasurementNoise, false)?;
-        let (x, p, innovation) = updated(&self.x, &self.p, self.form, model, z, r)?;
-        self.x = x;
-        self.p = p;
-        Ok(innovation)
+        self.run(
+            self.check_patterns && H::MEASUREMENT_PATTERN != Pattern::DENSE,
+            |f| posterior::<T, H, N, K, FAST>(&f.x, &f.p, f.form, false, model, z, r),
+            |f| posterior::<T, H, N, K, DIAGNOSE>(&f.x, &f.p, f.form, f.check_patterns, model, z, r),
+            |f, (x, p, innovation)| {
+                (f.x, f.p) = (x, p);
+                innovation
+            },
+        )
     }
 
     /// [`predict`](Self::predict) then [`update`](Self::update), atomically: if the update fails the
     /// prediction is not committed either.
     ///
     /// # Errors
-    /// Those of the two steps; on error nothing changes.
+    /// Those of the two steps, the same values in the same order; on error nothing changes.
     pub fn step<P, H, const U: usize>(
         &mut self,
         process: &P,
@@ -262,16 +324,78 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         P: ProcessModel<T, N, U> + ?Sized,
         H: MeasurementModel<T, N, M> + ?Sized,
     {
-        let (xp, pp) = self.predicted(process, u, dt)?;
-        let (x, p, innovation) = updated(&xp, &pp, self.form, measurement, z, &self.r)?;
-        self.x = x;
-        self.p = p;
-        self.innovation = Some(innovation);
-        Ok(innovation)
+        let declared = P::PROCESS_PATTERN != Pattern::DENSE || H::MEASUREMENT_PATTERN != Pattern::DENSE;
+        self.run(
+            self.check_patterns && declared,
+            |f| f.stepped::<P, H, U, FAST>(process, u, dt, measurement, z),
+            |f| f.stepped::<P, H, U, DIAGNOSE>(process, u, dt, measurement, z),
+            Self::commit,
+        )
     }
 
+    /// Commits an update of the main measurement.
     #[inline(always)]
-    fn predicted<P, const U: usize>(
+    fn commit(&mut self, (x, p, innovation): Posterior<T, N, M>) -> Innovation<T, M> {
+        (self.x, self.p) = (x, p);
+        self.innovation = Some(innovation);
+        innovation
+    }
+
+    /// One operation by its passes (see [`FAST`]): the fast pass, committed by `commit` when it
+    /// succeeds; otherwise, or when declared patterns are to be checked (`check`), the diagnosing pass,
+    /// out of line, which commits (its tests are the fast pass's, taken one at a time) or names the
+    /// cause. Each path commits its own result: were the two results merged first, the compiler would
+    /// copy the merged one through memory.
+    #[inline(always)]
+    fn run<R, O>(
+        &mut self,
+        check: bool,
+        fast: impl FnOnce(&Self) -> Result<R, Error>,
+        every: impl FnOnce(&Self) -> Result<R, Error>,
+        commit: impl Fn(&mut Self, R) -> O,
+    ) -> Result<O, Error> {
+        if !check && let Ok(r) = fast(self) {
+            return Ok(commit(self, r));
+        }
+        self.run_diagnosing(every, commit)
+    }
+
+    /// The diagnosing path of [`run`](Self::run).
+    #[cold]
+    #[inline(never)]
+    fn run_diagnosing<R, O>(
+        &mut self,
+        every: impl FnOnce(&Self) -> Result<R, Error>,
+        commit: impl Fn(&mut Self, R) -> O,
+    ) -> Result<O, Error> {
+        let r = every(self)?;
+        Ok(commit(self, r))
+    }
+
+    /// The prediction and update of [`step`](Self::step) in one pass (see [`FAST`]).
+    #[inline(always)]
+    fn stepped<P, H, const U: usize, const EVERY: bool>(
+        &self,
+        process: &P,
+        u: &SVector<T, U>,
+        dt: T,
+        measurement: &H,
+        z: &SVector<T, M>,
+    ) -> Result<Posterior<T, N, M>, Error>
+    where
+        P: ProcessModel<T, N, U> + ?Sized,
+        H: MeasurementModel<T, N, M> + ?Sized,
+    {
+        // A non-finite prior always reaches the posterior (every entry of x⁻ and P⁻ is a term of x⁺
+        // and P⁺), so the fast pass leaves its test to the update's.
+        let (x, p) = self.predicted::<P, U, EVERY>(process, u, dt)?;
+        posterior::<T, H, N, M, EVERY>(&x, &p, self.form, self.check_patterns, measurement, z, &self.r)
+    }
+
+    /// The prediction in one pass (see [`FAST`]). The fast pass does not test the result: a step leaves
+    /// that to its update, [`predict`](Self::predict) tests it itself.
+    #[inline(always)]
+    fn predicted<P, const U: usize, const EVERY: bool>(
         &self,
         model: &P,
         u: &SVector<T, U>,
@@ -280,16 +404,25 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     where
         P: ProcessModel<T, N, U> + ?Sized,
     {
+        // Tested in every pass: a model may ignore an input, so a non-finite one need not show later.
         check_finite(u, Quantity::Input)?;
         check_finite_scalar(dt, Quantity::TimeStep)?;
+        let pattern = &P::PROCESS_PATTERN;
         let (x, f) = model.predict_with_jacobian(&self.x, u, dt);
+        if EVERY && self.check_patterns {
+            check_pattern(pattern, &f, Quantity::ProcessJacobian)?;
+        }
+        // F (P Fᵀ): the product read through F's pattern row by row, which vectorises worse than the
+        // one read column by column, comes second, where only the lower triangle is needed.
+        let mut pft = negative_zeros::<T, N, N>();
+        add_abt_structured(&mut pft, &self.p, &f, pattern);
         let mut p = self.q;
-        add_abt_lower(&mut p, &mul(&f, &self.p), &f);
+        add_ab_rows(&mut p, &f, pattern, &pft, lower_start::<T>);
         mirror_lower(&mut p);
         // A non-finite Jacobian entry always reaches the diagonal of F P Fᵀ (P is positive definite), so
-        // checking the results suffices on the fast path; the cause is named on the slow one.
-        if !(all_finite(&x) & all_finite(&p)) {
-            check_finite(&f, Quantity::ProcessJacobian)?;
+        // the fast pass need not test F; the diagnosing one names it, as the filter used it.
+        if EVERY {
+            check_finite(&pattern.apply(&f), Quantity::ProcessJacobian)?;
             check_finite(&x, Quantity::PredictedState)?;
             check_finite(&p, Quantity::UpdatedCovariance)?;
         }
@@ -297,15 +430,54 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     }
 }
 
+/// The fast pass through a step (the `EVERY` parameter of the passes): it tests the inputs a model may
+/// ignore, the factorisation of `S` and the final result, all that decides whether a step is sound but
+/// not why it is not. Only when it fails is the step computed again, from the same uncommitted values,
+/// by the [`DIAGNOSE`] pass, which tests every value in the documented order and fails with the first
+/// that is wrong. Each pass is compiled with its own tests only.
+const FAST: bool = false;
+/// The diagnosing pass through a step; see [`FAST`]. It alone checks declared patterns, so while
+/// [`Ekf::set_pattern_check`] is on every step is this pass (the same arithmetic, so the same result).
+const DIAGNOSE: bool = true;
+
+/// The fast pass's failure: never returned, the diagnosing pass then runs and names the cause.
+const FAILED: Error = Error::NotPositiveDefinite { what: Quantity::UpdatedCovariance, value: f64::NAN };
+
+/// Fails when `jacobian` contradicts `pattern` (see [`Ekf::set_pattern_check`]). Central-difference
+/// Jacobians give declared zeros exactly and declared ones to round-off, hence the tolerance.
+fn check_pattern<T: RealField + Copy, const R: usize, const C: usize>(
+    pattern: &Pattern<R, C>,
+    jacobian: &SMatrix<T, R, C>,
+    what: Quantity,
+) -> Result<(), Error> {
+    if *pattern == Pattern::DENSE {
+        return Ok(());
+    }
+    // Relative to the largest finite entry: a non-finite one elsewhere must not hide a violation.
+    let scale = jacobian.iter().filter(|v| v.is_finite()).fold(T::one(), |m, &v| m.max(v.abs()));
+    let tolerance = T::default_epsilon().sqrt() * scale;
+    match pattern.violation(jacobian, tolerance) {
+        None => Ok(()),
+        Some((row, col)) => {
+            Err(Error::PatternViolation { what, row, col, value: report(jacobian[(row, col)]) })
+        }
+    }
+}
+
 /// State, covariance and innovation after an update, before they are committed.
 type Posterior<T, const N: usize, const K: usize> = (SVector<T, N>, SMatrix<T, N, N>, Innovation<T, K>);
 
-/// The measurement update as a pure function of the prior, so callers commit only on success.
+/// The measurement update as a pure function of the prior, so callers commit only on success, in one
+/// pass (see [`FAST`]).
+///
+/// The fast pass tests only the factorisation of `S` and the result: a non-finite measurement,
+/// predicted measurement or Jacobian always reaches `S` (which then fails its factorisation) or `x⁺`.
 #[inline(always)]
-fn updated<T, H, const N: usize, const K: usize>(
+fn posterior<T, H, const N: usize, const K: usize, const EVERY: bool>(
     x: &SVector<T, N>,
     p: &SMatrix<T, N, N>,
     form: CovarianceForm,
+    check_patterns: bool,
     model: &H,
     z: &SVector<T, K>,
     r: &SMatrix<T, K, K>,
@@ -314,59 +486,76 @@ where
     T: RealField + Copy,
     H: MeasurementModel<T, N, K> + ?Sized,
 {
-    check_finite(z, Quantity::Measurement)?;
+    let pattern = &H::MEASUREMENT_PATTERN;
+    if EVERY {
+        check_finite(z, Quantity::Measurement)?;
+    }
     let zhat = model.measure(x);
-    let h = model.measurement_jacobian(x);
+    // A constant declaration is the whole of H: the model is not asked (unless to be checked), and
+    // nothing reads this matrix.
+    let check_pattern_now = EVERY && check_patterns;
+    let h = if pattern.is_constant() && !check_pattern_now {
+        SMatrix::<T, K, N>::zeros()
+    } else {
+        model.measurement_jacobian(x)
+    };
+    if check_pattern_now {
+        check_pattern(pattern, &h, Quantity::MeasurementJacobian)?;
+    }
     let y = z - zhat;
     let mut pht = negative_zeros::<T, N, K>();
-    add_abt(&mut pht, p, &h);
-    let mut s = mul(&h, &pht) + r;
+    add_abt_structured(&mut pht, p, &h, pattern);
+    let mut s = mul_structured(&h, pattern, &pht) + r;
     mirror_lower(&mut s);
-    // Non-finite model outputs propagate into y or S; name their source only when that happened.
-    if !(all_finite(&y) & all_finite(&s)) {
+    if EVERY && !(all_finite(&y) & all_finite(&s)) {
         check_finite(&zhat, Quantity::PredictedMeasurement)?;
-        check_finite(&h, Quantity::MeasurementJacobian)?;
+        check_finite(&pattern.apply(&h), Quantity::MeasurementJacobian)?;
     }
-    let l = ldl(&s).map_err(|pivot| Error::NotPositiveDefinite {
-        what: Quantity::InnovationCovariance,
-        value: report(pivot),
-    })?;
+    let l = factor(&s);
+    if EVERY && let Some(pivot) = l.failed_pivot() {
+        return Err(Error::NotPositiveDefinite {
+            what: Quantity::InnovationCovariance,
+            value: report(pivot),
+        });
+    }
 
     // K = (P Hᵀ) S⁻¹ by triangular solves, never forming S⁻¹.
     let k = l.solve_right(&pht);
     let nis = l.mahalanobis_squared(&y);
 
     let x_new = x + mul(&k, &y);
-    let mut p_new = match form {
+    // A = (I − K H) P = P − K (P Hᵀ)ᵀ, since H P = (P Hᵀ)ᵀ exactly for an exactly symmetric P. Its
+    // lower triangle is the standard form.
+    let mut p_new = *p;
+    match form {
+        CovarianceForm::Symmetrised => add_abt_lower(&mut p_new, &(-k), &pht),
         CovarianceForm::Joseph => {
-            // (I − K H) P as P − K (H P), with H P = (P Hᵀ)ᵀ exactly because P is exactly symmetric:
-            // the same product without forming I − K H for the left factor.
-            let mut ap = *p;
-            add_abt(&mut ap, &(-k), &pht);
-            let a = SMatrix::<T, N, N>::identity() - mul(&k, &h);
-            let mut p_new = negative_zeros();
-            add_abt_lower(&mut p_new, &ap, &a);
-            add_abt_lower(&mut p_new, &mul(&k, r), &k);
-            p_new
+            // (I − K H) P (I − K H)ᵀ + K R Kᵀ = A + (K R − A Hᵀ) Kᵀ, for any gain K. A Hᵀ is taken from
+            // the computed A (the columns H reads are computed whole), so that A's round-off, which
+            // for a precise measurement is as large as the result, cancels as in the congruence
+            // A (I − K H)ᵀ instead of adding to it; for H = [I 0] it is a copy of those columns.
+            let full_column = |j| if pattern.reads_column(j) { 0 } else { lower_start::<T>(j) };
+            add_abt_rows(&mut p_new, &(-k), &pht, &Pattern::DENSE, full_column);
+            let mut aht = negative_zeros::<T, N, K>();
+            add_abt_structured(&mut aht, &p_new, &h, pattern);
+            add_abt_lower(&mut p_new, &(mul_covariance(&k, r) - aht), &k);
         }
-        CovarianceForm::Symmetrised => {
-            let mut p_new = *p;
-            add_abt_lower(&mut p_new, &(-k), &pht);
-            p_new
-        }
-    };
+    }
     mirror_lower(&mut p_new);
-    if !(all_finite(&x_new) & all_finite(&p_new)) {
+    if EVERY {
         check_finite(&x_new, Quantity::State)?;
         check_finite(&p_new, Quantity::UpdatedCovariance)?;
-    }
-    // A full definiteness test would cost a Cholesky of P; a non-positive diagonal entry is the cheap,
-    // certain sign that round-off has destroyed P.
-    if let Some(i) = (0..N).find(|&i| !is_positive(p_new[(i, i)])) {
-        return Err(Error::NotPositiveDefinite {
-            what: Quantity::UpdatedCovariance,
-            value: report(p_new[(i, i)]),
-        });
+        // A full definiteness test would cost a Cholesky of P; a non-positive diagonal entry is the
+        // cheap, certain sign that round-off has destroyed P.
+        if let Some(i) = (0..N).find(|&i| !is_positive(p_new[(i, i)])) {
+            return Err(Error::NotPositiveDefinite {
+                what: Quantity::UpdatedCovariance,
+                value: report(p_new[(i, i)]),
+            });
+        }
+    } else if !(l.is_definite() & finite_lower_diagonal_positive(&x_new, &p_new)) {
+        // One test at the end, so that the step is one block of straight-line code (see `factor`).
+        return Err(FAILED);
     }
     Ok((x_new, p_new, Innovation { residual: y, covariance: s, nis }))
 }

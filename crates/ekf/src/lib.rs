@@ -13,6 +13,6 @@ pub use consistency::{NisMonitor, NisStatus, chi_square_quantile, normal_quantil
 pub use error::{Error, Quantity};
 pub use filter::{CovarianceForm, Ekf, Innovation};
 pub use model::{
-    JacobianCheck, MeasurementModel, ProcessModel, check_measurement_jacobian, check_process_jacobian,
-    numerical_measurement_jacobian, numerical_process_jacobian,
+    Entry, JacobianCheck, MeasurementModel, Pattern, ProcessModel, check_measurement_jacobian,
+    check_process_jacobian, numerical_measurement_jacobian, numerical_process_jacobian,
 };

@@ -5,8 +5,142 @@
 //! state ([`MeasurementModel`]). The two traits are separate so that one process model can be combined
 //! with several sensors arriving at different rates, and their method names differ so that one type can
 //! implement both without ambiguity.
+//!
+//! A model may also declare the structure of its Jacobian ([`Pattern`]): entries that are always zero or
+//! always one. The filter then skips the products with them, and a measurement whose Jacobian is wholly
+//! declared (a selection of states, `H = [I 0]`) is never asked for it. The checkers compare the
+//! Jacobian *as the filter uses it* with finite differences, so a declaration that lies fails them.
 
 use nalgebra::{RealField, SMatrix, SVector};
+
+/// What a model declares about one entry of its Jacobian, for every state, input and time step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Entry {
+    /// Always exactly zero: the filter never reads it and skips every product with it.
+    Zero,
+    /// Always exactly one: the filter never reads it and adds where it would multiply.
+    One,
+    /// Any value: read from the Jacobian the model returns.
+    Any,
+}
+
+/// The declared structure of an `R × C` Jacobian: which entries are structurally zero or one.
+///
+/// A model declares it once, as an associated constant ([`ProcessModel::PROCESS_PATTERN`],
+/// [`MeasurementModel::MEASUREMENT_PATTERN`]); the filter's kernels are unrolled over it at compile time,
+/// so a declared zero costs nothing and a declared one costs an addition. The default,
+/// [`DENSE`](Self::DENSE), declares nothing and keeps the general path. A declaration is a promise about
+/// the model at *every* point: check it with [`check_process_jacobian`] / [`check_measurement_jacobian`],
+/// which see the Jacobian through it (and debug builds of the filter assert it on every step).
+///
+/// ```
+/// use ekf::{Entry::{Any, One, Zero}, Pattern};
+/// // ∂f/∂x of a constant-velocity model [position, velocity]: [[1, dt], [0, 1]].
+/// const CV: Pattern<2, 2> = Pattern::from_rows([[One, Any], [Zero, One]]);
+/// assert_eq!(CV.entry(1, 0), Zero);
+/// // Measuring the states 1 and 2 of 4: H = [0 I 0], nothing left to evaluate.
+/// const H: Pattern<2, 4> = Pattern::selection(1);
+/// assert!(H.is_constant() && H.entry(1, 2) == One);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Pattern<const R: usize, const C: usize> {
+    rows: [[Entry; C]; R],
+}
+
+impl<const R: usize, const C: usize> Pattern<R, C> {
+    /// Nothing declared: every entry is read from the model (the general path).
+    pub const DENSE: Self = Self { rows: [[Entry::Any; C]; R] };
+
+    /// The pattern with these rows (row-major, as a matrix is written).
+    pub const fn from_rows(rows: [[Entry; C]; R]) -> Self {
+        Self { rows }
+    }
+
+    /// `[I 0]`-like selection of `R` consecutive states from `first` on: row `i` is the unit row
+    /// `e_{first+i}`. Panics (at compile time, in a constant) when the states do not fit.
+    pub const fn selection(first: usize) -> Self {
+        let mut states = [0; R];
+        let mut i = 0;
+        while i < R {
+            states[i] = first + i;
+            i += 1;
+        }
+        Self::select(states)
+    }
+
+    /// Selection of any `R` states: row `i` is the unit row `e_{states[i]}`. Panics (at compile time, in
+    /// a constant) on a state index out of range.
+    pub const fn select(states: [usize; R]) -> Self {
+        let mut rows = [[Entry::Zero; C]; R];
+        let mut i = 0;
+        while i < R {
+            assert!(states[i] < C, "selected state out of range");
+            rows[i][states[i]] = Entry::One;
+            i += 1;
+        }
+        Self { rows }
+    }
+
+    /// The declaration for entry (`row`, `col`).
+    #[inline(always)]
+    pub const fn entry(&self, row: usize, col: usize) -> Entry {
+        self.rows[row][col]
+    }
+
+    /// True when some entry of column `col` is not a structural zero: a product with the matrix reads
+    /// that column of the other factor.
+    pub const fn reads_column(&self, col: usize) -> bool {
+        let mut i = 0;
+        while i < R {
+            if !matches!(self.rows[i][col], Entry::Zero) {
+                return true;
+            }
+            i += 1;
+        }
+        false
+    }
+
+    /// True when no entry is [`Entry::Any`]: the Jacobian is a constant matrix, fully given by the
+    /// declaration, and the filter never evaluates it.
+    pub const fn is_constant(&self) -> bool {
+        let mut i = 0;
+        while i < R {
+            let mut j = 0;
+            while j < C {
+                if matches!(self.rows[i][j], Entry::Any) {
+                    return false;
+                }
+                j += 1;
+            }
+            i += 1;
+        }
+        true
+    }
+
+    /// The Jacobian as the filter uses it: the declared zeros and ones in place of `jacobian`'s entries.
+    pub fn apply<T: RealField + Copy>(&self, jacobian: &SMatrix<T, R, C>) -> SMatrix<T, R, C> {
+        SMatrix::from_fn(|i, j| match self.rows[i][j] {
+            Entry::Zero => T::zero(),
+            Entry::One => T::one(),
+            Entry::Any => jacobian[(i, j)],
+        })
+    }
+
+    /// The first entry (`row`, `col`, column-major order) declared zero or one where `jacobian`
+    /// differs from the declaration by more than `tolerance` (absolute) or is not finite; `None` when
+    /// it agrees. Entries declared [`Entry::Any`] are not looked at.
+    pub fn violation<T: RealField + Copy>(
+        &self,
+        jacobian: &SMatrix<T, R, C>,
+        tolerance: T,
+    ) -> Option<(usize, usize)> {
+        let declared = self.apply(jacobian);
+        (0..C)
+            .flat_map(|j| (0..R).map(move |i| (i, j)))
+            .filter(|&(i, j)| self.rows[i][j] != Entry::Any)
+            .find(|&ij| !((declared[ij] - jacobian[ij]).abs() <= tolerance))
+    }
+}
 
 /// A discrete-time process model `x_{k+1} = f(x_k, u_k, dt)` with `N` states and `U` inputs.
 ///
@@ -35,6 +169,30 @@ use nalgebra::{RealField, SMatrix, SVector};
 /// assert!(check.max_rel_error < 1e-8);
 /// ```
 pub trait ProcessModel<T: RealField + Copy, const N: usize, const U: usize> {
+    /// The structure of [`process_jacobian`](Self::process_jacobian): its entries that are zero or one
+    /// at every point. The filter skips them in `F P Fᵀ` (and never reads them from the returned
+    /// Jacobian). Defaults to [`Pattern::DENSE`], the general path.
+    ///
+    /// ```
+    /// use ekf::{Entry::{Any, One, Zero}, Pattern, ProcessModel};
+    /// use nalgebra::{SMatrix, SVector};
+    ///
+    /// /// Constant velocity, Euler: ∂f/∂x = [[1, dt], [0, 1]].
+    /// struct Cv;
+    /// impl ProcessModel<f64, 2, 0> for Cv {
+    ///     const PROCESS_PATTERN: Pattern<2, 2> = Pattern::from_rows([[One, Any], [Zero, One]]);
+    ///     fn predict(&self, x: &SVector<f64, 2>, _u: &SVector<f64, 0>, dt: f64) -> SVector<f64, 2> {
+    ///         SVector::<f64, 2>::new(x[0] + dt * x[1], x[1])
+    ///     }
+    ///     fn process_jacobian(&self, _x: &SVector<f64, 2>, _u: &SVector<f64, 0>, dt: f64) -> SMatrix<f64, 2, 2> {
+    ///         SMatrix::<f64, 2, 2>::new(1.0, dt, 0.0, 1.0)
+    ///     }
+    /// }
+    /// let check = ekf::check_process_jacobian(&Cv, &SVector::<f64, 2>::new(1.0, 2.0), &SVector::zeros(), 0.1);
+    /// assert!(check.max_rel_error < 1e-9);
+    /// ```
+    const PROCESS_PATTERN: Pattern<N, N> = Pattern::DENSE;
+
     /// The predicted state `f(x, u, dt)`.
     fn predict(&self, x: &SVector<T, N>, u: &SVector<T, U>, dt: T) -> SVector<T, N>;
 
@@ -79,6 +237,28 @@ pub trait ProcessModel<T: RealField + Copy, const N: usize, const U: usize> {
 /// assert!((h[(0, 0)] - 0.6).abs() < 1e-8 && (h[(0, 1)] - 0.8).abs() < 1e-8);
 /// ```
 pub trait MeasurementModel<T: RealField + Copy, const N: usize, const M: usize> {
+    /// The structure of [`measurement_jacobian`](Self::measurement_jacobian). When it is
+    /// [constant](Pattern::is_constant) — a selection of states, `H = [I 0]`, built with
+    /// [`Pattern::selection`] — the filter takes `H` from it and never calls `measurement_jacobian`;
+    /// `P Hᵀ` and `H P Hᵀ` are then copies of entries of `P`. Defaults to [`Pattern::DENSE`].
+    ///
+    /// ```
+    /// use ekf::{MeasurementModel, Pattern};
+    /// use nalgebra::{SVector, Vector2, Vector4};
+    ///
+    /// /// Measures the first two of four states.
+    /// struct Currents;
+    /// impl MeasurementModel<f64, 4, 2> for Currents {
+    ///     const MEASUREMENT_PATTERN: Pattern<2, 4> = Pattern::selection(0);
+    ///     fn measure(&self, x: &Vector4<f64>) -> Vector2<f64> {
+    ///         Vector2::new(x[0], x[1])
+    ///     }
+    /// }
+    /// let check = ekf::check_measurement_jacobian(&Currents, &Vector4::new(1.0, 2.0, 3.0, 4.0));
+    /// assert!(check.max_rel_error < 1e-12);
+    /// ```
+    const MEASUREMENT_PATTERN: Pattern<M, N> = Pattern::DENSE;
+
     /// The predicted measurement `h(x)`.
     fn measure(&self, x: &SVector<T, N>) -> SVector<T, M>;
 
@@ -198,9 +378,12 @@ fn compare<T: RealField + Copy, const R: usize, const C: usize>(
     JacobianCheck { max_abs_error: worst, max_rel_error: rel, row, col }
 }
 
-/// Compares a process model's [`process_jacobian`](ProcessModel::process_jacobian) with
-/// [`numerical_process_jacobian`] at one point. Expect `max_rel_error` near `1e-9` in `f64` for a
-/// correct analytic Jacobian and of order 1 for a wrong entry; see [`ProcessModel`] for an example.
+/// Compares a process model's Jacobian as the filter uses it —
+/// [`process_jacobian`](ProcessModel::process_jacobian) with the declared
+/// [`PROCESS_PATTERN`](ProcessModel::PROCESS_PATTERN) applied — with [`numerical_process_jacobian`] at
+/// one point. Expect `max_rel_error` near `1e-9` in `f64` for a correct analytic Jacobian and a true
+/// declaration, and of order 1 for a wrong entry or a wrongly declared zero or one; see [`ProcessModel`]
+/// for an example.
 pub fn check_process_jacobian<T, P, const N: usize, const U: usize>(
     model: &P,
     x: &SVector<T, N>,
@@ -211,11 +394,16 @@ where
     T: RealField + Copy,
     P: ProcessModel<T, N, U> + ?Sized,
 {
-    compare(&model.process_jacobian(x, u, dt), &numerical_process_jacobian(model, x, u, dt))
+    compare(
+        &P::PROCESS_PATTERN.apply(&model.process_jacobian(x, u, dt)),
+        &numerical_process_jacobian(model, x, u, dt),
+    )
 }
 
-/// Compares a measurement model's [`measurement_jacobian`](MeasurementModel::measurement_jacobian) with
-/// [`numerical_measurement_jacobian`] at one point.
+/// Compares a measurement model's Jacobian as the filter uses it —
+/// [`measurement_jacobian`](MeasurementModel::measurement_jacobian) with the declared
+/// [`MEASUREMENT_PATTERN`](MeasurementModel::MEASUREMENT_PATTERN) applied (the declaration alone, when
+/// it is constant) — with [`numerical_measurement_jacobian`] at one point.
 ///
 /// ```
 /// # use ekf::MeasurementModel;
@@ -238,5 +426,8 @@ where
     T: RealField + Copy,
     H: MeasurementModel<T, N, M> + ?Sized,
 {
-    compare(&model.measurement_jacobian(x), &numerical_measurement_jacobian(model, x))
+    compare(
+        &H::MEASUREMENT_PATTERN.apply(&model.measurement_jacobian(x)),
+        &numerical_measurement_jacobian(model, x),
+    )
 }

@@ -1,10 +1,13 @@
 //! Property tests: after any sequence of predictions and updates on random valid models and noise, `P`
 //! stays exactly symmetric and positive definite; a rejected step leaves the filter bit-for-bit unchanged.
+//! On models that declare their structure, the fast path and the checked path (pattern checks on, every
+//! step by the diagnosing pass) give the same results and the same errors, bit for bit.
 
 mod common;
 
 use common::{Rng, is_spd};
-use ekf::{CovarianceForm, Ekf, MeasurementModel, ProcessModel};
+use ekf::Entry::{Any, One, Zero};
+use ekf::{CovarianceForm, Ekf, MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 
@@ -90,6 +93,125 @@ proptest! {
                 prop_assert_eq!(before, f, "a rejected step changed the filter");
             }
             prop_assert!(is_spd(f.covariance()), "P not symmetric positive definite after {op:?}: {}", f.covariance());
+        }
+    }
+}
+
+/// The declared structure of [`Declared`]'s process Jacobian.
+const F: Pattern<N, N> = Pattern::from_rows([
+    [Any, Zero, Any, Zero],
+    [Zero, One, Any, Zero],
+    [Zero, Zero, Any, Any],
+    [Any, Zero, Zero, One],
+]);
+
+/// `x' = A x + u·dt + k·sin(x)` with `A` and the sine following [`F`] (rows 1 and 3 integrate), and the
+/// measurement `z = [x₂, x₀]`, a declared selection. `poison` makes the process Jacobian NaN at an
+/// entry declared `Any`, the case of a model that fails.
+struct Declared {
+    a: SMatrix<f64, N, N>,
+    k: f64,
+    poison: bool,
+}
+
+impl Declared {
+    fn bends(i: usize) -> bool {
+        F.entry(i, i) == Any
+    }
+}
+
+impl ProcessModel<f64, N, N> for Declared {
+    const PROCESS_PATTERN: Pattern<N, N> = F;
+    fn predict(&self, x: &SVector<f64, N>, u: &SVector<f64, N>, dt: f64) -> SVector<f64, N> {
+        self.a * x + u * dt + SVector::from_fn(|i, _| if Self::bends(i) { self.k * x[i].sin() } else { 0.0 })
+    }
+    fn process_jacobian(&self, x: &SVector<f64, N>, _u: &SVector<f64, N>, _dt: f64) -> SMatrix<f64, N, N> {
+        let mut f = self.a
+            + SMatrix::from_fn(|i, j| if i == j && Self::bends(i) { self.k * x[i].cos() } else { 0.0 });
+        if self.poison {
+            f[(2, 3)] = f64::NAN;
+        }
+        f
+    }
+}
+
+impl MeasurementModel<f64, N, M> for Declared {
+    const MEASUREMENT_PATTERN: Pattern<M, N> = Pattern::select([2, 0]);
+    fn measure(&self, x: &SVector<f64, N>) -> SVector<f64, M> {
+        SVector::<f64, M>::new(x[2], x[0])
+    }
+}
+
+#[derive(Debug, Clone)]
+enum DeclaredOp {
+    Step { dt: f64 },
+    Predict { dt: f64 },
+    Update,
+    BadInput(usize),
+    BadMeasurement(usize),
+    BadTimeStep,
+    BadJacobian,
+}
+
+fn declared_op() -> impl Strategy<Value = DeclaredOp> {
+    prop_oneof![
+        4 => (0.001f64..0.5).prop_map(|dt| DeclaredOp::Step { dt }),
+        2 => (0.001f64..0.5).prop_map(|dt| DeclaredOp::Predict { dt }),
+        2 => Just(DeclaredOp::Update),
+        1 => (0..N).prop_map(DeclaredOp::BadInput),
+        1 => (0..M).prop_map(DeclaredOp::BadMeasurement),
+        1 => Just(DeclaredOp::BadTimeStep),
+        1 => Just(DeclaredOp::BadJacobian),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn declared_structure_fast_and_checked_paths_agree_and_errors_change_nothing(
+        seed in any::<u64>(),
+        joseph in any::<bool>(),
+        ops in prop::collection::vec(declared_op(), 1..60),
+        q_scale in 1e-6f64..1.0,
+        r_scale in 1e-4f64..10.0,
+    ) {
+        let mut rng = Rng::new(seed);
+        let a = F.apply(&(rng.matrix::<N, N>(0.5)));
+        let mut model = Declared { a, k: rng.range(-0.3, 0.3), poison: false };
+        let q = rng.spd::<N>(q_scale * 1e-3, q_scale);
+        let r = rng.spd::<M>(r_scale * 1e-2, r_scale);
+        let form = if joseph { CovarianceForm::Joseph } else { CovarianceForm::Symmetrised };
+        let mut fast = Ekf::new(rng.matrix(1.0), rng.spd::<N>(0.01, 1.0), q, r)
+            .expect("valid")
+            .with_form(form)
+            .with_pattern_check(false);
+        let mut checked = fast.with_pattern_check(true);
+        for op in ops {
+            let (before_fast, before_checked) = (fast, checked);
+            let mut u = rng.matrix::<N, 1>(1.0);
+            let mut z = rng.matrix::<M, 1>(1.0);
+            model.poison = matches!(op, DeclaredOp::BadJacobian);
+            let mut apply = |f: &mut Ekf<f64, N, M>| match op {
+                DeclaredOp::Step { dt } => f.step(&model, &u, dt, &model, &z).map(|_| ()),
+                DeclaredOp::BadJacobian => f.step(&model, &u, 0.1, &model, &z).map(|_| ()),
+                DeclaredOp::Predict { dt } => f.predict(&model, &u, dt),
+                DeclaredOp::Update => f.update(&model, &z).map(|_| ()),
+                DeclaredOp::BadInput(i) => { u[i] = f64::NAN; f.predict(&model, &u, 0.1) }
+                DeclaredOp::BadMeasurement(i) => { z[i] = f64::INFINITY; f.step(&model, &u, 0.1, &model, &z).map(|_| ()) }
+                DeclaredOp::BadTimeStep => f.step(&model, &u, f64::NAN, &model, &z).map(|_| ()),
+            };
+            let (rf, rc) = (apply(&mut fast), apply(&mut checked));
+            // Errors carry NaN values, which do not compare equal: compare what they print.
+            prop_assert_eq!(format!("{rf:?}"), format!("{rc:?}"), "the two paths disagree on {:?}", op);
+            prop_assert_eq!(fast, checked.with_pattern_check(false), "the two paths computed differently");
+            let bad = !matches!(op, DeclaredOp::Step { .. } | DeclaredOp::Predict { .. } | DeclaredOp::Update);
+            prop_assert_eq!(bad, rf.is_err(), "{:?} gave {:?}", op, rf);
+            if bad {
+                prop_assert_eq!(before_fast, fast, "a rejected step changed the filter");
+                prop_assert_eq!(before_checked, checked, "a rejected step changed the filter");
+            }
+            prop_assert!(is_spd(fast.covariance()), "P not symmetric positive definite after {op:?}: {}", fast.covariance());
         }
     }
 }

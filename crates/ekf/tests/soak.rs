@@ -20,7 +20,10 @@ fn soak(form: CovarianceForm, steps: usize, seed: u64) -> Outcome {
     let mut f =
         Ekf::<f32, 4, 2>::new(nalgebra::Vector4::new(0.0, 0.0, 0.0, 0.3), cast(&p0), cast(&q), cast(&r))
             .expect("the soak noise matrices are valid")
-            .with_form(form);
+            .with_form(form)
+            // The production path, on the model's declared structure (the checked path computes the
+            // same values; the property tests hold the two together).
+            .with_pattern_check(false);
     let (model, sensor) = (Pmsm::<f32>::chbeb2009(), Currents);
     let mut out = Outcome { failures: 0, first_failure: None, max_angle_error: 0.0 };
     for k in 0..steps {

@@ -3,6 +3,7 @@
 
 pub mod pmsm;
 
+use ekf::{MeasurementModel, ProcessModel};
 use nalgebra::{RealField, SMatrix, SVector};
 use pmsm_model::rng::SplitMix64;
 
@@ -57,4 +58,39 @@ pub fn cast<T: RealField + Copy, const R: usize, const C: usize>(m: &SMatrix<f64
 /// True if `p` is exactly symmetric and has a Cholesky factor.
 pub fn is_spd<T: RealField + Copy, const N: usize>(p: &SMatrix<T, N, N>) -> bool {
     *p == p.transpose() && p.cholesky().is_some()
+}
+
+/// A model with its declared Jacobian patterns hidden, so that the filter takes the general path: the
+/// twin against which the structured path is checked and timed.
+#[derive(Debug, Clone, Copy)]
+pub struct General<M>(pub M);
+
+impl<T: RealField + Copy, M: ProcessModel<T, N, U>, const N: usize, const U: usize> ProcessModel<T, N, U>
+    for General<M>
+{
+    fn predict(&self, x: &SVector<T, N>, u: &SVector<T, U>, dt: T) -> SVector<T, N> {
+        self.0.predict(x, u, dt)
+    }
+    fn process_jacobian(&self, x: &SVector<T, N>, u: &SVector<T, U>, dt: T) -> SMatrix<T, N, N> {
+        self.0.process_jacobian(x, u, dt)
+    }
+    fn predict_with_jacobian(
+        &self,
+        x: &SVector<T, N>,
+        u: &SVector<T, U>,
+        dt: T,
+    ) -> (SVector<T, N>, SMatrix<T, N, N>) {
+        self.0.predict_with_jacobian(x, u, dt)
+    }
+}
+
+impl<T: RealField + Copy, M: MeasurementModel<T, N, K>, const N: usize, const K: usize>
+    MeasurementModel<T, N, K> for General<M>
+{
+    fn measure(&self, x: &SVector<T, N>) -> SVector<T, K> {
+        self.0.measure(x)
+    }
+    fn measurement_jacobian(&self, x: &SVector<T, N>) -> SMatrix<T, K, N> {
+        self.0.measurement_jacobian(x)
+    }
 }

@@ -9,7 +9,8 @@
 
 use core::f64::consts::PI;
 
-use ekf::{MeasurementModel, ProcessModel};
+use ekf::Entry::{Any, One, Zero};
+use ekf::{MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{RealField, SMatrix, Vector2, Vector4};
 
 use super::Rng;
@@ -51,6 +52,14 @@ fn wrap<T: RealField + Copy>(a: T) -> T {
 }
 
 impl<T: RealField + Copy> ProcessModel<T, 4, 2> for Pmsm<T> {
+    // The currents decay independently, the speed is a random walk and the angle integrates it.
+    const PROCESS_PATTERN: Pattern<4, 4> = Pattern::from_rows([
+        [Any, Zero, Any, Any],
+        [Zero, Any, Any, Any],
+        [Zero, Zero, One, Zero],
+        [Zero, Zero, Any, One],
+    ]);
+
     fn predict(&self, x: &Vector4<T>, u: &Vector2<T>, _dt: T) -> Vector4<T> {
         let (s, c) = x[3].sin_cos();
         Vector4::new(
@@ -81,6 +90,8 @@ impl<T: RealField + Copy> ProcessModel<T, 4, 2> for Pmsm<T> {
 pub struct Currents;
 
 impl<T: RealField + Copy> MeasurementModel<T, 4, 2> for Currents {
+    const MEASUREMENT_PATTERN: Pattern<2, 4> = Pattern::selection(0);
+
     fn measure(&self, x: &Vector4<T>) -> Vector2<T> {
         Vector2::new(x[0], x[1])
     }
@@ -93,6 +104,8 @@ impl<T: RealField + Copy> MeasurementModel<T, 4, 2> for Currents {
 
 /// Filter tuning used with the trace: current noise σ = 50 mA, speed random walk of
 /// 2000 rad/s² (electrical) over a sample, small model-error terms on the currents and the angle.
+// Inline, so that a step function that returns Q every call (kfilter's) builds it from constants.
+#[inline]
 pub fn noise<T: RealField + Copy>() -> (SMatrix<T, 4, 4>, SMatrix<T, 2, 2>, SMatrix<T, 4, 4>) {
     let c = nalgebra::convert::<f64, T>;
     let q = SMatrix::from_diagonal(&Vector4::new(c(1e-4), c(1e-4), c((2000.0 * TS).powi(2)), c(1e-6)));
