@@ -5,31 +5,47 @@
 //!
 //! And one tick of the hysteresis current controller (reference turned to the tick's angle, three
 //! comparators, the state's volt-seconds), which runs at the fast rate: budget one tick, 1–10 µs.
+//!
+//! Field weakening (MTPA, the recommended settings): the full step below base speed (one voltage
+//! check of MTPA at `Im` is all it adds) and at 8000 rpm asking for more speed (the worst case: the
+//! envelope's search for MTPV and its circle crossing, then the amplitude for the torque given, for the
+//! speed loop's anti-windup); and the reference alone at a partial torque above base speed (the
+//! envelope and the root for the torque asked).
 use criterion::{Criterion, criterion_group, criterion_main};
 use foc_controller::{
-    CurrentControl, CurrentSample, DeadTimeCompensation, FocConfig, FocController, FocInput,
-    HysteresisConfig, HysteresisController,
+    CurrentControl, CurrentSample, CurrentStrategy, DeadTimeCompensation, FieldWeakening,
+    FieldWeakeningReference, FocConfig, FocController, FocInput, HysteresisConfig, HysteresisController,
+    Machine,
 };
 use pmsm_model::Real;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq, Rotation};
+use pmsm_model::params::MotorParams;
 use std::hint::black_box;
 
 /// A table of inputs around a 1000 rpm-like operating point, cycled through so that nothing is
 /// hoisted out of the loop and the input's own trigonometry is not timed.
 fn inputs<T: Real>() -> Vec<FocInput<T>> {
+    inputs_at(T::of(520.0), T::of(523.6))
+}
+
+/// The same table at the electrical speed `omega` and speed reference `speed_ref` (rad/s).
+fn inputs_at<T: Real>(omega: T, speed_ref: T) -> Vec<FocInput<T>> {
     (0..1024)
         .map(|k| {
             let theta = T::of(f64::from(k) * core::f64::consts::TAU / 1024.0);
             let (s, c) = theta.sin_cos();
             let i_ab = AlphaBeta::new(-T::of(5.0) * s, T::of(5.0) * c);
-            FocInput { i_ab, theta, omega: T::of(520.0), speed_ref: T::of(523.6), dc_voltage: T::of(316.0) }
+            FocInput { i_ab, theta, omega, speed_ref, dc_voltage: T::of(316.0) }
         })
         .collect()
 }
 
 fn full_step<T: Real>(c: &mut Criterion, name: &str, config: FocConfig<T>) {
+    full_step_on(c, name, config, inputs::<T>());
+}
+
+fn full_step_on<T: Real>(c: &mut Criterion, name: &str, config: FocConfig<T>, table: Vec<FocInput<T>>) {
     let mut foc = FocController::new(config).expect("preset is valid");
-    let table = inputs::<T>();
     let mut k = 0usize;
     c.bench_function(name, |b| {
         b.iter(|| {
@@ -94,6 +110,18 @@ fn benches(c: &mut Criterion) {
         "foc/step_f64_dead_time",
         FocConfig::chbeb2009().with_dead_time_compensation(Some(dead_time)),
     );
+    let weakened = FocConfig::chbeb2009()
+        .with_strategy(CurrentStrategy::Mtpa)
+        .with_field_weakening(Some(FieldWeakening::recommended()));
+    full_step::<f64>(c, "foc/step_f64_field_weakening_base", weakened);
+    // 8000 rpm asked for 8400: the speed loop at Im, the torque cut at MTPV every sample.
+    let w = 8000.0 / 60.0 * core::f64::consts::TAU * 5.0;
+    full_step_on::<f64>(c, "foc/step_f64_field_weakening_mtpv", weakened, inputs_at(w, 1.05 * w));
+    let m = Machine::from_params(&MotorParams::chbeb2009());
+    let fw = FieldWeakeningReference::new(&m, CurrentStrategy::Mtpa).expect("valid motor");
+    c.bench_function("foc/field_weakening_reference_f64", |b| {
+        b.iter(|| black_box(fw.point(black_box(4.0), black_box(w), black_box(173.0), 15.0)))
+    });
     hysteresis_tick::<f64>(c, "foc/hysteresis_tick_f64");
     hysteresis_tick::<f32>(c, "foc/hysteresis_tick_f32");
     let mut m = Minimal { x: Dq::default() };

@@ -3,6 +3,7 @@
 
 use crate::deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 use crate::error::{check, non_negative, positive};
+use crate::field_weakening::FieldWeakening;
 use crate::pi::PiGains;
 use crate::reference::CurrentStrategy;
 use crate::svpwm::FRAC_1_SQRT_3;
@@ -45,7 +46,7 @@ impl<T: Real> Machine<T> {
         T::of(1.5) * self.pole_pairs * self.pole_pairs * self.psi_f / self.inertia
     }
 
-    fn validate(&self) -> Result<(), FieldError> {
+    pub(crate) fn validate(&self) -> Result<(), FieldError> {
         positive("machine.rs", self.rs)?;
         positive("machine.ld", self.ld)?;
         positive("machine.lq", self.lq)?;
@@ -109,6 +110,10 @@ pub struct FocConfig<T> {
     /// Dead-time compensation of the duties ([`crate::deadtime`]); `None` (the default of every
     /// constructor here) leaves the duties as modulated.
     pub dead_time_compensation: Option<DeadTimeCompensation<T>>,
+    /// Field weakening and MTPV above base speed ([`crate::field_weakening`]); `None` (the default of
+    /// every constructor here) keeps the strategy's reference at every speed, and the outputs are then
+    /// bit-for-bit those of a controller without it.
+    pub field_weakening: Option<FieldWeakening<T>>,
 }
 
 impl<T: Real> FocConfig<T> {
@@ -143,6 +148,7 @@ impl<T: Real> FocConfig<T> {
             angle_advance: T::of(0.5),
             hold_compensation: true,
             dead_time_compensation: None,
+            field_weakening: None,
         }
     }
 
@@ -186,6 +192,21 @@ impl<T: Real> FocConfig<T> {
         self
     }
 
+    /// The same configuration with field weakening (`None` turns it off).
+    ///
+    /// ```
+    /// use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, FocController};
+    /// let cfg = FocConfig::<f64>::chbeb2009()
+    ///     .with_strategy(CurrentStrategy::Mtpa)
+    ///     .with_field_weakening(Some(FieldWeakening::recommended()));
+    /// assert!(FocController::new(cfg).is_ok());
+    /// assert_eq!(cfg.with_field_weakening(None).field_weakening, None);
+    /// ```
+    pub fn with_field_weakening(mut self, settings: Option<FieldWeakening<T>>) -> Self {
+        self.field_weakening = settings;
+        self
+    }
+
     /// Checks every field (the gains are checked again by the PI constructors).
     pub(crate) fn validate(&self) -> Result<(), FieldError> {
         positive("sample_time", self.sample_time)?;
@@ -212,6 +233,9 @@ impl<T: Real> FocConfig<T> {
         }
         if let Some(dt) = self.dead_time_compensation {
             DeadTimeCompensator::new(dt)?;
+        }
+        if let Some(fw) = self.field_weakening {
+            fw.validate(self.sample_time)?;
         }
         Ok(())
     }

@@ -17,9 +17,11 @@
 use crate::config::FocConfig;
 use crate::current::CurrentController;
 use crate::error::{InputError, check_common, finite_input};
+use crate::field_weakening::{FieldWeakeningStatus, OperatingRegion, Weakener};
 use crate::reference::{CurrentReference, limit_current};
 use crate::seams::{Actuation, AngleSource, CurrentCommand, CurrentControl, CurrentSample, PwmSink};
 use crate::speed::SpeedController;
+use crate::svpwm::voltage_circle;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
 use pmsm_model::inverter::SwitchState;
 use pmsm_model::{FieldError, Real};
@@ -65,6 +67,9 @@ pub struct FocOutput<T> {
     pub current_limited: bool,
     /// Whether the DC link limited the current controller (see [`CurrentCommand::voltage_limited`]).
     pub voltage_limited: bool,
+    /// What field weakening did at this sample ([`FocConfig::field_weakening`]); `None` when it is
+    /// off, and for [`FocController::step_current`], whose reference is the caller's.
+    pub field_weakening: Option<FieldWeakeningStatus<T>>,
 }
 
 impl<T: Copy> FocOutput<T> {
@@ -81,6 +86,32 @@ impl<T: Copy> FocOutput<T> {
     #[inline]
     pub fn duties(&self) -> Option<Abc<T>> {
         self.actuation.duties()
+    }
+
+    /// Whether the voltage, not the current, cut the torque the speed loop asked for: field weakening
+    /// is on, the torque was limited, and the reference is on the voltage limit. At this load the
+    /// speed reference cannot be reached (or held): the drive should say so, or lower the reference
+    /// to where [`FieldWeakeningStatus::max_torque`] meets the load. Below base speed a torque cut is
+    /// the current limit, which ends when the speed is reached; this one does not.
+    ///
+    /// ```
+    /// use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, FocController, FocInput};
+    /// let cfg = FocConfig::<f64>::chbeb2009()
+    ///     .with_strategy(CurrentStrategy::Mtpa)
+    ///     .with_field_weakening(Some(FieldWeakening::recommended()));
+    /// let mut foc = FocController::new(cfg).unwrap();
+    /// let w = 8000.0 / 60.0 * std::f64::consts::TAU * 5.0; // at 8000 rpm, asked for 10000
+    /// let input = FocInput { omega: w, speed_ref: 1.25 * w, dc_voltage: 316.0, ..Default::default() };
+    /// let out = foc.step(input).unwrap();
+    /// assert!(out.speed_limited());
+    /// let fw = out.field_weakening.unwrap();
+    /// assert!(fw.torque_limited && fw.torque == fw.max_torque && fw.max_torque < 3.4);
+    /// ```
+    pub fn speed_limited(&self) -> bool
+    where
+        T: Real,
+    {
+        self.field_weakening.is_some_and(|f| f.torque_limited && f.region != OperatingRegion::Base)
     }
 }
 
@@ -153,8 +184,9 @@ impl<T: Real, C: CurrentControl<T>> FocController<T, C> {
         let c = &config;
         let m = c.machine;
         let reference = CurrentReference::new(c.strategy, m.ld, m.lq, m.psi_f);
+        let weakening = c.field_weakening.map(|fw| Weakener::from_valid(c, fw));
         Ok(Self {
-            speed: SpeedController::new(c.speed, c.sample_time, c.max_current, reference)?,
+            speed: SpeedController::new(c.speed, c.sample_time, c.max_current, reference, weakening)?,
             current,
             config,
         })
@@ -243,7 +275,14 @@ where
         check_common(input.i_ab, input.theta, input.omega, input.dc_voltage)?;
         finite_input("speed_ref", input.speed_ref)?;
         let before = self.speed;
-        let s = self.speed.step(input.speed_ref, input.omega);
+        // Without field weakening, exactly the controller that never had it.
+        let (s, circle) = if self.speed.weakens() {
+            let circle = voltage_circle(self.config.modulation_limit, input.dc_voltage);
+            let used = self.speed.voltage_used(self.current.applied_voltage());
+            (self.speed.step_weakened(input.speed_ref, input.omega, circle, used), circle)
+        } else {
+            (self.speed.step(input.speed_ref, input.omega), T::zero())
+        };
         let sample = CurrentSample {
             i_ab: input.i_ab,
             theta: input.theta,
@@ -252,7 +291,10 @@ where
             dc_voltage: input.dc_voltage,
         };
         match self.current.sample(&sample) {
-            Ok(c) => Ok(output(c, s.i_dq_ref, s.current_limited)),
+            Ok(c) => {
+                self.speed.observe(c.v_ab, circle);
+                Ok(output(c, s.i_dq_ref, s.current_limited, s.field_weakening))
+            }
             Err(e) => {
                 self.speed = before;
                 Err(e)
@@ -278,7 +320,8 @@ where
         let r = limit_current(input.i_dq_ref, self.config.max_current);
         let c = self.current.sample(&CurrentSample { i_dq_ref: r.dq, ..input })?;
         self.speed.preset(r.amplitude);
-        Ok(output(c, r.dq, r.limited))
+        self.speed.observe(c.v_ab, voltage_circle(self.config.modulation_limit, input.dc_voltage));
+        Ok(output(c, r.dq, r.limited, None))
     }
 
     /// One speed-controlled sample through the seams: reads the rotor state from `angle`, writes
@@ -327,7 +370,12 @@ where
 }
 
 #[inline]
-fn output<T: Real>(c: CurrentCommand<T>, i_dq_ref: Dq<T>, current_limited: bool) -> FocOutput<T> {
+fn output<T: Real>(
+    c: CurrentCommand<T>,
+    i_dq_ref: Dq<T>,
+    current_limited: bool,
+    field_weakening: Option<FieldWeakeningStatus<T>>,
+) -> FocOutput<T> {
     FocOutput {
         actuation: c.actuation,
         v_ab: c.v_ab,
@@ -336,5 +384,6 @@ fn output<T: Real>(c: CurrentCommand<T>, i_dq_ref: Dq<T>, current_limited: bool)
         i_dq_ref,
         current_limited,
         voltage_limited: c.voltage_limited,
+        field_weakening,
     }
 }

@@ -15,7 +15,9 @@
 //! 4. Inverse Park with the advanced angle `θ + k_adv ω Ts`, then SVPWM, then (if configured) the
 //!    dead-time correction of the duties for the measured current rotated to the same advanced angle
 //!    (see [`crate::deadtime`]).
-//! 5. Both PIs track the voltage actually applied (anti-windup, see [`crate::Pi`]).
+//! 5. Both PIs track the voltage actually applied (anti-windup, see [`crate::Pi`]). With field
+//!    weakening configured ([`crate::FocConfig::field_weakening`]) an axis the limit cut holds its
+//!    integrator instead (conditional integration), see below.
 //!
 //! **Why the advance and the hold gain.** The duties are held for the whole sample `Ts` (the αβ
 //! voltage is constant) while the rotor turns by `ω Ts` — 60° electrical at 4000 rpm. Seen from the
@@ -25,13 +27,26 @@
 //! sample late) and dividing it by the sinc makes the *mean* rotor-frame voltage equal the
 //! controller's demand. The limit in step 3 is applied to what the inverter must produce, i.e. after
 //! the division.
+//!
+//! **Why field weakening holds the integrator of a cut axis.** Tracking the applied voltage makes the
+//! PI's output continue from the limit, which is right when an axis's own demand saturates: the output
+//! leaves the limit as soon as its error asks for less. With the d-first circle the q axis is also
+//! cut when the *d* axis takes the voltage, which under field weakening is the normal response to a
+//! DC-link sag or a jump of the field-weakening reference: for a sample the d PI asks for the whole
+//! circle and vq is cut to zero. Tracking would then pull the q integrator down by the whole
+//! back-EMF feedforward (about −100 V at 4000 rpm), and once d has moved the q loop would restart
+//! from a starved voltage and recover only at its integral rate. Held, the integrator cannot wind up
+//! either (it does not move while cut), and q gets its demand back as soon as the circle leaves room:
+//! on a 316 → 250 V step at 4000 rpm under rated torque (`Ts` = 100 µs) the currents are back within
+//! 5 % of their references after 1.2 ms instead of 12.3 ms. Without field weakening the controller
+//! keeps tracking, so its results are unchanged.
 
 use crate::config::FocConfig;
 use crate::deadtime::DeadTimeCompensator;
 use crate::error::InputError;
 use crate::pi::{Pi, PiGains};
 use crate::seams::{Actuation, CurrentCommand, CurrentControl, CurrentSample};
-use crate::svpwm::{Modulation, Svpwm};
+use crate::svpwm::{Modulation, Svpwm, voltage_circle};
 use pmsm_model::frames::{AlphaBeta, Dq, Rotation};
 use pmsm_model::{FieldError, Real};
 
@@ -91,6 +106,8 @@ pub struct CurrentController<T> {
     half_ts: T,
     hold_compensation: bool,
     dead_time: Option<DeadTimeCompensator<T>>,
+    /// Conditional integration on a cut axis instead of tracking (with field weakening).
+    hold_cut_axis: bool,
 }
 
 impl<T: Real> CurrentController<T> {
@@ -113,7 +130,7 @@ impl<T: Real> CurrentController<T> {
     pub(crate) fn from_valid_config(c: &FocConfig<T>) -> Result<Self, FieldError> {
         let m = c.machine;
         let ts = c.sample_time;
-        let v_max = c.modulation_limit * Svpwm::from_valid(c.dc_voltage).linear_limit();
+        let v_max = voltage_circle(c.modulation_limit, c.dc_voltage);
         // The PI clamps never act: the vector limit below decides and the PIs track it. Sized for the
         // configured DC link; the limit itself follows the sampled one.
         let wide = T::of(4.0) * v_max;
@@ -127,6 +144,7 @@ impl<T: Real> CurrentController<T> {
             half_ts: T::of(0.5) * ts,
             hold_compensation: c.hold_compensation,
             dead_time: c.dead_time_compensation.map(DeadTimeCompensator::new).transpose()?,
+            hold_cut_axis: c.field_weakening.is_some(),
         })
     }
 
@@ -144,7 +162,7 @@ impl<T: Real> CurrentController<T> {
         let g = if self.hold_compensation { hold_gain(omega * self.half_ts) } else { T::one() };
         let wanted = demand * (T::one() / g);
         let modulator = Svpwm::from_valid(dc_voltage);
-        let v_max = self.modulation_limit * modulator.linear_limit();
+        let v_max = voltage_circle(self.modulation_limit, dc_voltage);
         let (cmd, circle_limited) = limit_d_first(wanted, v_max);
 
         let advanced = Rotation::new(theta + self.advance * omega);
@@ -159,8 +177,13 @@ impl<T: Real> CurrentController<T> {
             None => duties,
         };
         let applied = cmd * (scale * g);
-        self.pi_d.track(e.d, applied.d - ff.d);
-        self.pi_q.track(e.q, applied.q - ff.q);
+        let whole = scale == T::one();
+        if !self.hold_cut_axis || (whole && cmd.d == wanted.d) {
+            self.pi_d.track(e.d, applied.d - ff.d);
+        }
+        if !self.hold_cut_axis || (whole && cmd.q == wanted.q) {
+            self.pi_q.track(e.q, applied.q - ff.q);
+        }
         self.v_max = v_max;
         CurrentCommand {
             actuation: Actuation::Duties(duties),
@@ -228,7 +251,7 @@ impl<T: Real> CurrentControl<T> for CurrentController<T> {
 /// (a sample of more than half an electrical turn is outside any sensible operation; the clamp keeps
 /// the gain ≥ 2/π). Degree-8 Taylor polynomial: error < 3e-6 at the clamp, < 1e-10 at 4000 rpm.
 #[inline]
-fn hold_gain<T: Real>(x: T) -> T {
+pub(crate) fn hold_gain<T: Real>(x: T) -> T {
     let x = x.abs().min(T::FRAC_PI_2());
     let x2 = x * x;
     T::one()

@@ -3,8 +3,9 @@
 //!
 //! One call per sample, [`FocController::step`], runs the whole chain:
 //!
-//! speed PI ([`SpeedController`]) → current reference, `id = 0` or MTPA ([`CurrentReference`]) →
-//! a current controller. The default is the dq PI ([`CurrentController`]): decoupled dq current PIs
+//! speed PI ([`SpeedController`]) → current reference, `id = 0` or MTPA ([`CurrentReference`]), and
+//! above base speed, if configured, field weakening and MTPV at the voltage limit of the measured DC
+//! link ([`field_weakening`]) → a current controller. The default is the dq PI ([`CurrentController`]): decoupled dq current PIs
 //! with the voltage limit of the DC link measured at each sample and sample-and-hold compensation →
 //! space-vector PWM ([`Svpwm`]) → optional dead-time compensation of the duties
 //! ([`DeadTimeCompensator`]). Any [`CurrentControl`] can take its place
@@ -29,6 +30,7 @@ mod controller;
 pub mod current;
 pub mod deadtime;
 mod error;
+pub mod field_weakening;
 pub mod hysteresis;
 mod pi;
 mod reference;
@@ -42,6 +44,9 @@ pub use controller::{CurrentInput, FocController, FocInput, FocOutput};
 pub use current::CurrentController;
 pub use deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 pub use error::InputError;
+pub use field_weakening::{
+    FieldWeakening, FieldWeakeningReference, FieldWeakeningStatus, OperatingPoint, OperatingRegion,
+};
 pub use hysteresis::{HysteresisConfig, HysteresisController};
 pub use pi::{Pi, PiGains};
 pub use pmsm_model::FieldError;

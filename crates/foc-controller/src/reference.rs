@@ -77,7 +77,46 @@ impl<T: Real> CurrentReference<T> {
             }
         }
     }
+
+    /// `iq (ψf + (Ld − Lq) id)` (Wb A): the torque of `i` divided by `1.5 np`.
+    #[inline]
+    pub(crate) fn flux_torque(&self, i: Dq<T>) -> T {
+        i.q * (self.psi_f - T::of(0.5) * self.two_dl * i.d)
+    }
+
+    /// The signed amplitude whose reference [`dq`](Self::dq) has the flux torque `t` (Wb A): the inverse
+    /// the speed loop's anti-windup needs when a later limit cut the torque.
+    ///
+    /// Along MTPA the torque is convex in the amplitude (a maximum over the current angle of functions
+    /// convex in it) and at least `ψf I` (the torque of `id = 0`), so Newton's method started from
+    /// `|t|/ψf` descends monotonically onto the root; its slope is `iq (ψf + 2 (Ld − Lq) id) / I` (the
+    /// angle is optimal, so only the amplitude's own derivative is left).
+    pub(crate) fn amplitude_for(&self, t: T) -> T {
+        let target = t.abs();
+        let mut i = target / self.psi_f;
+        if self.strategy == CurrentStrategy::Mtpa {
+            for _ in 0..NEWTON_STEPS {
+                let c = self.dq(i);
+                let slope = c.q * (self.psi_f - self.two_dl * c.d) / i;
+                // Zero torque, or a slope lost to rounding: `i` is already the answer.
+                if !(slope > T::zero()) {
+                    break;
+                }
+                let step = (self.flux_torque(c) - target) / slope;
+                i = i - step;
+                if !(step > T::epsilon() * i) {
+                    break;
+                }
+            }
+        }
+        if t < T::zero() { -i } else { i }
+    }
 }
+
+/// Newton steps of [`CurrentReference::amplitude_for`]: from `|t|/ψf` (10 % high at 15 A on the
+/// Table III motor) the relative error is about squared at each step, so five reach `f64` rounding;
+/// the rest is margin for more salient motors.
+const NEWTON_STEPS: usize = 8;
 
 /// A current reference held to the current limit.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,4 +138,27 @@ pub(crate) fn limit_current<T: Real>(r: Dq<T>, im: T) -> Limited<T> {
     let dq = if limited { r * (im / norm) } else { r };
     let amplitude = if dq.q < T::zero() { -norm.min(im) } else { norm.min(im) };
     Limited { dq, amplitude, limited }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inverse gives back the amplitude, for both strategies, both saliencies and both signs.
+    #[test]
+    fn amplitude_for_inverts_the_reference() {
+        for strategy in [CurrentStrategy::ZeroD, CurrentStrategy::Mtpa] {
+            for (ld, lq) in [(5.47e-3, 7.58e-3), (7.58e-3, 5.47e-3), (5.47e-3, 3.0 * 5.47e-3)] {
+                let r = CurrentReference::new(strategy, ld, lq, 0.061467_f64);
+                for k in -30..=30 {
+                    let is = 0.5 * f64::from(k);
+                    let back = r.amplitude_for(r.flux_torque(r.dq(is)));
+                    assert!(
+                        (back - is).abs() < 1e-12 * (1.0 + is.abs()),
+                        "{strategy:?} {ld} {lq}: {is} → {back}"
+                    );
+                }
+            }
+        }
+    }
 }

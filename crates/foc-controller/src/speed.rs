@@ -1,28 +1,35 @@
 //! The speed loop: a PI on the electrical speed error whose output, the signed current amplitude, is
-//! limited to `±Im` and split into a dq reference by the [`CurrentStrategy`](crate::CurrentStrategy).
+//! limited to `±Im` and split into a dq reference by the [`CurrentStrategy`](crate::CurrentStrategy),
+//! or, with field weakening configured, by [`crate::field_weakening`] at the voltage limit.
 
+use crate::field_weakening::{FieldWeakeningStatus, OperatingRegion, Weakener};
 use crate::pi::{Pi, PiGains};
 use crate::reference::CurrentReference;
-use pmsm_model::frames::Dq;
+use pmsm_model::frames::{AlphaBeta, Dq};
 use pmsm_model::{FieldError, Real};
 
 /// What one speed-loop sample produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedStep<T> {
-    /// Signed current amplitude commanded (A), in `[−Im, Im]`.
+    /// Signed current amplitude commanded (A), in `[−Im, Im]`: with field weakening, the amplitude
+    /// whose base reference has the torque commanded (the reference itself may be longer).
     pub amplitude: T,
     /// The dq current reference for the current loop (A).
     pub i_dq_ref: Dq<T>,
-    /// Whether the amplitude sat at the current limit.
+    /// Whether the reference sat at the current limit (the amplitude at `Im`, or field weakening's
+    /// torque cut on the current circle).
     pub current_limited: bool,
+    /// What field weakening did; `None` when it is off.
+    pub field_weakening: Option<FieldWeakeningStatus<T>>,
 }
 
-/// Speed PI with current limit and current-reference strategy.
+/// Speed PI with current limit and current-reference strategy (and field weakening if configured).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedController<T> {
     pi: Pi<T>,
     reference: CurrentReference<T>,
     max_current: T,
+    weakening: Option<Weakener<T>>,
 }
 
 impl<T: Real> SpeedController<T> {
@@ -31,11 +38,14 @@ impl<T: Real> SpeedController<T> {
         ts: T,
         max_current: T,
         reference: CurrentReference<T>,
+        weakening: Option<Weakener<T>>,
     ) -> Result<Self, FieldError> {
-        Ok(Self { pi: Pi::new(gains, ts, -max_current, max_current)?, reference, max_current })
+        Ok(Self { pi: Pi::new(gains, ts, -max_current, max_current)?, reference, max_current, weakening })
     }
 
-    /// One sample for the speed reference `speed_ref` and measured speed `omega` (electrical rad/s).
+    /// One sample for the speed reference `speed_ref` and measured speed `omega` (electrical rad/s),
+    /// with the strategy's reference (field weakening, which needs the DC link, is not applied: the
+    /// controller's [`step`](crate::FocController::step) applies it).
     #[inline]
     pub fn step(&mut self, speed_ref: T, omega: T) -> SpeedStep<T> {
         let amplitude = self.pi.step(speed_ref - omega);
@@ -43,6 +53,53 @@ impl<T: Real> SpeedController<T> {
             amplitude,
             i_dq_ref: self.reference.dq(amplitude),
             current_limited: amplitude.abs() >= self.max_current,
+            field_weakening: None,
+        }
+    }
+
+    /// [`step`](Self::step) with field weakening, if configured, for the voltage circle `circle` (V)
+    /// of this sample's DC link and the share `used` of the circle the last sample's voltage took.
+    #[inline]
+    pub(crate) fn step_weakened(
+        &mut self,
+        speed_ref: T,
+        omega: T,
+        circle: T,
+        used: Option<T>,
+    ) -> SpeedStep<T> {
+        let im = self.max_current;
+        let Some(w) = self.weakening.as_mut() else { return self.step(speed_ref, omega) };
+        let e = speed_ref - omega;
+        // As `Pi::step`, but the amplitude tracked is the one the torque cut left.
+        let is = self.pi.unlimited(e).max(-im).min(im);
+        let fw = w.step(is, omega, circle, im, used);
+        self.pi.track(e, fw.amplitude);
+        let s = fw.status;
+        SpeedStep {
+            amplitude: fw.amplitude,
+            i_dq_ref: fw.i_dq,
+            current_limited: is.abs() >= im
+                || (s.torque_limited && s.region == OperatingRegion::FieldWeakening),
+            field_weakening: Some(s),
+        }
+    }
+
+    /// Whether field weakening is configured.
+    pub(crate) fn weakens(&self) -> bool {
+        self.weakening.is_some()
+    }
+
+    /// The share of the voltage circle the last sample used, for field weakening's feedback: `ticks`
+    /// is a switching current controller's mean voltage since that sample.
+    pub(crate) fn voltage_used(&self, ticks: Option<AlphaBeta<T>>) -> Option<T> {
+        self.weakening.as_ref().and_then(|w| w.used(ticks))
+    }
+
+    /// Tells field weakening (if configured) the voltage of the command just given against the
+    /// circle `circle` (V) of its sample.
+    pub(crate) fn observe(&mut self, v_ab: Option<AlphaBeta<T>>, circle: T) {
+        if let Some(w) = self.weakening.as_mut() {
+            w.observe(v_ab, circle);
         }
     }
 
@@ -67,8 +124,11 @@ impl<T: Real> SpeedController<T> {
         self.max_current
     }
 
-    /// Clears the integrator.
+    /// Clears the integrator (and field weakening's voltage trim).
     pub fn reset(&mut self) {
         self.pi.reset();
+        if let Some(w) = self.weakening.as_mut() {
+            w.reset();
+        }
     }
 }

@@ -24,6 +24,13 @@ use pmsm_model::{FieldError, Real};
 /// `1/√3`: the linear range is `Vdc/√3` (a literal, because `f64::sqrt` is not available without std).
 pub(crate) const FRAC_1_SQRT_3: f64 = 0.577_350_269_189_625_8;
 
+/// The radius `m Vdc/√3` (V) of the voltage circle for the modulation limit `m` and the DC link `vdc`
+/// (V): the limit of the dq PI, and what field weakening plans against.
+#[inline]
+pub(crate) fn voltage_circle<T: Real>(m: T, vdc: T) -> T {
+    m * (vdc * T::of(FRAC_1_SQRT_3))
+}
+
 /// A space-vector modulator for one DC-link voltage.
 ///
 /// ```
