@@ -56,7 +56,7 @@ impl<T: Scalar> Replay<T> {
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
         let x0 = SVector::<T, 4>::new(c(r0.i_alpha), c(r0.i_beta), c(omega), c(r0.theta));
-        let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma);
+        let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma, None);
         let q = model.process_noise(&tuning);
         let filter = Ekf::new(x0, p0, q, tuning.measurement_noise()).expect("valid filter");
         Self { z, u, filter, model }

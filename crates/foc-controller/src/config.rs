@@ -5,7 +5,7 @@ use crate::deadtime::{DeadTimeCompensation, DeadTimeCompensator};
 use crate::error::{check, non_negative, positive};
 use crate::field_weakening::FieldWeakening;
 use crate::pi::PiGains;
-use crate::reference::CurrentStrategy;
+use crate::reference::{CurrentStrategy, LowSpeedCurrent};
 use crate::svpwm::FRAC_1_SQRT_3;
 use crate::tuning::{current_gains, current_loop_delay, speed_gains};
 use pmsm_model::params::{InverterParams, MotorParams, chbeb2009::TABLE_III};
@@ -114,6 +114,9 @@ pub struct FocConfig<T> {
     /// every constructor here) keeps the strategy's reference at every speed, and the outputs are then
     /// bit-for-bit those of a controller without it.
     pub field_weakening: Option<FieldWeakening<T>>,
+    /// A negative d current held at low speed ([`LowSpeedCurrent`], for sensorless drives); `None`
+    /// (the default of every constructor here) leaves the strategy's reference at every speed.
+    pub low_speed_current: Option<LowSpeedCurrent<T>>,
 }
 
 impl<T: Real> FocConfig<T> {
@@ -149,6 +152,7 @@ impl<T: Real> FocConfig<T> {
             hold_compensation: true,
             dead_time_compensation: None,
             field_weakening: None,
+            low_speed_current: None,
         }
     }
 
@@ -207,6 +211,20 @@ impl<T: Real> FocConfig<T> {
         self
     }
 
+    /// The same configuration with a low-speed d current (`None` turns it off).
+    ///
+    /// ```
+    /// use foc_controller::{FocConfig, FocController, LowSpeedCurrent};
+    /// let cfg = FocConfig::<f64>::chbeb2009().with_low_speed_current(Some(LowSpeedCurrent::chbeb2009()));
+    /// assert!(FocController::new(cfg).is_ok());
+    /// let bad = cfg.with_low_speed_current(Some(LowSpeedCurrent { current: 20.0, speed: 300.0, ramp: 0.02 }));
+    /// assert_eq!(FocController::new(bad).unwrap_err().field, "low_speed_current.current");
+    /// ```
+    pub fn with_low_speed_current(mut self, settings: Option<LowSpeedCurrent<T>>) -> Self {
+        self.low_speed_current = settings;
+        self
+    }
+
     /// Checks every field (the gains are checked again by the PI constructors).
     pub(crate) fn validate(&self) -> Result<(), FieldError> {
         positive("sample_time", self.sample_time)?;
@@ -236,6 +254,9 @@ impl<T: Real> FocConfig<T> {
         }
         if let Some(fw) = self.field_weakening {
             fw.validate(self.sample_time)?;
+        }
+        if let Some(l) = self.low_speed_current {
+            l.validate(self.max_current).map_err(|e| e.within("low_speed_current"))?;
         }
         Ok(())
     }

@@ -186,7 +186,14 @@ impl<T: Real, C: CurrentControl<T>> FocController<T, C> {
         let reference = CurrentReference::new(c.strategy, m.ld, m.lq, m.psi_f);
         let weakening = c.field_weakening.map(|fw| Weakener::from_valid(c, fw));
         Ok(Self {
-            speed: SpeedController::new(c.speed, c.sample_time, c.max_current, reference, weakening)?,
+            speed: SpeedController::new(
+                c.speed,
+                c.sample_time,
+                c.max_current,
+                reference,
+                weakening,
+                c.low_speed_current,
+            )?,
             current,
             config,
         })

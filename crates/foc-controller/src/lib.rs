@@ -50,7 +50,7 @@ pub use field_weakening::{
 pub use hysteresis::{HysteresisConfig, HysteresisController};
 pub use pi::{Pi, PiGains};
 pub use pmsm_model::FieldError;
-pub use reference::{CurrentReference, CurrentStrategy};
+pub use reference::{CurrentReference, CurrentStrategy, LowSpeedCurrent};
 pub use seams::{
     Actuation, AngleSource, CurrentCommand, CurrentControl, CurrentControlError, CurrentSample, PwmSink,
     RotorState,

@@ -11,9 +11,20 @@
 //!
 //! The second form is used: it has no cancellation, tends to `id = 0` for a non-salient motor and
 //! gives the correct (positive) `id` for `Ld > Lq`.
+//!
+//! **The low-speed current** ([`LowSpeedCurrent`]). A sensorless drive at low speed and light load
+//! carries phase currents of a few hundred mA that cross zero all the time. There the inverter's
+//! dead-time error (1.6 V at 1 µs, 5 kHz, 316 V) is as large as the back-EMF (1.6 V at 50 rpm on the
+//! built-in motor), and its compensation, which needs the sign of each phase current, is least sure of
+//! it; an observer fed with the commanded voltage then errs by several degrees (7° at 50 rpm without
+//! load, 2.5° with 3 A flowing, on the simulated drive). A d current of a few amperes below a speed
+//! keeps the phases out of that band most of the time at the price of a little copper loss; negative,
+//! so that it weakens the magnet rather than strengthening it, and, with `Lq > Ld`, its reluctance
+//! torque helps the q current's.
 
-use pmsm_model::Real;
+use crate::error::{check, non_negative, positive};
 use pmsm_model::frames::Dq;
+use pmsm_model::{FieldError, Real};
 
 /// How the current amplitude is split between the d and q axes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -160,5 +171,67 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+/// A negative d current held below a speed, fading linearly to nothing there (see the module doc), and
+/// brought in over `ramp` after every (re)start of the loops: a step of it at the instant a sensorless
+/// drive takes over would kick its observer, whose seed is not yet confirmed.
+///
+/// ```
+/// use foc_controller::LowSpeedCurrent;
+/// use pmsm_model::frames::Dq;
+/// let floor = LowSpeedCurrent { current: 2.0_f64, speed: 200.0, ramp: 0.01 };
+/// assert_eq!(floor.apply(Dq::new(0.0, 1.0), 0.0, 15.0, 1.0), Dq::new(-2.0, 1.0));
+/// assert_eq!(floor.apply(Dq::new(0.0, 1.0), -100.0, 15.0, 1.0), Dq::new(-1.0, 1.0)); // half way
+/// assert_eq!(floor.apply(Dq::new(0.0, 1.0), 0.0, 15.0, 0.25), Dq::new(-0.5, 1.0)); // ramping in
+/// assert_eq!(floor.apply(Dq::new(0.0, 1.0), 300.0, 15.0, 1.0), Dq::new(0.0, 1.0)); // above the speed
+/// let i = floor.apply(Dq::new(0.0, 15.0), 0.0, 15.0, 1.0); // the limit holds: iq gives way
+/// assert!((i.d.hypot(i.q) - 15.0).abs() < 1e-12 && i.d == -2.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowSpeedCurrent<T> {
+    /// The d current's magnitude at standstill (A, ≥ 0, below the current limit).
+    pub current: T,
+    /// Electrical speed (rad/s, > 0) at which it has faded to zero.
+    pub speed: T,
+    /// Time from a (re)start of the loops to the full current (s, ≥ 0).
+    pub ramp: T,
+}
+
+impl<T: Real> LowSpeedCurrent<T> {
+    /// 1 A below 300 rad/s electrical (570 rpm on 5 pole pairs), brought in over 5 ms. On the built-in
+    /// motor: 2 W of copper loss at standstill; a rotor caught at ±50 rpm is then held within 3.9°
+    /// instead of 8.5° (`sensorless-sim`'s flying-start test, 1 µs dead time). More current would
+    /// help the dead time further but costs robustness to a wrong `Rs` at standstill: its resistive
+    /// drop error grows with the current (at 2 A an `Rs` 20 % high loses the rotor at start-up).
+    pub fn chbeb2009() -> Self {
+        Self { current: T::of(1.0), speed: T::of(300.0), ramp: T::of(0.005) }
+    }
+
+    /// Checks the fields against the current limit `max_current`; the error names the field.
+    ///
+    /// # Errors
+    /// `current` negative, not finite or not below `max_current`; `speed` not finite and positive;
+    /// `ramp` negative or not finite.
+    pub fn validate(&self, max_current: T) -> Result<(), FieldError> {
+        check("current", self.current, |v| v >= T::zero() && v < max_current, "in [0, max_current)")?;
+        positive("speed", self.speed)?;
+        non_negative("ramp", self.ramp)?;
+        Ok(())
+    }
+
+    /// The reference `i` at electrical speed `omega`, `level` (in `[0, 1]`) of the way into the ramp:
+    /// `id` at most `−current·level·(1 − |ω|/speed)`, and `iq` shortened if need be to keep
+    /// `|i| ≤ max_current`.
+    #[inline]
+    pub fn apply(&self, i: Dq<T>, omega: T, max_current: T, level: T) -> Dq<T> {
+        let floor = self.current * level * (T::one() - omega.abs() / self.speed).max(T::zero());
+        if -i.d >= floor {
+            return i;
+        }
+        let id = -floor;
+        let room = (max_current * max_current - id * id).max(T::zero()).sqrt();
+        Dq::new(id, i.q.max(-room).min(room))
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::field_weakening::{FieldWeakeningStatus, OperatingRegion, Weakener};
 use crate::pi::{Pi, PiGains};
-use crate::reference::CurrentReference;
+use crate::reference::{CurrentReference, LowSpeedCurrent};
 use pmsm_model::frames::{AlphaBeta, Dq};
 use pmsm_model::{FieldError, Real};
 
@@ -23,13 +23,19 @@ pub struct SpeedStep<T> {
     pub field_weakening: Option<FieldWeakeningStatus<T>>,
 }
 
-/// Speed PI with current limit and current-reference strategy (and field weakening if configured).
+/// Speed PI with current limit and current-reference strategy (and field weakening and the low-speed
+/// d current if configured).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedController<T> {
     pi: Pi<T>,
     reference: CurrentReference<T>,
     max_current: T,
     weakening: Option<Weakener<T>>,
+    low_speed: Option<LowSpeedCurrent<T>>,
+    /// How far into the low-speed current's ramp (0 after a reset, 1 at the full current).
+    low_speed_level: T,
+    /// The level gained per sample.
+    low_speed_rate: T,
 }
 
 impl<T: Real> SpeedController<T> {
@@ -39,8 +45,29 @@ impl<T: Real> SpeedController<T> {
         max_current: T,
         reference: CurrentReference<T>,
         weakening: Option<Weakener<T>>,
+        low_speed: Option<LowSpeedCurrent<T>>,
     ) -> Result<Self, FieldError> {
-        Ok(Self { pi: Pi::new(gains, ts, -max_current, max_current)?, reference, max_current, weakening })
+        let pi = Pi::new(gains, ts, -max_current, max_current)?;
+        // A ramp shorter than a sample is a step.
+        let low_speed_rate = low_speed.map_or(T::one(), |l| (ts / l.ramp).min(T::one()));
+        Ok(Self {
+            pi,
+            reference,
+            max_current,
+            weakening,
+            low_speed,
+            low_speed_level: T::zero(),
+            low_speed_rate,
+        })
+    }
+
+    /// `i` with the low-speed d current, if configured, at speed `omega`; one sample further into its
+    /// ramp.
+    #[inline]
+    fn floored(&mut self, i: Dq<T>, omega: T) -> Dq<T> {
+        let Some(l) = &self.low_speed else { return i };
+        self.low_speed_level = (self.low_speed_level + self.low_speed_rate).min(T::one());
+        l.apply(i, omega, self.max_current, self.low_speed_level)
     }
 
     /// One sample for the speed reference `speed_ref` and measured speed `omega` (electrical rad/s),
@@ -49,9 +76,10 @@ impl<T: Real> SpeedController<T> {
     #[inline]
     pub fn step(&mut self, speed_ref: T, omega: T) -> SpeedStep<T> {
         let amplitude = self.pi.step(speed_ref - omega);
+        let i_dq_ref = self.floored(self.reference.dq(amplitude), omega);
         SpeedStep {
             amplitude,
-            i_dq_ref: self.reference.dq(amplitude),
+            i_dq_ref,
             current_limited: amplitude.abs() >= self.max_current,
             field_weakening: None,
         }
@@ -75,9 +103,10 @@ impl<T: Real> SpeedController<T> {
         let fw = w.step(is, omega, circle, im, used);
         self.pi.track(e, fw.amplitude);
         let s = fw.status;
+        let i_dq_ref = self.floored(fw.i_dq, omega);
         SpeedStep {
             amplitude: fw.amplitude,
-            i_dq_ref: fw.i_dq,
+            i_dq_ref,
             current_limited: is.abs() >= im
                 || (s.torque_limited && s.region == OperatingRegion::FieldWeakening),
             field_weakening: Some(s),
@@ -124,9 +153,11 @@ impl<T: Real> SpeedController<T> {
         self.max_current
     }
 
-    /// Clears the integrator (and field weakening's voltage trim).
+    /// Clears the integrator (and field weakening's voltage trim), and starts the low-speed current's
+    /// ramp again.
     pub fn reset(&mut self) {
         self.pi.reset();
+        self.low_speed_level = T::zero();
         if let Some(w) = self.weakening.as_mut() {
             w.reset();
         }

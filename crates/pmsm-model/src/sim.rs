@@ -43,6 +43,8 @@ pub struct Simulator<T, M> {
     max_substep: T,
     /// Resistance of each phase when they differ (a fault); `None` while all equal `Rs`.
     phase_resistance: Option<Abc<T>>,
+    /// Largest phase current at the end of an interval since the last [`Simulator::take_peak_current`].
+    peak_current: T,
 }
 
 impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
@@ -68,6 +70,7 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
             x: [psi0.d, psi0.q, T::zero(), T::zero()],
             time: T::zero(),
             max_substep: T::of(DEFAULT_MAX_SUBSTEP),
+            peak_current: T::zero(),
             phase_resistance: None,
         }
     }
@@ -202,6 +205,29 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
     pub fn magnetic_energy(&self) -> T {
         self.magnetics.energy(self.flux_dq())
     }
+    /// The largest absolute phase current since the last call (A), then starts over.
+    ///
+    /// It is taken at the end of every interval of constant voltage: under PWM at every switching
+    /// instant, where the ripple has its extremes, and at the end of every pulse. A current that
+    /// peaks inside one interval (a winding shorted for longer than a quarter of an electrical
+    /// period) is seen only at the interval's end.
+    ///
+    /// ```
+    /// use pmsm_model::frames::Abc;
+    /// use pmsm_model::magnetics::Linear;
+    /// use pmsm_model::params::MotorParams;
+    /// use pmsm_model::sim::{RotorMode, Simulator};
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Locked);
+    /// sim.step_voltages(Abc::new(20.0, -10.0, -10.0), 1e-3); // a pulse...
+    /// sim.step_voltages(Abc::new(0.0, 0.0, 0.0), 40e-3); // ...that has decayed
+    /// assert!(sim.currents().a < 0.01);
+    /// assert!(sim.take_peak_current() > 2.0);
+    /// assert_eq!(sim.take_peak_current(), 0.0);
+    /// ```
+    pub fn take_peak_current(&mut self) -> T {
+        core::mem::replace(&mut self.peak_current, T::zero())
+    }
     /// The raw state `[ψα, ψβ, ω, θ]`.
     pub fn state(&self) -> [T; 4] {
         self.x
@@ -242,6 +268,9 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
         }
         self.x = x;
         self.time = self.time + dt;
+        // Kept out of the integrator's stages: a side effect there stops the compiler inlining them.
+        let i = self.currents();
+        self.peak_current = self.peak_current.max(i.a.abs()).max(i.b.abs()).max(i.c.abs());
     }
 
     /// Applies the inverter switch state `s` from a DC link `vdc` for `dt` seconds.

@@ -250,6 +250,9 @@ impl<T: Scalar> Detection<T> {
 ///         Ok(PhaseCurrents::new(al, -0.5 * al + k * be, -0.5 * al - k * be))
 ///     }
 ///     fn decay(&mut self, _timeout: f64) -> Result<f64, Self::Error> { Ok(50e-6) }
+///     fn short(&mut self, _t: f64) -> Result<PhaseCurrents<f64>, Self::Error> {
+///         Ok(PhaseCurrents::new(0.0, 0.0, 0.0))
+///     }
 /// }
 /// let det = Detector::new(DetectorConfig::default()).unwrap();
 /// let r = det.detect(&mut Analytic { theta: 4.0 }).unwrap();

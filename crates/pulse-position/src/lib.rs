@@ -9,6 +9,9 @@
 //! 2. **Long pulses** (default 300 µs, saturating) decide the magnet polarity, θ̂ or θ̂ + 180°
 //!    ([`PolarityRule`]), with a margin and an ambiguity verdict instead of a guess.
 //!
+//! Before either, [`motion`] tells from short-circuit currents whether the rotor turns at all, and if it
+//! does, its angle and speed (to catch it instead of testing it).
+//!
 //! The [`Detector`] runs the sequence through a [`Probe`], the hardware seam: anything that can apply a
 //! switch state (C1 C2 C3) for a given time and read back the phase currents. With the `sim` feature,
 //! [`sim::SimProbe`] puts the `pmsm-model` simulator behind it. Code that cannot block for the test (a PWM
@@ -29,6 +32,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 mod detector;
+pub mod motion;
 pub mod polarity;
 mod probe;
 pub mod saliency;

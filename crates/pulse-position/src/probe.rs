@@ -2,7 +2,8 @@
 //!
 //! A [`Probe`] applies one active voltage vector for a given time starting from zero current, reports the
 //! phase currents at the end of the pulse (the peak: during a pulse from rest the current rises
-//! monotonically), and then brings the current back to zero before the next pulse. Real inverters and the
+//! monotonically), and then brings the current back to zero before the next pulse. It can also short
+//! the winding (a zero vector) for a given time, which tells whether the rotor turns. Real inverters and the
 //! `pmsm-model` simulator (feature `sim`, [`crate::sim`]) implement it. Errors follow the embedded-hal
 //! pattern: each implementation has its own error type, which exposes a generic [`ProbeErrorKind`].
 
@@ -55,6 +56,10 @@ impl ProbeError for core::convert::Infallible {
 ///         Ok(PhaseCurrents::new(i * c, i * (-0.5 * c + k * s), i * (-0.5 * c - k * s)))
 ///     }
 ///     fn decay(&mut self, _timeout: f64) -> Result<f64, Self::Error> { Ok(30e-6) }
+///     // A stopped rotor: no back-EMF, no current.
+///     fn short(&mut self, _t: f64) -> Result<PhaseCurrents<f64>, Self::Error> {
+///         Ok(PhaseCurrents::new(0.0, 0.0, 0.0))
+///     }
 /// }
 /// let i = Round.pulse(SwitchVector::V011, 30e-6).unwrap();
 /// assert!((SwitchVector::V011.along(i) - 1.0).abs() < 1e-12);
@@ -67,9 +72,15 @@ pub trait Probe<T> {
     /// at the end of the pulse.
     fn pulse(&mut self, vector: SwitchVector, duration: T) -> Result<PhaseCurrents<T>, Self::Error>;
 
-    /// Brings the currents back to zero after a pulse, taking at most `timeout` seconds, and returns the time
-    /// it took (s).
+    /// Brings the currents back to zero after a pulse or a short, taking at most `timeout` seconds, and
+    /// returns the time it took (s).
     fn decay(&mut self, timeout: T) -> Result<T, Self::Error>;
+
+    /// Applies a zero vector (all three legs on the same rail: the winding shorted) for `duration` seconds,
+    /// starting from zero current, and returns the phase currents at its end. A turning rotor's back-EMF
+    /// drives the current; a stopped one drives none. This is how [`crate::motion`] tells whether the rotor
+    /// turns before any pulse is applied.
+    fn short(&mut self, duration: T) -> Result<PhaseCurrents<T>, Self::Error>;
 }
 
 impl<T, P: Probe<T> + ?Sized> Probe<T> for &mut P {
@@ -79,5 +90,8 @@ impl<T, P: Probe<T> + ?Sized> Probe<T> for &mut P {
     }
     fn decay(&mut self, timeout: T) -> Result<T, Self::Error> {
         (**self).decay(timeout)
+    }
+    fn short(&mut self, duration: T) -> Result<PhaseCurrents<T>, Self::Error> {
+        (**self).short(duration)
     }
 }

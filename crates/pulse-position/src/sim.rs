@@ -4,8 +4,9 @@
 //! sensor with noise and ADC — exactly as an inverter would: the pulse is one switch state from the DC link.
 //! The decay after a pulse is active, so that a whole test stays within a few milliseconds: first the
 //! opposite vector until the current along the pulsed axis returns to zero (the fast part, at full voltage),
-//! then a proportional current regulator on period-averaged voltages, limited to the inverter's linear
-//! range `Vdc/√3`, drives the remaining current (the part across the pulsed axis) below a tolerance.
+//! then a current regulator on period-averaged voltages (proportional, with an integral that learns the
+//! back-EMF of a creeping rotor), limited to the inverter's linear range `Vdc/√3`, drives the remaining
+//! current (the part across the pulsed axis) below a tolerance.
 
 use crate::{PhaseCurrents, Probe, ProbeError, ProbeErrorKind, SwitchVector};
 use pmsm_model::Real;
@@ -74,6 +75,9 @@ pub struct SimProbe<T: Real, M> {
     dc_voltage: T,
     sensor: Option<CurrentSensor<T>>,
     last: Option<SwitchVector>,
+    /// Whether the last operation was a short: its decay must hold the current at zero against a
+    /// turning rotor's back-EMF.
+    shorted: bool,
     step: T,
     tolerance: T,
     gain: T,
@@ -87,7 +91,16 @@ impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
     /// 0.1 mA.
     pub fn new(sim: Simulator<T, M>, dc_voltage: T) -> Self {
         let gain = sim.params().ld() / T::of(3e-6);
-        Self { sim, dc_voltage, sensor: None, last: None, step: T::of(1e-6), tolerance: T::of(1e-4), gain }
+        Self {
+            sim,
+            dc_voltage,
+            sensor: None,
+            last: None,
+            shorted: false,
+            step: T::of(1e-6),
+            tolerance: T::of(1e-4),
+            gain,
+        }
     }
 
     /// Reads the currents through `sensor` (noise, offset, gain, ADC) instead of exactly.
@@ -128,6 +141,46 @@ impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
     fn state(v: SwitchVector) -> SwitchState {
         SwitchState::from_bits(v.bits())
     }
+
+    /// Holds the phase currents at zero for `duration` seconds, as an inverter with its gates off does for
+    /// a rotor whose line back-EMF stays below the DC link (the diodes then never conduct): a current
+    /// regulator at the probe's step, proportional with an integral that learns the back-EMF, limited to
+    /// the linear range `Vdc/√3`.
+    pub fn hold_off(&mut self, duration: T) {
+        let end = self.sim.time() + duration;
+        let mut emf = AlphaBeta::new(T::zero(), T::zero());
+        while end - self.sim.time() > T::of(1e-12) {
+            let h = self.step.min(end - self.sim.time());
+            self.regulate_to_zero(&mut emf, h);
+        }
+    }
+
+    /// One step `h` of the zero-current regulator; `emf` is its integral state (V).
+    fn regulate_to_zero(&mut self, emf: &mut AlphaBeta<T>, h: T) {
+        let v_max = self.dc_voltage / T::of(3.0).sqrt();
+        let i_ab = self.sim.currents_alpha_beta();
+        // Integral gain for a double pole at the proportional loop's bandwidth (gain / L).
+        let ki = self.gain * self.gain / (T::of(4.0) * self.sim.params().ld());
+        *emf = AlphaBeta::new(emf.alpha - ki * h * i_ab.alpha, emf.beta - ki * h * i_ab.beta);
+        let mut v = AlphaBeta::new(emf.alpha - self.gain * i_ab.alpha, emf.beta - self.gain * i_ab.beta);
+        let n = v.norm();
+        if n > v_max {
+            v = AlphaBeta::new(v.alpha * v_max / n, v.beta * v_max / n);
+        }
+        self.sim.step_voltages(v.to_abc(), h);
+    }
+}
+
+impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
+    /// The phase currents through the sensor, if any.
+    fn read(&mut self) -> PhaseCurrents<T> {
+        let i = self.sim.currents();
+        let m = match self.sensor.as_mut() {
+            Some(s) => s.measure(i),
+            None => i,
+        };
+        PhaseCurrents::new(m.a, m.b, m.c)
+    }
 }
 
 fn check<T: Real>(t: T) -> Result<(), SimProbeError> {
@@ -149,18 +202,39 @@ impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
         check(duration)?;
         self.sim.step_switch_state(Self::state(vector), self.dc_voltage, duration);
         self.last = Some(vector);
-        let i = self.sim.currents();
-        let m = match self.sensor.as_mut() {
-            Some(s) => s.measure(i),
-            None => i,
-        };
-        Ok(PhaseCurrents::new(m.a, m.b, m.c))
+        self.shorted = false;
+        Ok(self.read())
+    }
+
+    fn short(&mut self, duration: T) -> Result<PhaseCurrents<T>, SimProbeError> {
+        check(duration)?;
+        self.sim.step_switch_state(SwitchState::S000, self.dc_voltage, duration);
+        self.last = None;
+        self.shorted = true;
+        Ok(self.read())
     }
 
     fn decay(&mut self, timeout: T) -> Result<T, SimProbeError> {
         check(timeout)?;
         let start = self.sim.time();
         let elapsed = |sim: &Simulator<T, M>| sim.time() - start;
+        if core::mem::take(&mut self.shorted) {
+            // A turning rotor keeps driving current: regulate it to zero with the back-EMF learnt. The
+            // integral lags a rotating back-EMF by a few mA at speed, a thousandth of what the next short
+            // reads, so the tolerance is at least 5 mA here.
+            let mut emf = AlphaBeta::new(T::zero(), T::zero());
+            let tolerance = self.tolerance.max(T::of(5e-3));
+            loop {
+                let i = self.sim.currents();
+                if max_abs(i) < tolerance && elapsed(&self.sim) > T::zero() {
+                    return Ok(elapsed(&self.sim));
+                }
+                if elapsed(&self.sim) >= timeout {
+                    return Err(SimProbeError::DecayTimeout { residual: max_abs(i).to_f64() });
+                }
+                self.regulate_to_zero(&mut emf, self.step);
+            }
+        }
         if let Some(v) = self.last.take() {
             let back = Self::state(v.opposite());
             while elapsed(&self.sim) < timeout {
@@ -171,7 +245,9 @@ impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
                 self.sim.step_switch_state(back, self.dc_voltage, self.step);
             }
         }
-        let v_max = self.dc_voltage / T::of(3.0).sqrt();
+        // The integral learns the back-EMF of a rotor that creeps (below the motion check's rest speed),
+        // which a proportional regulator alone would leave as a residual above the tolerance.
+        let mut emf = AlphaBeta::new(T::zero(), T::zero());
         loop {
             let i = self.sim.currents();
             if max_abs(i) < self.tolerance {
@@ -180,13 +256,7 @@ impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
             if elapsed(&self.sim) >= timeout {
                 return Err(SimProbeError::DecayTimeout { residual: max_abs(i).to_f64() });
             }
-            let i_ab = self.sim.currents_alpha_beta();
-            let mut v = AlphaBeta::new(-self.gain * i_ab.alpha, -self.gain * i_ab.beta);
-            let n = v.norm();
-            if n > v_max {
-                v = AlphaBeta::new(v.alpha * v_max / n, v.beta * v_max / n);
-            }
-            self.sim.step_voltages(v.to_abc(), self.step);
+            self.regulate_to_zero(&mut emf, self.step);
         }
     }
 }

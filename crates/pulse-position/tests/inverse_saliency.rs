@@ -21,7 +21,8 @@ fn inverse(theta: f64) -> SimProbe<f64, SaturatingD<f64>> {
 
 #[test]
 fn told_the_saliency_is_inverse_the_detector_finds_the_d_axis_and_the_polarity() {
-    let told = Detector::new(DetectorConfig { saliency: Saliency::DAboveQ, ..DetectorConfig::default() }).unwrap();
+    let told =
+        Detector::new(DetectorConfig { saliency: Saliency::DAboveQ, ..DetectorConfig::default() }).unwrap();
     let naive = Detector::new(DetectorConfig::default()).unwrap();
     let (mut worst, mut naive_best) = (0.0f64, f64::INFINITY);
     for k in 0..24 {
@@ -37,7 +38,9 @@ fn told_the_saliency_is_inverse_the_detector_finds_the_d_axis_and_the_polarity()
         let l = d.inductances(316.0, 1.4).unwrap();
         assert!(l.ld > l.lq, "{l:?}");
     }
-    println!("inverse saliency: worst error {worst:.2}° when told, untold at least {naive_best:.1}° off (mod 180°)");
+    println!(
+        "inverse saliency: worst error {worst:.2}° when told, untold at least {naive_best:.1}° off (mod 180°)"
+    );
     assert!(worst < 5.0, "{worst}°");
     assert!(naive_best > 80.0, "{naive_best}°");
 }

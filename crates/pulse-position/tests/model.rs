@@ -189,6 +189,9 @@ impl Probe<f64> for Faulty {
     fn decay(&mut self, timeout: f64) -> Result<f64, GateFault> {
         self.inner.decay(timeout).map_err(|_| GateFault)
     }
+    fn short(&mut self, duration: f64) -> Result<PhaseCurrents<f64>, GateFault> {
+        self.inner.short(duration).map_err(|_| GateFault)
+    }
 }
 
 fn faulty(gain: f64, fail_on: Option<SwitchVector>) -> Faulty {

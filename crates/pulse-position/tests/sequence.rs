@@ -87,6 +87,9 @@ impl Probe<f64> for Analytic {
     fn decay(&mut self, _timeout: f64) -> Result<f64, Infallible> {
         Ok(40e-6 + 1e-7 * f64::from(self.pulses % 7))
     }
+    fn short(&mut self, _duration: f64) -> Result<PhaseCurrents<f64>, Infallible> {
+        Ok(PhaseCurrents::new(0.0, 0.0, 0.0))
+    }
 }
 
 /// A probe in front of another that records each request it serves and can corrupt one read-back: the
@@ -122,6 +125,9 @@ impl<T: Scalar, P: Probe<T>> Probe<T> for Bench<P, T> {
             last.decay_timeout = timeout;
         }
         self.inner.decay(timeout)
+    }
+    fn short(&mut self, duration: T) -> Result<PhaseCurrents<T>, P::Error> {
+        self.inner.short(duration)
     }
 }
 

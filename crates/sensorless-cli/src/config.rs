@@ -10,7 +10,7 @@ use crate::keys::{self, KEYS, MAX_PROFILE_ENTRIES, Rule};
 use crate::source::{ConfigError, Origins};
 use crate::work::{self, Work};
 use clap::ValueEnum;
-use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
+use foc_controller::{CurrentStrategy, FocConfig, LowSpeedCurrent, Machine, Tuning};
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
@@ -247,6 +247,9 @@ pub(crate) struct ControllerSection {
     pub(crate) modulation_limit: f64,
     pub(crate) commission_resistance: bool,
     pub(crate) dead_time_band: f64,
+    pub(crate) low_speed_current: f64,
+    /// `None`: the library's speed (300 rad/s electrical).
+    pub(crate) low_speed_rpm: Option<f64>,
 }
 
 impl Default for ControllerSection {
@@ -261,6 +264,8 @@ impl Default for ControllerSection {
             modulation_limit: foc.modulation_limit,
             commission_resistance: false,
             dead_time_band: sensorless_sim::DEAD_TIME_BAND,
+            low_speed_current: LowSpeedCurrent::<f64>::chbeb2009().current,
+            low_speed_rpm: None,
         }
     }
 }
@@ -322,6 +327,9 @@ pub(crate) enum Preset {
     Reversal,
     Mismatch,
     LowSpeed,
+    FlyingStart,
+    Windmill,
+    TripRestart,
 }
 
 impl Preset {
@@ -345,6 +353,7 @@ pub(crate) struct ScenarioSection {
     pub(crate) preset: Preset,
     pub(crate) duration: Option<f64>,
     pub(crate) initial_angle_deg: Option<f64>,
+    pub(crate) initial_speed_rpm: Option<f64>,
     /// `[time s, rpm]` entries; lists rather than pairs so that an entry of another length is reported
     /// instead of being cut to two.
     pub(crate) speed_profile: Option<Vec<Vec<f64>>>,
@@ -589,6 +598,12 @@ impl Config {
         });
         foc.angle_advance = c.angle_advance;
         foc.modulation_limit = c.modulation_limit;
+        let rpm_to_electrical = |rpm: f64| rpm * std::f64::consts::PI / 30.0 * f64::from(m.pole_pairs);
+        foc.low_speed_current = (c.low_speed_current > 0.0).then(|| LowSpeedCurrent {
+            current: c.low_speed_current,
+            speed: c.low_speed_rpm.map_or(LowSpeedCurrent::chbeb2009().speed, rpm_to_electrical),
+            ..LowSpeedCurrent::chbeb2009()
+        });
         let p = &self.pulse_test;
         let detector = DetectorConfig {
             short_pulse: p.short_pulse,
@@ -688,6 +703,9 @@ impl Config {
         if let Some(a) = sc.initial_angle_deg {
             s.initial_angle = a.to_radians();
         }
+        if let Some(n) = sc.initial_speed_rpm {
+            s.initial_speed_rpm = n;
+        }
         if let Some(p) = &sc.speed_profile {
             s.speed_profile = p.iter().map(|e| (e[0], e[1])).collect();
         }
@@ -742,6 +760,7 @@ impl Config {
                 initial_angle_deg: Some(
                     self.scenario.initial_angle_deg.unwrap_or(scenario.initial_angle.to_degrees()),
                 ),
+                initial_speed_rpm: Some(scenario.initial_speed_rpm),
                 speed_profile: Some(scenario.speed_profile.iter().map(|&(t, n)| vec![t, n]).collect()),
                 load_steps: Some(
                     scenario
@@ -757,6 +776,13 @@ impl Config {
                         .collect(),
                 ),
                 ekf_mismatch: Some(MismatchSection { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq }),
+            },
+            controller: ControllerSection {
+                // The file's rpm as written, so that reading the output back gives the same rad/s.
+                low_speed_rpm: self.controller.low_speed_rpm.or(foc
+                    .low_speed_current
+                    .map(|l| l.speed * 30.0 / std::f64::consts::PI / drive.motor.np())),
+                ..self.controller.clone()
             },
             ..self.clone()
         }

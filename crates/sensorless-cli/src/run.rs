@@ -6,7 +6,9 @@ use crate::output::{Staging, polarity_name};
 use crate::plot::{Series, line_chart};
 use crate::work::Work;
 use sensorless_drive::PhaseKind;
-use sensorless_sim::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};
+use sensorless_sim::{
+    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace,
+};
 use serde::Serialize;
 
 /// The files `run` writes into its output directory.
@@ -50,6 +52,7 @@ impl Outcome {
 struct DetectionJson {
     t: f64,
     true_angle_deg: f64,
+    speed_rpm: f64,
     angle_mod_180_deg: f64,
     angle_deg: Option<f64>,
     error_deg: Option<f64>,
@@ -66,6 +69,7 @@ impl From<&DetectionSummary> for DetectionJson {
         Self {
             t: d.t,
             true_angle_deg: d.true_angle.to_degrees(),
+            speed_rpm: d.speed_rpm,
             angle_mod_180_deg: d.angle_mod_pi.to_degrees(),
             angle_deg: d.angle.map(f64::to_degrees),
             error_deg: d.error_deg,
@@ -97,6 +101,27 @@ impl From<&CommissioningSummary> for CommissioningJson {
             model_rs_before_ohm: c.model_rs,
             duration_ms: c.duration * 1e3,
             rotor_movement_mech_deg: c.rotor_movement_mech_deg,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct CatchJson {
+    t: f64,
+    verdict: &'static str,
+    speed_rpm: f64,
+    speed_found_rpm: Option<f64>,
+    angle_error_deg: Option<f64>,
+}
+
+impl From<&CatchSummary> for CatchJson {
+    fn from(c: &CatchSummary) -> Self {
+        Self {
+            t: c.t,
+            verdict: c.verdict,
+            speed_rpm: c.speed_rpm,
+            speed_found_rpm: c.speed_found_rpm,
+            angle_error_deg: c.angle_error_deg,
         }
     }
 }
@@ -144,10 +169,12 @@ pub(crate) struct SummaryJson<'a> {
     max_backward_mech_deg: f64,
     backward_travel_mech_deg: f64,
     backward_before_fault_mech_deg: f64,
+    peak_phase_current_a: f64,
     final_speed_rpm: f64,
     final_speed_hat_rpm: f64,
     nis_mean: Option<f64>,
     final_phase: String,
+    catches: Vec<CatchJson>,
     detections: Vec<DetectionJson>,
     commissionings: Vec<CommissioningJson>,
     faults: Vec<FaultJson>,
@@ -182,10 +209,12 @@ pub(crate) fn summary<'a>(v: &'a Validated, trace: &Trace) -> SummaryJson<'a> {
         max_backward_mech_deg: s.max_backward_mech_deg,
         backward_travel_mech_deg: s.backward_travel_mech_deg,
         backward_before_fault_mech_deg: s.backward_before_fault_mech_deg,
+        peak_phase_current_a: s.peak_current,
         final_speed_rpm: s.final_speed_rpm,
         final_speed_hat_rpm: s.final_speed_hat_rpm,
         nis_mean: s.nis_mean,
         final_phase: s.final_phase.name().to_string(),
+        catches: s.catches.iter().map(CatchJson::from).collect(),
         detections: s.detections.iter().map(DetectionJson::from).collect(),
         commissionings: s.commissionings.iter().map(CommissioningJson::from).collect(),
         faults: s.faults.iter().map(FaultJson::from).collect(),
@@ -199,12 +228,12 @@ fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
     let mut w = staging.create("trace.csv")?;
     w.write(
         "t,phase,theta_deg,theta_hat_deg,angle_error_deg,speed_rpm,speed_hat_rpm,speed_ref_rpm,\
-         i_alpha,i_beta,i_alpha_meas,i_beta_meas,i_d,i_q,i_d_meas,i_q_meas,i_d_ref,i_q_ref,\
+         i_alpha,i_beta,i_peak,i_alpha_meas,i_beta_meas,i_d,i_q,i_d_meas,i_q_meas,i_d_ref,i_q_ref,\
          v_alpha,v_beta,duty_a,duty_b,duty_c,nis,torque,load_torque\n",
     )?;
     for r in records {
         w.write(&format!(
-            "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
+            "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
              {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5}\n",
             r.t,
             r.phase.name(),
@@ -216,6 +245,7 @@ fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
             r.speed_ref_rpm,
             r.i_alpha,
             r.i_beta,
+            r.i_peak,
             r.i_alpha_meas,
             r.i_beta_meas,
             r.i_d,

@@ -78,9 +78,10 @@ fn run_prints_one_json_document_and_writes_the_outputs() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-    // One row per control period once the ≈ 12 ms pulse test is over: (80 − 12) ms / 500 µs ≈ 136.
+    // One row per control period once the motion check (≈ 10 ms of shorts at rest) and the ≈ 12 ms
+    // pulse test are over: (80 − 22) ms / 500 µs ≈ 116.
     let rows = csv.lines().count() - 1;
-    assert!((130..=142).contains(&rows), "{rows} rows");
+    assert!((110..=122).contains(&rows), "{rows} rows");
     assert!(csv.contains(",run,"), "no closed-loop row");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -187,13 +187,14 @@ where
                 Command::Resync => board.resync(),
                 Command::Switching => Ok(()),
                 Command::Pulse(request) => {
-                    let response = pulse(board, request.vector, request.duration, request.decay_timeout);
-                    let elapsed = match response {
-                        PulseResponse::Applied { decay_time, .. } => request.duration + decay_time,
-                        PulseResponse::Failed(_) => request.duration,
-                    };
-                    let m = board.measure().map_err(ServiceError::PowerStage)?;
-                    sample = self.sample_of(m, elapsed, Some(response));
+                    let (duration, timeout) = (request.duration, request.decay_timeout);
+                    let response = apply(board, |b| b.pulse(request.vector, duration), timeout);
+                    sample = self.answer(board, duration, response)?;
+                    continue;
+                }
+                Command::Short { duration, decay_timeout } => {
+                    let response = apply(board, |b| b.short(duration), decay_timeout);
+                    sample = self.answer(board, duration, response)?;
                     continue;
                 }
             };
@@ -205,16 +206,30 @@ where
     fn sample_of(&self, m: Measurement<T>, dt: T, pulse: Option<PulseResponse<T>>) -> Sample<T> {
         Sample { currents: m.currents, dc_voltage: m.dc_voltage, dt, pulse, fault_input: m.fault_input }
     }
+
+    /// The sample that answers a pulse or short of `duration` with `response`, taken at once.
+    fn answer<B: PowerStage<T>>(
+        &self,
+        board: &mut B,
+        duration: T,
+        response: PulseResponse<T>,
+    ) -> Result<Sample<T>, ServiceError<B::Error>> {
+        let elapsed = match response {
+            PulseResponse::Applied { decay_time, .. } => duration + decay_time,
+            PulseResponse::Failed(_) => duration,
+        };
+        let m = board.measure().map_err(ServiceError::PowerStage)?;
+        Ok(self.sample_of(m, elapsed, Some(response)))
+    }
 }
 
-/// One pulse and its decay through the board's probe.
-fn pulse<T: Scalar, P: Probe<T>>(
+/// One pulse or short (`apply`) and the decay after it through the board's probe.
+fn apply<T: Scalar, P: Probe<T>>(
     probe: &mut P,
-    vector: pulse_position::SwitchVector,
-    duration: T,
+    apply: impl FnOnce(&mut P) -> Result<pulse_position::PhaseCurrents<T>, P::Error>,
     timeout: T,
 ) -> PulseResponse<T> {
-    let peak = match probe.pulse(vector, duration) {
+    let peak = match apply(probe) {
         Ok(i) => Abc::new(i.a, i.b, i.c),
         Err(e) => return PulseResponse::Failed(e.kind()),
     };

@@ -2,33 +2,42 @@
 //! stage and a status out.
 //!
 //! ```text
-//!            last pulse answered,                      measured           seed, then the
-//!            polarity decided      [commission set]    (or not set)       first loop step
-//!  Detect ─────────────────────▶ Commission ──────────────────▶ Seed ─────────────────▶ Run
-//!    ▲  │ detection failed,          │ measurement failed                                  │
-//!    │  │ polarity ambiguous         ▼                                                     │
-//!    │  └──────────────────────▶ Fault{reason} ◀──── overcurrent, divergence, bad sample ──┘
-//!    │                               │
-//!    └─ at standstill for the ───────┘
-//!       restart delay (policy)
+//!          ┌── too slow to catch: brake (short or coast), then look again ──┐
+//!          ▼                                                                 │
+//!  ──▶ Catch ── turning: angle and speed from two shorts ──────────────┐    │
+//!        │ └────────────────────────────────────────────────────────────┼────┘
+//!        │ at rest                                                      ▼
+//!        ▼      last pulse answered,                       measured         seed, then the
+//!      Detect ─ polarity decided ─▶ Commission ─────────────▶ Seed ────── first loop step ──▶ Run
+//!        │ detection failed,        [if set]  │ failed                                         │
+//!        │ polarity ambiguous                 ▼                                                │
+//!        └───────────────────────────▶ Fault{reason} ◀── overcurrent, divergence, overload, ──┘
+//!                                             │           sensor, bad sample
+//!                 back to Catch after the ────┘
+//!                 restart delay (policy)
 //! ```
 //!
 //! Every phase is one arm of [`Drive::step`]; what each phase holds lives in the private `Phase` enum
 //! below, so a transition can only carry the data the next phase needs.
 //!
+//! - **Catch** (if configured, [`DriveSettings::catch`]) shorts the winding briefly
+//!   ([`Command::Short`]): a stopped rotor drives no current and the pulse test follows; a turning one
+//!   is read from two shorts ([`pulse_position::motion`]) and seeded with its angle and speed, so no
+//!   pulse test ever runs on it; one too slow to read is braked and looked at again.
 //! - **Detect** issues the pulse test one pulse at a time ([`Command::Pulse`]); each answer comes back
 //!   in the next [`Sample::pulse`]. When the test ends the drive asks the board to
 //!   [`resync`](Command::Resync) its PWM carrier, since the pulses left it anywhere in its period.
 //! - **Commission** (if configured) holds ±I along the detected d axis and measures `Rs`
 //!   ([`crate::commission`]), then hands it to the estimator.
-//! - **Seed** starts the estimator at the detected angle; the same call already runs the loop.
+//! - **Seed** starts the estimator at the detected (or caught) angle; the same call already runs the
+//!   loop.
 //! - **Run**, every `Ts`: sample checks and overcurrent → estimator update with the voltage applied over
 //!   the period that just ended → divergence monitor → FOC on the estimated angle and speed →
 //!   [`Command::Duties`] (or [`Command::Switching`] for a controller that decides switch states itself,
-//!   driven by [`Drive::tick`] between samples).
-//! - **Fault** holds zero voltage (all legs at 50 %, the winding shorted on average); the step at which
-//!   the rotor has stood still for the policy's delay returns to Detect (still holding zero voltage for
-//!   the coming period), and the next step begins the pulse test.
+//!   driven by [`Drive::tick`] between samples) → overload check.
+//! - **Fault** turns the gates off; after the restart policy's delay the drive goes back to the catch,
+//!   whatever the rotor does. Without the catch it holds zero voltage (all legs at 50 %, the winding
+//!   shorted) and restarts with the pulse test once the rotor stands still.
 //!
 //! The step is generic over `f32`/`f64`, allocation-free, and reads nothing a board cannot measure.
 
@@ -40,6 +49,7 @@ use num_traits::Float;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
 use pmsm_model::inverter::SwitchState;
 use pmsm_model::params::MotorSpec;
+use pulse_position::motion::{Motion, MotionCheck, MotionStep, ShortCircuit};
 use pulse_position::{Detection, DetectionSequence, Detector, PhaseCurrents, ProbeErrorKind, SequenceStep};
 
 use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
@@ -50,7 +60,7 @@ use crate::model::{PmsmModel, Scalar};
 use crate::protection::{
     Divergence, MotionMonitor, SensorMonitor, StandstillWait, current_fault, sample_fault,
 };
-use crate::settings::DriveSettings;
+use crate::settings::{CatchSettings, DriveSettings};
 
 /// The drive's default estimator: the 4-state salient-PMSM EKF.
 pub type DefaultEstimator<T> = EkfEstimator<T, PmsmModel<T>, 4>;
@@ -62,23 +72,24 @@ pub struct Sample<T> {
     pub currents: Abc<T>,
     /// DC-link voltage (V).
     pub dc_voltage: T,
-    /// Time since the previous call (s): `Ts` in normal operation, the pulse and its decay after a
-    /// [`Command::Pulse`].
+    /// Time since the previous call (s, `≥ 0`): `Ts` in normal operation, the pulse and its decay after
+    /// a [`Command::Pulse`], what the carrier restart took after a [`Command::Resync`].
     pub dt: T,
-    /// The answer to the last [`Command::Pulse`]; `None` otherwise.
+    /// The answer to the last [`Command::Pulse`] or [`Command::Short`]; `None` otherwise.
     pub pulse: Option<PulseResponse<T>>,
     /// Whether the power stage's fault input (gate-driver trip) is active.
     pub fault_input: bool,
 }
 
-/// How the board answered a [`Command::Pulse`].
+/// How the board answered a [`Command::Pulse`] or a [`Command::Short`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PulseResponse<T> {
-    /// The pulse was applied: the phase currents at its end, and how long the decay took (s).
+    /// The pulse was applied: the phase currents at its end, and the time from its end to this call
+    /// (s): the decay, and any wait for the next sampling instant.
     Applied {
         /// Phase currents at the end of the pulse (A).
         peak: Abc<T>,
-        /// Time the current took to return to zero (s).
+        /// Time from the end of the pulse to this call (s).
         decay_time: T,
     },
     /// The board could not apply the pulse or bring the current back to zero.
@@ -100,8 +111,18 @@ pub enum Command<T> {
     /// current back to zero within `decay_timeout`, then call [`Drive::step`] with the
     /// [`PulseResponse`]. A call without the response repeats the request.
     Pulse(PulseRequest<T>),
-    /// The pulse test is over: hold zero voltage and call again at the next sampling instant of the
-    /// restarted PWM carrier (the pulses left it anywhere in its period).
+    /// Short the winding (a zero vector) for `duration` from zero current, read the phase currents at
+    /// its end, bring the current back to zero within `decay_timeout` (gates off), then call
+    /// [`Drive::step`] with the [`PulseResponse`] — as for a pulse. The motion check before any pulse
+    /// test.
+    Short {
+        /// How long to short the winding (s).
+        duration: T,
+        /// The longest the decay may take (s).
+        decay_timeout: T,
+    },
+    /// The pulse test or the motion check is over: keep the gates off and call again at the next
+    /// sampling instant of the restarted PWM carrier (the pulses left it anywhere in its period).
     Resync,
     /// Turn the gates off (the power stage's fault input is active).
     Disable,
@@ -112,6 +133,14 @@ impl<T: Scalar> Command<T> {
     pub fn zero_voltage() -> Self {
         let h = T::of(0.5);
         Command::Duties(Abc::new(h, h, h))
+    }
+
+    /// All three legs at 0 %: every lower switch on, the winding shorted without switching. Unlike
+    /// [`zero_voltage`](Self::zero_voltage) no dead time distorts it: at 50 % each edge's dead time
+    /// opposes the current with `Vdc·td·fc` (1.6 V on the built-in drive), more than a slow rotor's
+    /// back-EMF, so the short-circuit current that brakes the rotor would hardly flow.
+    pub fn short_circuit() -> Self {
+        Command::Duties(Abc::new(T::zero(), T::zero(), T::zero()))
     }
 
     /// The duties, if this command holds duties.
@@ -132,6 +161,8 @@ pub enum Event<T> {
     Commissioned(ResistanceEstimate<T>),
     /// The estimator was seeded.
     Seeded(Seed<T>),
+    /// The motion check found what the rotor does.
+    Motion(Motion<T>),
     /// The drive left the fault phase; the next step begins a new pulse test.
     Restarted,
 }
@@ -171,19 +202,39 @@ pub struct Output<T> {
 /// The state of each phase: only what that phase needs.
 #[derive(Debug, Clone, Copy)]
 enum Phase<T: Scalar> {
-    Detect { test: DetectionSequence<T>, issued: bool },
+    /// The motion check: its sequence, the time since it began (`None` before its first call), and
+    /// whether a short is out.
+    Catch {
+        check: MotionCheck<T>,
+        elapsed: Option<T>,
+        issued: bool,
+    },
+    /// A rotor too slow to catch: shorted (or coasting) for `remaining` seconds, then a new check.
+    Brake {
+        remaining: T,
+        short: bool,
+    },
+    Detect {
+        test: DetectionSequence<T>,
+        issued: bool,
+    },
     Commission(ResistanceMeasurement<T>),
-    Seed(Seed<T>),
+    /// The seed, and the time since its angle held (s): a caught rotor has turned by ω times that.
+    Seed(Seed<T>, T),
     Run,
-    Fault { reason: FaultReason<T>, wait: StandstillWait<T> },
+    Fault {
+        reason: FaultReason<T>,
+        wait: StandstillWait<T>,
+    },
 }
 
 impl<T: Scalar> Phase<T> {
     fn kind(&self) -> PhaseKind {
         match self {
+            Phase::Catch { .. } | Phase::Brake { .. } => PhaseKind::Catch,
             Phase::Detect { .. } => PhaseKind::Detect,
             Phase::Commission(_) => PhaseKind::Commission,
-            Phase::Seed(_) => PhaseKind::Seed,
+            Phase::Seed(..) => PhaseKind::Seed,
             Phase::Run => PhaseKind::Run,
             Phase::Fault { .. } => PhaseKind::Fault,
         }
@@ -198,7 +249,7 @@ impl<T: Scalar> Phase<T> {
 /// use sensorless_drive::{Command, Drive, DriveSettings, PhaseKind, Sample};
 ///
 /// let mut drive = Drive::new(DriveSettings::<f64>::chbeb2009())?;
-/// assert_eq!(drive.phase(), PhaseKind::Detect);
+/// assert_eq!(drive.phase(), PhaseKind::Catch);
 /// drive.seed(0.3, 0.05)?; // angle known from elsewhere (the pulse test, an encoder)
 /// drive.set_speed_reference(100.0);
 /// let sample = Sample { currents: Abc::new(0.0, 0.0, 0.0), dc_voltage: 316.0, dt: 500e-6, ..Sample::default() };
@@ -212,6 +263,8 @@ impl<T: Scalar> Phase<T> {
 pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     settings: DriveSettings<T>,
     detector: Detector<T>,
+    /// The catch's settings with the drive's sensor noise, and the short-circuit model of the motor.
+    catch: Option<(CatchSettings<T>, ShortCircuit<T>)>,
     estimator: E,
     foc: FocController<T, C>,
     divergence: Divergence<T>,
@@ -257,9 +310,14 @@ where
         settings.validate()?;
         let detector = Detector::new(settings.detector).map_err(|e| e.within("detector"))?;
         let divergence = Divergence::new(settings.monitor.nis_limit)?;
-        Ok(Self {
+        let catch = settings.catch.map(|mut c| {
+            c.motion.noise_rms = settings.sensor.noise_rms;
+            (c, ShortCircuit::new(&settings.motor))
+        });
+        let mut drive = Self {
             settings,
             detector,
+            catch,
             estimator,
             foc,
             divergence,
@@ -271,7 +329,9 @@ where
             driving: false,
             restarts: 0,
             detection: None,
-        })
+        };
+        drive.begin_start();
+        Ok(drive)
     }
 
     /// The current phase.
@@ -336,10 +396,10 @@ where
     /// As [`seed`](Self::seed).
     pub fn seed_running(&mut self, angle: T, sigma: T, omega: T) -> Result<(), DriveError> {
         match self.phase {
-            Phase::Detect { issued: false, .. } => {}
+            Phase::Detect { issued: false, .. } | Phase::Catch { elapsed: None, .. } => {}
             _ => return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() }),
         }
-        self.start(Seed { angle, sigma, omega }).map_err(|_| {
+        self.start(Seed { angle, sigma, omega, speed_sigma: None }).map_err(|_| {
             DriveError::Config(pmsm_model::FieldError::new("seed.angle", angle.to_f64(), "finite"))
         })
     }
@@ -353,7 +413,7 @@ where
         if self.phase.kind() != PhaseKind::Fault {
             return Err(DriveError::Phase { operation: "restart", phase: self.phase.kind() });
         }
-        self.begin_detection();
+        self.begin_start();
         Ok(())
     }
 
@@ -382,12 +442,19 @@ where
             return self.output(Command::Disable, None, self.idle_telemetry(i_ab));
         }
         match self.phase {
+            Phase::Catch { .. } => self.catch_step(s),
+            Phase::Brake { .. } => self.brake_step(s, i_ab),
             Phase::Detect { .. } => self.detect_step(s),
             Phase::Commission(_) => self.commission_step(s, i_ab),
-            Phase::Seed(seed) => match self.start(seed) {
-                Ok(()) => self.run_step(s, i_ab, Some(Event::Seeded(seed))),
-                Err(kind) => self.fault_now(FaultReason::Estimator(kind), i_ab),
-            },
+            Phase::Seed(seed, age) => {
+                // A caught rotor has turned since its angle was read.
+                let angle = seed.angle + seed.omega * (age + s.dt);
+                let seed = Seed { angle: pmsm_model::frames::wrap_2pi(angle), ..seed };
+                match self.start(seed) {
+                    Ok(()) => self.run_step(s, i_ab, Some(Event::Seeded(seed))),
+                    Err(kind) => self.fault_now(FaultReason::Estimator(kind), i_ab),
+                }
+            }
             Phase::Run => self.run_step(s, i_ab, None),
             Phase::Fault { .. } => self.fault_step(s, i_ab),
         }
@@ -411,6 +478,99 @@ where
                 Some(SwitchState::S000)
             }
         }
+    }
+
+    /// A new start: the motion check when configured, the pulse test otherwise.
+    fn begin_start(&mut self) {
+        match self.catch {
+            Some((c, model)) => match MotionCheck::new(c.motion, model) {
+                Ok(check) => self.phase = Phase::Catch { check, elapsed: None, issued: false },
+                // Validated at construction.
+                Err(_) => self.begin_detection(),
+            },
+            None => self.begin_detection(),
+        }
+    }
+
+    fn catch_step(&mut self, s: &Sample<T>) -> Output<T> {
+        let Phase::Catch { check, elapsed, issued } = &mut self.phase else { unreachable!() };
+        let telemetry = Telemetry { i_ab: s.currents.to_alpha_beta(), ..Telemetry::default() };
+        let now = elapsed.map_or(T::zero(), |t| t + s.dt);
+        *elapsed = Some(now);
+        match (s.pulse, *issued) {
+            (Some(PulseResponse::Applied { peak, decay_time }), true) => {
+                *issued = false;
+                let peak = PhaseCurrents::new(peak.a, peak.b, peak.c);
+                if let MotionStep::Done(m) = check.respond(peak, now - decay_time) {
+                    return self.after_motion(m, now, s);
+                }
+            }
+            (Some(PulseResponse::Failed(kind)), true) => {
+                let reason = FaultReason::Catch(kind);
+                self.phase = Phase::Fault { reason, wait: StandstillWait::new() };
+                return self.output(Command::Disable, None, telemetry);
+            }
+            _ => {}
+        }
+        let Some(r) = check.pending() else { unreachable!() };
+        // The short starts now and ends `duration` later; until that may be its spacing, wait.
+        let command = if now + r.duration >= r.not_before {
+            *issued = true;
+            Command::Short { duration: r.duration, decay_timeout: r.decay_timeout }
+        } else {
+            Command::Disable
+        };
+        self.output(command, None, telemetry)
+    }
+
+    /// What follows the motion check's verdict `m`, given at `now` on its clock.
+    fn after_motion(&mut self, m: Motion<T>, now: T, s: &Sample<T>) -> Output<T> {
+        let event = Some(Event::Motion(m));
+        match m {
+            Motion::AtRest => {
+                // The pulse test starts at the next call (one event per step).
+                self.begin_detection();
+                self.output(
+                    Command::Disable,
+                    event,
+                    Telemetry { i_ab: s.currents.to_alpha_beta(), ..Telemetry::default() },
+                )
+            }
+            Motion::Turning { angle, speed, at, angle_sigma, speed_sigma } => {
+                let sigma = Float::max(angle_sigma, self.settings.ekf.min_seed_sigma);
+                let seed = Seed { angle, sigma, omega: speed, speed_sigma: Some(speed_sigma) };
+                self.phase = Phase::Seed(seed, now - at);
+                self.output(Command::Resync, event, Telemetry::default())
+            }
+            Motion::Unreadable { speed } => {
+                let Some((c, _)) = self.catch else { unreachable!() };
+                let short = speed < c.brake_speed;
+                self.phase = Phase::Brake { remaining: c.brake_time, short };
+                let command = if short { Command::short_circuit() } else { Command::Disable };
+                self.output(command, event, Telemetry::default())
+            }
+        }
+    }
+
+    fn brake_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        let Phase::Brake { remaining, short } = &mut self.phase else { unreachable!() };
+        *remaining -= s.dt;
+        let command = match (*remaining > T::zero(), *short) {
+            (true, true) => Command::short_circuit(),
+            (true, false) => Command::Disable,
+            // Shorted until now: one period with the gates off lets the current decay before the
+            // check's first short, which must start from zero.
+            (false, true) => {
+                *short = false;
+                *remaining = self.settings.sample_time();
+                Command::Disable
+            }
+            (false, false) => {
+                self.begin_start();
+                return self.catch_step(&Sample { pulse: None, ..*s });
+            }
+        };
+        self.output(command, None, Telemetry { i_ab, ..Telemetry::default() })
     }
 
     /// A new pulse test: the previous one's result is forgotten.
@@ -457,15 +617,15 @@ where
         };
         let floor = self.settings.ekf.min_seed_sigma;
         let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor.noise_rms), floor);
-        let seed = Seed { angle, sigma, omega: T::zero() };
+        let seed = Seed { angle, sigma, omega: T::zero(), speed_sigma: None };
         match self.settings.commission {
-            None => Phase::Seed(seed),
+            None => Phase::Seed(seed, T::zero()),
             Some(c) => {
                 let ts = self.settings.sample_time();
                 match ResistanceMeasurement::new(angle, c, ts, self.settings.monitor.overcurrent) {
                     Ok(m) => Phase::Commission(m),
                     // Settings were validated at construction; a detected angle is finite.
-                    Err(_) => Phase::Seed(seed),
+                    Err(_) => Phase::Seed(seed, T::zero()),
                 }
             }
         }
@@ -507,7 +667,7 @@ where
             return self.fault_now(reason, i_ab);
         };
         self.settings.motor = motor;
-        self.phase = Phase::Seed(Seed { angle, sigma, omega: T::zero() });
+        self.phase = Phase::Seed(Seed { angle, sigma, omega: T::zero(), speed_sigma: None }, T::zero());
         self.output(command, Some(Event::Commissioned(done)), telemetry)
     }
 
@@ -577,23 +737,38 @@ where
     fn fault_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
         let policy = self.settings.restart;
         let Phase::Fault { wait, .. } = &mut self.phase else { unreachable!() };
-        wait.sample(&policy, s.currents, self.settings.sample_time());
+        let hold = self.settings.sample_time();
+        let catch = self.catch.is_some();
+        // With the catch the gates are off and the restart waits only for the delay: the catch takes a
+        // turning rotor as it comes. Without it the winding is shorted until the rotor stands still.
+        if catch {
+            wait.elapse(hold);
+        } else {
+            wait.sample(&policy, s.currents, hold);
+        }
         let mut event = None;
         if wait.ready(&policy) && self.restarts < policy.max_restarts {
             self.restarts += 1;
-            self.begin_detection();
+            self.begin_start();
             event = Some(Event::Restarted);
         }
-        self.output(Command::zero_voltage(), event, self.idle_telemetry(i_ab))
+        let command = if catch { Command::Disable } else { Command::zero_voltage() };
+        self.output(command, event, self.idle_telemetry(i_ab))
     }
 
     /// Enters the fault phase with `reason` at this step: zero voltage, and the standstill wait starts
     /// with this step's currents.
     fn fault_now(&mut self, reason: FaultReason<T>, i_ab: AlphaBeta<T>) -> Output<T> {
         let mut wait = StandstillWait::new();
-        wait.sample(&self.settings.restart, i_ab.to_abc(), self.settings.sample_time());
+        let hold = self.settings.sample_time();
+        if self.catch.is_some() {
+            wait.elapse(hold);
+        } else {
+            wait.sample(&self.settings.restart, i_ab.to_abc(), hold);
+        }
         self.phase = Phase::Fault { reason, wait };
-        self.output(Command::zero_voltage(), None, self.idle_telemetry(i_ab))
+        let command = if self.catch.is_some() { Command::Disable } else { Command::zero_voltage() };
+        self.output(command, None, self.idle_telemetry(i_ab))
     }
 
     fn idle_telemetry(&self, i_ab: AlphaBeta<T>) -> Telemetry<T> {

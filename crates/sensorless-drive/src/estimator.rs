@@ -50,6 +50,9 @@ pub struct Seed<T> {
     pub sigma: T,
     /// Electrical speed (rad/s); zero from standstill.
     pub omega: T,
+    /// Its standard deviation (rad/s); `None` for a start from standstill, where the estimator's own
+    /// initial uncertainty applies.
+    pub speed_sigma: Option<T>,
 }
 
 /// The generic category of an estimator failure.
@@ -125,7 +128,7 @@ impl EstimatorError for FieldError {
 ///     }
 /// }
 /// let mut e = Constant { theta: 0.0, omega: 100.0 };
-/// e.seed(Seed { angle: 1.0, sigma: 0.1, omega: 100.0 }).unwrap();
+/// e.seed(Seed { angle: 1.0, sigma: 0.1, omega: 100.0, speed_sigma: None }).unwrap();
 /// let input = EstimatorInput { i_ab: AlphaBeta::default(), v_ab: Some(AlphaBeta::default()), dt: 1e-3 };
 /// assert!((e.update(&input).unwrap().theta - 1.1).abs() < 1e-12);
 /// ```
@@ -221,7 +224,7 @@ impl From<ekf::Error> for EkfEstimatorError {
 ///
 /// let tuning = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
 /// let mut ekf = EkfEstimator::pmsm(&MotorParams::<f64>::chbeb2009(), tuning)?;
-/// ekf.seed(Seed { angle: 0.5, sigma: 0.1, omega: 0.0 }).unwrap();
+/// ekf.seed(Seed { angle: 0.5, sigma: 0.1, omega: 0.0, speed_sigma: None }).unwrap();
 /// let input = EstimatorInput { i_ab: AlphaBeta::new(0.0, 0.0), v_ab: None, dt: 500e-6 };
 /// let e = ekf.update(&input).unwrap();
 /// assert!((e.theta - 0.5).abs() < 1e-9 && e.nis.is_some());
@@ -261,7 +264,7 @@ impl<T: Scalar, M: MotorModel<T, N>, const N: usize> EkfEstimator<T, M, N> {
     pub fn new(model: M, tuning: EkfTuning<T>) -> Result<Self, DriveError> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
         let x0 = model.seed_state(T::zero(), T::zero());
-        let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma);
+        let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma, None);
         let filter = Ekf::new(x0, p0, model.process_noise(&tuning), tuning.measurement_noise())?;
         Ok(Self { model, tuning, filter, nis: None })
     }
@@ -295,7 +298,7 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
         let floor = self.tuning.min_seed_sigma;
         let sigma = if Float::is_finite(seed.sigma) { Float::max(seed.sigma, floor) } else { floor };
         let x0 = self.model.seed_state(seed.angle, seed.omega);
-        self.filter.reset(x0, self.model.seed_covariance(&self.tuning, sigma))?;
+        self.filter.reset(x0, self.model.seed_covariance(&self.tuning, sigma, seed.speed_sigma))?;
         self.nis = None;
         Ok(())
     }

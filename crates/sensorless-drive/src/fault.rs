@@ -20,8 +20,12 @@ pub enum PhaseKind {
     Seed = 2,
     /// Closed-loop sensorless speed control.
     Run = 3,
-    /// Stopped at zero voltage; the drive restarts by itself when its restart policy allows.
+    /// Stopped (gates off, or zero voltage without the catch); the drive restarts by itself when its
+    /// restart policy allows.
     Fault = 4,
+    /// Before any pulse test: short-circuit checks of whether the rotor turns, and the braking of one
+    /// too slow to catch.
+    Catch = 5,
 }
 
 impl PhaseKind {
@@ -33,6 +37,7 @@ impl PhaseKind {
             PhaseKind::Seed => "seed",
             PhaseKind::Run => "run",
             PhaseKind::Fault => "fault",
+            PhaseKind::Catch => "catch",
         }
     }
 }
@@ -146,6 +151,9 @@ pub enum FaultReason<T> {
         /// The estimated electrical speed (rad/s).
         speed: T,
     },
+    /// The board could not short the winding or bring the current back after a short (the motion
+    /// check).
+    Catch(ProbeErrorKind),
 }
 
 /// The plausibility checks of the current sensors (see [`crate::protection`]).
@@ -191,6 +199,7 @@ impl<T: Copy> FaultReason<T> {
             FaultReason::Overvoltage { .. } => "overvoltage",
             FaultReason::Overload { .. } => "overload",
             FaultReason::Stall { .. } => "stall",
+            FaultReason::Catch(_) => "catch",
         }
     }
 
@@ -213,6 +222,7 @@ impl<T: Copy> FaultReason<T> {
             FaultReason::Overvoltage { .. } => 14,
             FaultReason::Overload { .. } => 15,
             FaultReason::Stall { .. } => 16,
+            FaultReason::Catch(_) => 17,
         }
     }
 }
@@ -270,6 +280,9 @@ impl<T: fmt::Debug + fmt::Display> fmt::Display for FaultReason<T> {
             ),
             FaultReason::Stall { speed } => {
                 write!(f, "stall: torque at its limit with the rotor at {speed:.2} rad/s")
+            }
+            FaultReason::Catch(kind) => {
+                write!(f, "motion check: the board failed to short the winding or to decay ({kind:?})")
             }
         }
     }

@@ -4,8 +4,9 @@
 //! DC-link voltage, the time since the previous call, the answer to the last test pulse — and returns
 //! what the power stage must do until the next call ([`Command`]: duties, switch states from a fast
 //! current loop, a test pulse, a carrier restart, gates off) with the phase, an event and telemetry.
-//! The start-up sequence is a state machine: the pulse test at standstill, an optional resistance
-//! measurement, the seed, the sensorless closed loop, and the fault phase with its restart policy.
+//! The start-up sequence is a state machine: a short-circuit check of whether the rotor turns (and, if
+//! it does, its catch), the pulse test at standstill, an optional resistance measurement, the seed, the
+//! sensorless closed loop, and the fault phase with its restart policy.
 //!
 //! - [`drive`]: the state machine and the step (`Drive`, `Sample`, `Command`, `Output`).
 //! - [`estimator`]: the estimator seam (`Estimator`) and the EKF behind it (`EkfEstimator`).
@@ -28,11 +29,11 @@
 //!
 //! let mut drive = Drive::new(DriveSettings::<f32>::chbeb2009())?;
 //! let idle = Sample { dc_voltage: 316.0, dt: 500e-6, ..Sample::default() };
-//! // At standstill the drive starts with the pulse test: the first command is a test pulse.
+//! // Every start begins by checking whether the rotor turns: the first command shorts the winding.
 //! let out = drive.step(&idle);
-//! let Command::Pulse(pulse) = out.command else { panic!("{:?}", out.command) };
-//! assert_eq!(out.phase, PhaseKind::Detect);
-//! assert_eq!(pulse.duration, 30e-6);
+//! let Command::Short { duration, .. } = out.command else { panic!("{:?}", out.command) };
+//! assert_eq!(out.phase, PhaseKind::Catch);
+//! assert_eq!(duration, 25e-6);
 //! // A board that cannot apply it says so, and the drive stops with the reason.
 //! let failed = Sample { pulse: Some(PulseResponse::Failed(pulse_position::ProbeErrorKind::Hardware)), ..idle };
 //! assert_eq!(drive.step(&failed).phase, PhaseKind::Fault);
@@ -63,7 +64,7 @@ pub use estimator::{
 pub use fault::{DetectionFailure, FaultReason, PhaseKind, SensorCheck};
 pub use model::{Discretisation, EkfTuning, MotorModel, PmsmModel, Scalar};
 pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy, SensorSettings};
-pub use settings::DriveSettings;
+pub use settings::{CatchSettings, DriveSettings};
 
 // The README's examples run as doctests.
 #[cfg(doctest)]

@@ -353,8 +353,9 @@ pub trait MotorModel<T: Scalar, const N: usize>: ProcessModel<T, N, 2> + Measure
     /// The process noise `Q` per sample for `tuning`.
     fn process_noise(&self, tuning: &EkfTuning<T>) -> SMatrix<T, N, N>;
 
-    /// The covariance of a seed whose angle has standard deviation `sigma` (rad).
-    fn seed_covariance(&self, tuning: &EkfTuning<T>, sigma: T) -> SMatrix<T, N, N>;
+    /// The covariance of a seed whose angle has standard deviation `sigma` (rad) and whose speed has
+    /// `speed_sigma` (rad/s; `None`: the tuning's `p0_speed`, a start from standstill).
+    fn seed_covariance(&self, tuning: &EkfTuning<T>, sigma: T, speed_sigma: Option<T>) -> SMatrix<T, N, N>;
 
     /// Replaces the motor the model believes in (a commissioning result); on error nothing changes.
     ///
@@ -463,9 +464,10 @@ impl<T: Scalar> MotorModel<T, 4> for PmsmModel<T> {
         SMatrix::from_diagonal(&SVector::<T, 4>::new(t.q_current, t.q_current, t.q_speed, t.q_angle))
     }
 
-    /// `diag(p0_current, p0_current, p0_speed, σ²)`.
-    fn seed_covariance(&self, t: &EkfTuning<T>, sigma: T) -> SMatrix<T, 4, 4> {
-        SMatrix::from_diagonal(&SVector::<T, 4>::new(t.p0_current, t.p0_current, t.p0_speed, sigma * sigma))
+    /// `diag(p0_current, p0_current, p0_speed or σω², σ²)`.
+    fn seed_covariance(&self, t: &EkfTuning<T>, sigma: T, speed_sigma: Option<T>) -> SMatrix<T, 4, 4> {
+        let p_speed = speed_sigma.map_or(t.p0_speed, |s| s * s);
+        SMatrix::from_diagonal(&SVector::<T, 4>::new(t.p0_current, t.p0_current, p_speed, sigma * sigma))
     }
 
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), FieldError> {

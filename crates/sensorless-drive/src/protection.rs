@@ -144,24 +144,26 @@ impl<T: Scalar> SensorSettings<T> {
     }
 }
 
-/// When the drive leaves the fault phase by itself: after the phase currents at zero voltage have
-/// stayed below `standstill_current` for `delay` (a turning rotor drives current into the shorted
-/// winding, so this waits for standstill), at most `max_restarts` times.
+/// When the drive leaves the fault phase by itself, at most `max_restarts` times: with the catch
+/// configured ([`DriveSettings::catch`](crate::DriveSettings::catch)), `delay` after the fault with the
+/// gates off, whatever the rotor does; without it, once the phase currents at zero voltage have stayed
+/// below `standstill_current` for `delay` (a turning rotor drives current into the shorted winding, so
+/// this waits for standstill).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RestartPolicy<T> {
     /// Restarts allowed (0: a fault is final until [`Drive::restart`](crate::Drive::restart)).
     pub max_restarts: u32,
-    /// Time at standstill before a restart (s).
+    /// Time in the fault phase (at standstill, without the catch) before a restart (s).
     pub delay: T,
     /// Phase current (A) below which the machine held at zero voltage is taken to be at standstill.
     pub standstill_current: T,
 }
 
 impl<T: Scalar> RestartPolicy<T> {
-    /// Two restarts, each after 0.2 s below 0.1 A (10 rpm gives about 0.2 A of short-circuit current on
-    /// the built-in motor).
+    /// Two restarts, each 20 ms after the fault (with the catch), or after 20 ms below 0.1 A (without;
+    /// 10 rpm gives about 0.2 A of short-circuit current on the built-in motor).
     pub fn chbeb2009() -> Self {
-        Self { max_restarts: 2, delay: T::of(0.2), standstill_current: T::of(0.1) }
+        Self { max_restarts: 2, delay: T::of(0.02), standstill_current: T::of(0.1) }
     }
 
     /// Checks the policy; the error names the field.
@@ -186,18 +188,18 @@ pub(crate) fn current_fault<T: Scalar>(i_abc: Abc<T>, limit: T) -> Option<FaultR
     (peak > limit).then_some(FaultReason::Overcurrent { current: peak, limit })
 }
 
-/// The fault, if any, in a DC-link voltage or a time step that is not finite and positive, or in a
-/// link outside the monitor's window.
+/// The fault, if any, in a DC-link voltage that is not finite and positive, a time step that is negative
+/// or not finite, or a link outside the monitor's window.
 #[inline]
 pub(crate) fn sample_fault<T: Scalar>(
     dc_voltage: T,
     dt: T,
     limits: &MonitorConfig<T>,
 ) -> Option<FaultReason<T>> {
-    let bad = |v: T| !(Float::is_finite(v) && v > T::zero());
-    if bad(dc_voltage) {
+    if !(Float::is_finite(dc_voltage) && dc_voltage > T::zero()) {
         Some(FaultReason::InvalidSample { input: "dc_voltage", value: dc_voltage })
-    } else if bad(dt) {
+    } else if !(Float::is_finite(dt) && dt >= T::zero()) {
+        // Zero is a call at the same instant: right after a carrier restart that needed no wait.
         Some(FaultReason::InvalidSample { input: "dt", value: dt })
     } else if dc_voltage < limits.min_dc_voltage {
         Some(FaultReason::Undervoltage { dc_voltage, limit: limits.min_dc_voltage })
@@ -415,6 +417,11 @@ impl<T: Scalar> StandstillWait<T> {
     pub(crate) fn sample(&mut self, policy: &RestartPolicy<T>, i_abc: Abc<T>, hold: T) {
         let moving = i_abc.to_array().iter().any(|i| !(Float::abs(*i) <= policy.standstill_current));
         self.quiet = if moving { T::zero() } else { self.quiet + hold };
+    }
+
+    /// A fault-phase sample that only counts time: the hold of `hold` seconds that follows it.
+    pub(crate) fn elapse(&mut self, hold: T) {
+        self.quiet += hold;
     }
 
     /// Whether the rotor has stood still for the policy's delay.

@@ -6,6 +6,7 @@
 use foc_controller::FocConfig;
 use pmsm_model::FieldError;
 use pmsm_model::params::MotorParams;
+use pulse_position::motion::MotionConfig;
 use pulse_position::{Detector, DetectorConfig, Saliency};
 
 use crate::commission::CommissionSettings;
@@ -33,6 +34,43 @@ pub struct DriveSettings<T> {
     pub commission: Option<CommissionSettings<T>>,
     /// When the drive leaves the fault phase by itself.
     pub restart: RestartPolicy<T>,
+    /// The check for a turning rotor before any pulse test, and its catch; `None` assumes the rotor
+    /// stands still at every start and waits for standstill after a fault.
+    pub catch: Option<CatchSettings<T>>,
+}
+
+/// How the drive finds out whether the rotor turns, and what it does about it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CatchSettings<T> {
+    /// The short-circuit motion check ([`pulse_position::motion`]); its `noise_rms` is replaced by the
+    /// drive's [`SensorSettings::noise_rms`].
+    pub motion: MotionConfig<T>,
+    /// A rotor whose speed the check cannot read is braked (or left to coast) this long before the next
+    /// check (s).
+    pub brake_time: T,
+    /// Electrical speed (rad/s) below which such a rotor is braked by shorting the winding (its
+    /// short-circuit current then stays small); above it the gates stay off and it coasts.
+    pub brake_speed: T,
+}
+
+impl<T: Scalar> CatchSettings<T> {
+    /// The motion check's defaults; 50 ms of braking, by shorting below 300 rad/s electrical (570 rpm on
+    /// the built-in motor, where the short-circuit current is 5 A at most).
+    pub fn chbeb2009() -> Self {
+        Self { motion: MotionConfig::default(), brake_time: T::of(0.05), brake_speed: T::of(300.0) }
+    }
+
+    /// Checks the settings; the error names the field.
+    ///
+    /// # Errors
+    /// A [`FieldError`] of the motion check, or a brake time or speed that is not finite and positive.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        use pmsm_model::error::positive;
+        self.motion.validate().map_err(|e| e.within("motion"))?;
+        positive("brake_time", self.brake_time)?;
+        positive("brake_speed", self.brake_speed)?;
+        Ok(())
+    }
 }
 
 impl<T: Scalar> DriveSettings<T> {
@@ -101,8 +139,9 @@ impl<T: Scalar> DriveSettings<T> {
     }
 
     /// The built-in motor (Table III) with the project's tuning, a 20 mA rms, 12-bit ±20 A current
-    /// sensor, the paper's pulse test with the robust polarity rule, MTPA current references, no
-    /// resistance measurement, and two restarts after 0.2 s at standstill.
+    /// sensor, the motion check and catch before any pulse test, the paper's pulse test with the robust
+    /// polarity rule, MTPA current references, no resistance measurement, and two restarts 20 ms after a
+    /// fault, through the catch.
     ///
     /// ```
     /// let s = sensorless_drive::DriveSettings::<f32>::chbeb2009();
@@ -116,12 +155,15 @@ impl<T: Scalar> DriveSettings<T> {
         Self {
             motor: MotorParams::chbeb2009(),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, lsb),
-            foc: FocConfig::chbeb2009().with_strategy(foc_controller::CurrentStrategy::Mtpa),
+            foc: FocConfig::chbeb2009()
+                .with_strategy(foc_controller::CurrentStrategy::Mtpa)
+                .with_low_speed_current(Some(foc_controller::LowSpeedCurrent::chbeb2009())),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
             sensor,
             commission: None,
             restart: RestartPolicy::chbeb2009(),
+            catch: Some(CatchSettings::chbeb2009()),
         }
     }
 
@@ -150,6 +192,9 @@ impl<T: Scalar> DriveSettings<T> {
         self.sensor.validate(self.monitor.overcurrent).map_err(|e| e.within("sensor"))?;
         if let Some(c) = &self.commission {
             c.validate(self.foc.max_current).map_err(|e| e.within("commission"))?;
+        }
+        if let Some(c) = &self.catch {
+            c.validate().map_err(|e| e.within("catch"))?;
         }
         self.restart.validate().map_err(|e| e.within("restart"))
     }

@@ -14,8 +14,10 @@ use sensorless_drive::{
 
 const TS: f64 = 500e-6;
 
+/// The drive without the motion check: it starts with the pulse test and waits for standstill after a
+/// fault (the catch has tests of its own below).
 fn drive() -> Drive<f64> {
-    Drive::new(DriveSettings::chbeb2009()).unwrap()
+    Drive::new(DriveSettings { catch: None, ..DriveSettings::chbeb2009() }).unwrap()
 }
 
 fn sample(currents: Abc<f64>) -> Sample<f64> {
@@ -78,7 +80,7 @@ fn ambiguous_polarity_faults_and_the_policy_restarts_at_standstill() {
     assert!(matches!(out.event, Some(Event::Detected(d)) if d.angle().is_none()), "{out:?}");
     assert!(matches!(out.fault, Some(FaultReason::AmbiguousPolarity { .. })), "{out:?}");
     assert!(matches!(d.seed(0.0, 0.1), Err(DriveError::Phase { phase: PhaseKind::Fault, .. })));
-    // At standstill (no current), the default policy restarts after 0.2 s = 400 samples at zero voltage.
+    // At standstill (no current), the policy restarts after 20 ms = 40 samples at zero voltage.
     let zero = sample(Abc::new(0.0, 0.0, 0.0));
     let mut restarted_after = None;
     for k in 1..=1000 {
@@ -89,7 +91,7 @@ fn ambiguous_polarity_faults_and_the_policy_restarts_at_standstill() {
             break;
         }
     }
-    assert_eq!(restarted_after, Some(400));
+    assert_eq!(restarted_after, Some(40));
     // The next step begins the new test.
     assert!(matches!(d.step(&zero).command, Command::Pulse(_)));
     assert_eq!(d.phase(), PhaseKind::Detect);
@@ -156,6 +158,7 @@ fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
         (Sample { dc_voltage: 0.0, ..sample(Abc::default()) }, "dc_voltage"),
         (Sample { dc_voltage: f64::INFINITY, ..sample(Abc::default()) }, "dc_voltage"),
         (Sample { dt: -1e-3, ..sample(Abc::default()) }, "dt"),
+        (Sample { dt: f64::NAN, ..sample(Abc::default()) }, "dt"),
     ] {
         let mut d = drive();
         d.seed(0.0, 0.01).unwrap();
@@ -224,7 +227,7 @@ fn invalid_settings_name_their_field() {
 
 #[test]
 fn f32_drive_runs_the_same_step() {
-    let mut d = Drive::new(DriveSettings::<f32>::chbeb2009()).unwrap();
+    let mut d = Drive::new(DriveSettings::<f32> { catch: None, ..DriveSettings::chbeb2009() }).unwrap();
     d.seed(0.3, 0.05).unwrap();
     d.set_speed_reference(100.0);
     let out = d.step(&Sample {
@@ -252,4 +255,107 @@ fn the_estimator_seam_takes_any_estimator() {
         d.step(&sample(Abc::new(0.0, 0.0, 0.0)));
     }
     assert!((ekf.estimate().theta - 1.0).abs() < 1e-6);
+}
+
+/// Steps `d` at `dt` on `probe`'s machine, answering shorts and pulses and holding the gates off on
+/// `Disable`, until `stop` says so or `n` calls; the outputs.
+fn run_catch<M: pmsm_model::magnetics::MagneticModel<f64>>(
+    d: &mut Drive<f64>,
+    probe: &mut SimProbe<f64, M>,
+    n: usize,
+    stop: impl Fn(&Output<f64>) -> bool,
+) -> Vec<Output<f64>> {
+    let mut outs = Vec::new();
+    let mut s = sample(Abc::default());
+    for _ in 0..n {
+        s.currents = probe.simulator().currents();
+        let out = d.step(&s);
+        outs.push(out);
+        if stop(&out) {
+            break;
+        }
+        s.pulse = None;
+        s.dt = TS;
+        let answer =
+            |i: Result<pulse_position::PhaseCurrents<f64>, _>, probe: &mut SimProbe<f64, M>, timeout| {
+                let peak = i.map(|i| Abc::new(i.a, i.b, i.c));
+                match (peak, probe.decay(timeout)) {
+                    (Ok(peak), Ok(decay_time)) => PulseResponse::Applied { peak, decay_time },
+                    _ => PulseResponse::Failed(ProbeErrorKind::Other),
+                }
+            };
+        match out.command {
+            Command::Short { duration, decay_timeout } => {
+                let r = answer(probe.short(duration), probe, decay_timeout);
+                let PulseResponse::Applied { decay_time, .. } = r else { panic!("{r:?}") };
+                s.dt = duration + decay_time;
+                s.pulse = Some(r);
+            }
+            Command::Pulse(p) => {
+                let r = answer(probe.pulse(p.vector, p.duration), probe, p.decay_timeout);
+                let PulseResponse::Applied { decay_time, .. } = r else { panic!("{r:?}") };
+                s.dt = p.duration + decay_time;
+                s.pulse = Some(r);
+            }
+            Command::Disable | Command::Resync => probe.hold_off(TS),
+            Command::Duties(duties) => {
+                let inv = pmsm_model::params::InverterParams::chbeb2009();
+                probe.simulator_mut().step_pwm(duties, &inv, pmsm_model::inverter::PwmMode::Averaged, TS);
+            }
+            Command::Switching => unreachable!(),
+        }
+    }
+    outs
+}
+
+#[test]
+fn with_the_catch_a_stopped_rotor_passes_into_the_pulse_test() {
+    let mut d = Drive::new(DriveSettings::chbeb2009()).unwrap();
+    assert_eq!(d.phase(), PhaseKind::Catch);
+    let p = MotorParams::chbeb2009();
+    let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), RotorMode::Locked);
+    sim.set_angle(2.0);
+    let mut probe = SimProbe::new(sim, 316.0);
+    let outs = run_catch(&mut d, &mut probe, 200, |o| matches!(o.command, Command::Pulse(_)));
+    let verdict = outs.iter().find_map(|o| match o.event {
+        Some(Event::Motion(m)) => Some(m),
+        _ => None,
+    });
+    assert_eq!(verdict, Some(pulse_position::motion::Motion::AtRest));
+    assert_eq!(d.phase(), PhaseKind::Detect);
+}
+
+#[test]
+fn with_the_catch_a_turning_rotor_is_seeded_with_its_angle_and_speed() {
+    let mut d = Drive::new(DriveSettings::chbeb2009()).unwrap();
+    let p = MotorParams::chbeb2009();
+    let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), RotorMode::FixedSpeed);
+    sim.set_angle(1.0);
+    sim.set_speed(-600.0); // about -1150 rpm
+    let mut probe = SimProbe::new(sim, 316.0);
+    let outs = run_catch(&mut d, &mut probe, 200, |o| matches!(o.event, Some(Event::Seeded(_))));
+    let Some(Event::Seeded(seed)) = outs.last().unwrap().event else { panic!("{:?}", outs.last()) };
+    assert!(!outs.iter().any(|o| matches!(o.command, Command::Pulse(_))), "no pulse test on a turning rotor");
+    let e = angle_diff(seed.angle, probe.simulator().angle()).to_degrees();
+    assert!(e.abs() < 15.0, "seed {e}° off");
+    assert!((seed.omega + 600.0).abs() < 30.0, "{}", seed.omega);
+    assert!(seed.speed_sigma.is_some());
+}
+
+#[test]
+fn with_the_catch_a_fault_turns_the_gates_off_and_restarts_after_the_delay() {
+    let mut d = Drive::new(DriveSettings::chbeb2009()).unwrap();
+    d.trip(FaultReason::HardwareTrip);
+    // Whatever the currents do: 20 ms = 40 samples with the gates off.
+    let mut restarted_after = None;
+    for k in 1..=100 {
+        let out = d.step(&sample(Abc::new(0.4, -0.2, -0.2)));
+        assert_eq!(out.command, Command::Disable);
+        if out.event == Some(Event::Restarted) {
+            restarted_after = Some(k);
+            break;
+        }
+    }
+    assert_eq!(restarted_after, Some(40));
+    assert!(matches!(d.step(&sample(Abc::default())).command, Command::Short { .. }));
 }

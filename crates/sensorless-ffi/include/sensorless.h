@@ -72,9 +72,14 @@ extern "C" {
  * at its end, bring the current back to zero within pulse_decay_timeout, then call sl_drive_step
  * with the answer (pulse_status). A step without an answer repeats the request. */
 #define SL_COMMAND_PULSE 3
-/* The pulse test is over: hold zero voltage, restart the PWM carrier, and call sl_drive_step at its
- * next sampling instant (the pulses left the carrier anywhere in its period). */
+/* The pulse test or the motion check is over: keep the gates off, restart the PWM carrier, and call
+ * sl_drive_step at its next sampling instant (the pulses left the carrier anywhere in its period). */
 #define SL_COMMAND_RESYNC 4
+/* Short the winding (all lower switches on) from zero current for pulse_duration, sample the phase
+ * currents at its end, turn the gates off until the current has decayed (within
+ * pulse_decay_timeout), then call sl_drive_step with the answer, as for SL_COMMAND_PULSE
+ * (pulse_vector is 0). The motion check before every start: a turning rotor drives current. */
+#define SL_COMMAND_SHORT 5
 
 /* ---- Phases (sl_output_t.phase, sl_drive_phase) ------------------------------------------------ */
 
@@ -86,8 +91,12 @@ extern "C" {
 #define SL_PHASE_SEED 2
 /* Closed-loop sensorless speed control. */
 #define SL_PHASE_RUN 3
-/* Stopped at zero voltage; the drive restarts by itself when the restart policy allows. */
+/* Stopped, gates off (zero voltage without the catch); the drive restarts by itself when the restart
+ * policy allows. */
 #define SL_PHASE_FAULT 4
+/* Before any pulse test: short-circuit checks of whether the rotor turns, and the braking of one too
+ * slow to catch. */
+#define SL_PHASE_CATCH 5
 
 /* ---- Events (sl_output_t.event; at most one per step) ----------------------------------------- */
 
@@ -98,8 +107,10 @@ extern "C" {
 #define SL_EVENT_COMMISSIONED 2
 /* The estimator was seeded at the detected (or given) angle. */
 #define SL_EVENT_SEEDED 3
-/* The drive left the fault phase; the next step begins a new pulse test. */
+/* The drive left the fault phase; the next step begins a new start (motion check or pulse test). */
 #define SL_EVENT_RESTARTED 4
+/* The motion check found what the rotor does (at rest, turning: caught, or too slow to read). */
+#define SL_EVENT_MOTION 5
 
 /* ---- Faults (sl_output_t.fault, .active_fault, sl_drive_fault_code; names: sl_fault_name) ----- */
 
@@ -137,6 +148,8 @@ extern "C" {
 #define SL_FAULT_OVERLOAD 15
 /* The torque at its limit with the rotor stopped. */
 #define SL_FAULT_STALL 16
+/* The board could not short the winding or bring the current back after a short (motion check). */
+#define SL_FAULT_CATCH 17
 
 /* ---- Pulse answers (sl_sample_t.pulse_status, .pulse_failure) --------------------------------- */
 
@@ -169,7 +182,7 @@ extern "C" {
 
 /* Bytes and alignment of sl_drive_t: enough for the drive on every target the library builds for
  * (the library does not compile if they are not). */
-#define SL_DRIVE_SIZE 1536
+#define SL_DRIVE_SIZE 2048
 #define SL_DRIVE_ALIGN 8
 
 /* Storage of one drive, owned by the caller (a static, a struct member). Opaque: only the library
@@ -244,10 +257,19 @@ typedef struct {
     /* Restart: restarts the drive makes by itself after faults (0: a fault is final until
      * sl_drive_restart). */
     uint32_t max_restarts;
-    /* Restart: time at standstill before a restart (s). */
+    /* Restart: time in the fault phase before a restart (s; at standstill, without the catch). */
     float restart_delay;
     /* Restart: phase current (A) below which the machine held at zero voltage counts as stopped. */
     float standstill_current;
+    /* 1: check for a turning rotor before every start and catch it (SL_COMMAND_SHORT), and restart
+     * restart_delay after a fault with the gates off; 0: assume a stopped rotor at every start and
+     * wait for standstill after a fault. */
+    uint32_t catch_enabled;
+    /* A negative d current held at low speed (A, 0: none), so that the phase currents stay out of
+     * the band where the dead-time compensation cannot tell their sign. */
+    float low_speed_current;
+    /* Electrical speed (rad/s) at which that current has faded to zero. */
+    float low_speed_limit;
 } sl_settings_t;
 
 /* ---- Step input and output -------------------------------------------------------------------- */

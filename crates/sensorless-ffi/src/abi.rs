@@ -248,7 +248,7 @@ pub extern "C" fn sl_fault_name(code: u32) -> *const c_char {
 }
 
 /// The fault codes' names: those of `FaultReason::name`, which every output of the project writes.
-const FAULT_NAMES: [(u32, &CStr); 17] = [
+const FAULT_NAMES: [(u32, &CStr); 18] = [
     (SL_FAULT_NONE, c"none"),
     (SL_FAULT_OVERCURRENT, c"overcurrent"),
     (SL_FAULT_DIVERGENCE, c"divergence"),
@@ -266,6 +266,7 @@ const FAULT_NAMES: [(u32, &CStr); 17] = [
     (SL_FAULT_OVERVOLTAGE, c"overvoltage"),
     (SL_FAULT_OVERLOAD, c"overload"),
     (SL_FAULT_STALL, c"stall"),
+    (SL_FAULT_CATCH, c"catch"),
 ];
 
 /// A fault code's name, `"unknown"` for a code that names no fault.
@@ -309,7 +310,7 @@ mod tests {
             assert_eq!(sl_settings_default(null_mut()), SL_ERR_NULL);
             assert!(sl_drive_rejected_field(null()).is_null());
             // None of the refused calls stepped the drive.
-            assert_eq!(sl_drive_phase(&drive), SL_PHASE_DETECT as c_int);
+            assert_eq!(sl_drive_phase(&drive), SL_PHASE_CATCH as c_int);
         }
     }
 
@@ -350,6 +351,7 @@ mod tests {
             FaultReason::Overvoltage { .. } => SL_FAULT_OVERVOLTAGE,
             FaultReason::Overload { .. } => SL_FAULT_OVERLOAD,
             FaultReason::Stall { .. } => SL_FAULT_STALL,
+            FaultReason::Catch(_) => SL_FAULT_CATCH,
         }
     }
 
@@ -372,6 +374,7 @@ mod tests {
             FaultReason::Overvoltage { dc_voltage: 500.0, limit: 410.8 },
             FaultReason::Overload { speed: 10.0, speed_ref: 500.0 },
             FaultReason::Stall { speed: 0.1 },
+            FaultReason::Catch(pulse_position::ProbeErrorKind::DecayTimeout),
         ];
         let mut codes: Vec<u32> = faults.iter().map(|f| u32::from(f.code())).collect();
         for (f, code) in faults.iter().zip(&codes) {

@@ -48,7 +48,7 @@ header_constants! {
     /// Version of the ABI: the header's `SL_ABI_VERSION`, returned by `sl_abi_version()`.
     SL_ABI_VERSION: u32 = 1;
     /// Bytes of `sl_drive_t`, the caller-owned storage of one drive.
-    SL_DRIVE_SIZE: usize = 1536;
+    SL_DRIVE_SIZE: usize = 2048;
     /// Alignment of `sl_drive_t` (bytes).
     SL_DRIVE_ALIGN: usize = 8;
 
@@ -75,9 +75,12 @@ header_constants! {
     SL_COMMAND_SWITCHING: u32 = 2;
     /// Command: apply the test pulse described by the `pulse_*` fields, then answer it in the next sample.
     SL_COMMAND_PULSE: u32 = 3;
-    /// Command: the pulse test is over; restart the PWM carrier, hold zero voltage, step again at its
-    /// next sampling instant.
+    /// Command: the pulse test or the motion check is over; restart the PWM carrier with the gates
+    /// off, step again at its next sampling instant.
     SL_COMMAND_RESYNC: u32 = 4;
+    /// Command: short the winding for `pulse_duration`, then answer it in the next sample (the motion
+    /// check).
+    SL_COMMAND_SHORT: u32 = 5;
 
     /// Phase: standstill pulse test.
     SL_PHASE_DETECT: u32 = PhaseKind::Detect as u32;
@@ -87,8 +90,10 @@ header_constants! {
     SL_PHASE_SEED: u32 = PhaseKind::Seed as u32;
     /// Phase: sensorless closed-loop speed control.
     SL_PHASE_RUN: u32 = PhaseKind::Run as u32;
-    /// Phase: stopped at zero voltage.
+    /// Phase: stopped, gates off (zero voltage without the catch).
     SL_PHASE_FAULT: u32 = PhaseKind::Fault as u32;
+    /// Phase: the motion check before any pulse test, and the braking of a rotor too slow to catch.
+    SL_PHASE_CATCH: u32 = PhaseKind::Catch as u32;
 
     /// Event: nothing happened at this step.
     SL_EVENT_NONE: u32 = 0;
@@ -98,8 +103,10 @@ header_constants! {
     SL_EVENT_COMMISSIONED: u32 = 2;
     /// Event: the estimator was seeded.
     SL_EVENT_SEEDED: u32 = 3;
-    /// Event: the drive left the fault phase for a new pulse test.
+    /// Event: the drive left the fault phase for a new start.
     SL_EVENT_RESTARTED: u32 = 4;
+    /// Event: the motion check found what the rotor does.
+    SL_EVENT_MOTION: u32 = 5;
 
     /// Fault: none.
     SL_FAULT_NONE: u32 = 0;
@@ -138,6 +145,8 @@ header_constants! {
     SL_FAULT_OVERLOAD: u32 = FaultReason::Overload { speed: 0.0f32, speed_ref: 0.0 }.code() as u32;
     /// Fault: the torque at its limit with the rotor stopped.
     SL_FAULT_STALL: u32 = FaultReason::Stall { speed: 0.0f32 }.code() as u32;
+    /// Fault: the board could not short the winding or decay after a short (motion check).
+    SL_FAULT_CATCH: u32 = FaultReason::<f32>::Catch(pulse_position::ProbeErrorKind::Other).code() as u32;
 
     /// Pulse answer: none in this sample.
     SL_PULSE_NONE: u32 = 0;

@@ -190,6 +190,7 @@ impl SlOutput {
                 Some(Event::Commissioned(_)) => SL_EVENT_COMMISSIONED,
                 Some(Event::Seeded(_)) => SL_EVENT_SEEDED,
                 Some(Event::Restarted) => SL_EVENT_RESTARTED,
+                Some(Event::Motion(_)) => SL_EVENT_MOTION,
             },
             fault: code(out.fault.as_ref()),
             active_fault: code(active_fault),
@@ -220,6 +221,13 @@ impl SlOutput {
                 ..base
             },
             Command::Resync => Self { command: SL_COMMAND_RESYNC, ..base },
+            Command::Short { duration, decay_timeout } => Self {
+                command: SL_COMMAND_SHORT,
+                pulse_vector: 0,
+                pulse_duration: duration,
+                pulse_decay_timeout: decay_timeout,
+                ..base
+            },
         }
     }
 }

@@ -16,14 +16,18 @@
 //! - [`layout`]: the C view of the structs (field offsets, words), for the header checks.
 //!
 //! ```
-//! use sensorless_ffi::{SL_COMMAND_PULSE, SL_PHASE_DETECT, SlDrive, SlSample, SlSettings};
+//! use sensorless_ffi::{SL_COMMAND_PULSE, SL_COMMAND_SHORT, SL_PHASE_DETECT, SlDrive, SlSample, SlSettings};
 //! let mut storage = SlDrive::new();
-//! storage.init(&SlSettings::chbeb2009())?;
+//! let settings = SlSettings { catch_enabled: 0, ..SlSettings::chbeb2009() };
+//! storage.init(&settings)?;
 //! let idle = SlSample { dc_voltage: 316.0, dt: 500e-6, ..SlSample::default() };
 //! let out = storage.step(&idle)?;
-//! // At standstill the drive starts with the pulse test: a 30 µs pulse on (100).
+//! // Without the motion check the drive starts with the pulse test: a 30 µs pulse on (100).
 //! assert_eq!((out.command, out.phase, out.pulse_vector), (SL_COMMAND_PULSE, SL_PHASE_DETECT, 0b100));
 //! assert_eq!(out.pulse_duration, 30e-6);
+//! // With it (the default), a 25 µs short of the winding comes first.
+//! storage.init(&SlSettings::chbeb2009())?;
+//! assert_eq!(storage.step(&idle)?.command, SL_COMMAND_SHORT);
 //! # Ok::<(), sensorless_ffi::Error>(())
 //! ```
 //!

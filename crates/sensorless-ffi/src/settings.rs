@@ -11,13 +11,15 @@
 
 use core::ffi::CStr;
 
-use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
+use foc_controller::{CurrentStrategy, FocConfig, LowSpeedCurrent, Machine, Tuning};
 use pmsm_model::error::non_negative;
 use pmsm_model::params::{MotorParams, MotorSpec};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pmsm_model::{FieldError, FieldPath};
 use pulse_position::{DetectorConfig, Saliency};
-use sensorless_drive::{DriveError, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings};
+use sensorless_drive::{
+    CatchSettings, DriveError, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
+};
 
 use crate::codes::{SL_STRATEGY_MTPA, SL_STRATEGY_ZERO_D};
 use crate::layout::c_struct;
@@ -89,6 +91,15 @@ c_struct! {
         pub restart_delay: f32,
         /// Phase current (A) below which the machine held at zero voltage is taken to be at standstill.
         pub standstill_current: f32,
+        /// 1: check for a turning rotor before every start and catch it (`SL_COMMAND_SHORT`), and
+        /// restart after `restart_delay` with the gates off; 0: assume a stopped rotor and wait for
+        /// standstill after a fault.
+        pub catch_enabled: u32,
+        /// A negative d current held at low speed (A, 0: none), so that the phase currents stay out
+        /// of the band where the dead-time compensation cannot tell their sign (`LowSpeedCurrent`).
+        pub low_speed_current: f32,
+        /// Electrical speed (rad/s) at which that current has faded to zero.
+        pub low_speed_limit: f32,
     }
 }
 
@@ -140,6 +151,9 @@ impl SlSettings {
             max_restarts: d.restart.max_restarts,
             restart_delay: d.restart.delay,
             standstill_current: d.restart.standstill_current,
+            catch_enabled: u32::from(d.catch.is_some()),
+            low_speed_current: foc.low_speed_current.map_or(0.0, |l| l.current),
+            low_speed_limit: foc.low_speed_current.map_or(1.0, |l| l.speed),
         }
     }
 
@@ -173,7 +187,12 @@ impl SlSettings {
         let machine = Machine::from_params(&motor);
         let foc = FocConfig::tuned(machine, self.dc_voltage, self.sample_time, self.max_current, tuning)
             .map_err(|e| e.within("foc"))?
-            .with_strategy(strategy);
+            .with_strategy(strategy)
+            .with_low_speed_current((self.low_speed_current != 0.0).then_some(LowSpeedCurrent {
+                current: self.low_speed_current,
+                speed: self.low_speed_limit,
+                ..LowSpeedCurrent::chbeb2009()
+            }));
         // The EKF folds the ADC step into its measurement noise with a `max`, which would let a NaN
         // through; nothing downstream checks it again.
         let lsb = non_negative("current_lsb", self.current_lsb)?;
@@ -209,6 +228,11 @@ impl SlSettings {
                 max_restarts: self.max_restarts,
                 delay: self.restart_delay,
                 standstill_current: self.standstill_current,
+            },
+            catch: match self.catch_enabled {
+                0 => None,
+                1 => Some(CatchSettings::chbeb2009()),
+                n => return Err(FieldError::new("catch_enabled", f64::from(n), "0 or 1")),
             },
         })
     }
@@ -247,6 +271,10 @@ const C_FIELDS: &[(&str, &CStr)] = &[
     ("detector.max_current", c"pulse_max_current"),
     ("restart.delay", c"restart_delay"),
     ("restart.standstill_current", c"standstill_current"),
+    ("catch_enabled", c"catch_enabled"),
+    ("catch", c"catch_enabled"),
+    ("foc.low_speed_current.current", c"low_speed_current"),
+    ("foc.low_speed_current.speed", c"low_speed_limit"),
 ];
 
 /// The name of the `sl_settings_t` field whose value the core rejected, or `"settings"` for a

@@ -23,7 +23,7 @@ use crate::settings::{SlSettings, rejected_field};
 /// use sensorless_drive::PhaseKind;
 /// let mut storage = SlDrive::new();
 /// storage.init(&SlSettings::chbeb2009()).unwrap();
-/// assert_eq!(storage.phase(), Ok(PhaseKind::Detect));
+/// assert_eq!(storage.phase(), Ok(PhaseKind::Catch));
 /// ```
 #[repr(C, align(8))]
 pub struct SlDrive {
@@ -287,7 +287,7 @@ mod tests {
         assert_eq!(s.fault_code(), Err(Error::NotInitialised));
         // A new initialisation replaces it.
         s.init(&SlSettings::chbeb2009()).unwrap();
-        assert_eq!((s.rejected_field(), s.phase()), (None, Ok(PhaseKind::Detect)));
+        assert_eq!((s.rejected_field(), s.phase()), (None, Ok(PhaseKind::Catch)));
     }
 
     #[test]
@@ -307,10 +307,10 @@ mod tests {
         assert_eq!((out.fault, out.active_fault), (SL_FAULT_HARDWARE_TRIP, SL_FAULT_HARDWARE_TRIP));
         assert_eq!(s.fault_code(), Ok(SL_FAULT_HARDWARE_TRIP));
         s.restart().unwrap();
-        assert_eq!((s.phase(), s.fault_code()), (Ok(PhaseKind::Detect), Ok(SL_FAULT_NONE)));
+        assert_eq!((s.phase(), s.fault_code()), (Ok(PhaseKind::Catch), Ok(SL_FAULT_NONE)));
         // A code that names nothing is refused before the drive is stepped.
         let bad = SlSample { pulse_status: 7, ..trip };
         assert_eq!(s.step(&bad), Err(Error::InvalidArgument));
-        assert_eq!(s.phase(), Ok(PhaseKind::Detect));
+        assert_eq!(s.phase(), Ok(PhaseKind::Catch));
     }
 }

@@ -113,6 +113,17 @@ impl Probe<f32> for Recorder {
         peak
     }
 
+    fn short(&mut self, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
+        let peak = self.board.short(f64::from(duration));
+        let peak = peak.map(|i| PhaseCurrents::new(i.a as f32, i.b as f32, i.c as f32));
+        let state = match &peak {
+            Ok(i) => Pulse::Peak(Abc::new(i.a, i.b, i.c)),
+            Err(e) => Pulse::Answered(PulseResponse::Failed(e.kind())),
+        };
+        self.pulse = Some((duration, state));
+        peak
+    }
+
     fn decay(&mut self, timeout: f32) -> Result<f32, SimProbeError> {
         let decay = self.board.decay(f64::from(timeout)).map(|t| t as f32);
         if let Some((_, state @ Pulse::Peak(_))) = self.pulse.as_mut() {
@@ -250,9 +261,16 @@ fn summary_value(summary: &str, key: &str) -> usize {
 fn the_c_abi_replays_a_start_up_bit_for_bit() {
     let (steps, rpm) = record();
 
-    // The scenario is the one intended: detection, seed, run without a fault, at speed.
+    // The scenario is the one intended: the motion check (at rest), detection, seed, run without a
+    // fault, at speed.
     let events: Vec<_> = steps.iter().filter_map(|s| s.output.event).collect();
-    assert!(matches!(events.as_slice(), [Event::Detected(_), Event::Seeded(_)]), "{events:?}");
+    assert!(
+        matches!(
+            events.as_slice(),
+            [Event::Motion(pulse_position::motion::Motion::AtRest), Event::Detected(_), Event::Seeded(_)]
+        ),
+        "{events:?}"
+    );
     assert!(steps.iter().all(|s| s.output.fault.is_none()));
     assert_eq!(steps.last().map(|s| s.output.phase), Some(PhaseKind::Run));
     assert!((rpm - RPM).abs() < 0.05 * RPM, "{rpm} rpm");

@@ -38,8 +38,9 @@ const OPEN_PHASE_SUBSTEP: f64 = 2e-6;
 enum Gates {
     /// Duties of the three legs.
     Duties(Abc<f64>),
-    /// All gates off; the simulated inverter has no diode model, so the winding is held shorted (zero
-    /// voltage) instead.
+    /// All gates off. The simulated inverter has no diode model; below the speed where the line
+    /// back-EMF exceeds the DC link the diodes carry no current, so the board holds the current at zero
+    /// (`SimProbe::hold_off`).
     Off,
 }
 
@@ -58,6 +59,8 @@ pub struct SimBoard<M> {
     testing: bool,
     gates: Gates,
     faults: SensorFaults,
+    /// Plant time of the last measurement: the drive's last sampling instant.
+    measured_at: Option<f64>,
 }
 
 /// Faults of the current sensing, applied to each conversion of the run sensor.
@@ -70,24 +73,29 @@ struct SensorFaults {
     stuck: [Option<f64>; 3],
     /// The last reading of each channel.
     last: [f64; 3],
+    /// A reading of phase a for the next conversion only.
+    glitch: Option<f64>,
 }
 
 impl Default for SensorFaults {
     fn default() -> Self {
-        Self { full_scale: None, gain: [1.0; 3], stuck: [None; 3], last: [0.0; 3] }
+        Self { full_scale: None, gain: [1.0; 3], stuck: [None; 3], last: [0.0; 3], glitch: None }
     }
 }
 
 impl SensorFaults {
     fn apply(&mut self, reading: Abc<f64>) -> Abc<f64> {
         let mut r = reading.to_array();
-        for k in 0..3 {
-            r[k] *= self.gain[k];
+        for (k, x) in r.iter_mut().enumerate() {
+            *x *= self.gain[k];
             if let Some(fs) = self.full_scale {
-                r[k] = r[k].clamp(-fs, fs);
+                *x = x.clamp(-fs, fs);
             }
-            r[k] = self.stuck[k].unwrap_or(r[k]);
-            self.last[k] = r[k];
+            *x = self.stuck[k].unwrap_or(*x);
+            self.last[k] = *x;
+        }
+        if let Some(g) = self.glitch.take() {
+            r[0] = g;
         }
         Abc::new(r[0], r[1], r[2])
     }
@@ -121,6 +129,7 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
             testing: false,
             gates: Gates::Duties(Abc::new(0.5, 0.5, 0.5)),
             faults: SensorFaults::default(),
+            measured_at: None,
         })
     }
 
@@ -143,6 +152,7 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
                 // L/R of the open phase is 11 µs on the built-in motor: RK4 needs sub-steps below it.
                 sim.set_max_substep(OPEN_PHASE_SUBSTEP);
             }
+            Injection::SensorGlitch { current } => f.glitch = Some(current),
             Injection::DcLink { voltage } => {
                 self.dc_voltage = voltage;
                 if let Ok(i) =
@@ -164,6 +174,11 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
         self.probe.simulator_mut()
     }
 
+    /// Plant time of the last measurement, the drive's last sampling instant (s); `None` before the first.
+    pub fn measured_at(&self) -> Option<f64> {
+        self.measured_at
+    }
+
     /// The DC-link voltage the board holds and reports (V).
     pub fn dc_voltage(&self) -> f64 {
         self.dc_voltage
@@ -171,13 +186,14 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
 
     /// Holds what the drive last commanded for `dt` seconds.
     pub fn hold(&mut self, dt: f64) {
-        let duties = match self.gates {
-            Gates::Duties(d) => d,
-            Gates::Off => Abc::new(0.5, 0.5, 0.5),
-        };
-        let inverter = self.inverter;
-        let pwm = self.pwm;
-        self.simulator_mut().step_pwm(duties, &inverter, pwm, dt);
+        match self.gates {
+            Gates::Duties(d) => {
+                let inverter = self.inverter;
+                let pwm = self.pwm;
+                self.simulator_mut().step_pwm(d, &inverter, pwm, dt);
+            }
+            Gates::Off => self.probe.hold_off(dt),
+        }
     }
 
     /// Holds switch state `state` for `dt` seconds (a current controller that switches itself).
@@ -200,6 +216,7 @@ impl<M: MagneticModel<f64>> PowerStage<f64> for SimBoard<M> {
     type Error = Infallible;
 
     fn measure(&mut self) -> Result<Measurement<f64>, Infallible> {
+        self.measured_at = Some(self.simulator().time());
         let i = self.simulator().currents();
         let currents =
             if self.carrier_running && !self.testing { self.faults.apply(self.sensor.measure(i)) } else { i };
@@ -209,6 +226,7 @@ impl<M: MagneticModel<f64>> PowerStage<f64> for SimBoard<M> {
     fn set_duties(&mut self, duties: Abc<f64>) -> Result<(), Infallible> {
         self.gates = Gates::Duties(duties);
         self.carrier_running = true;
+        self.testing = false;
         Ok(())
     }
 
@@ -217,21 +235,35 @@ impl<M: MagneticModel<f64>> PowerStage<f64> for SimBoard<M> {
         Ok(())
     }
 
-    /// Waits at zero voltage until the next zero-vector centre of the free-running carrier (a multiple
-    /// of half its period). Samples taken there see no ripple, and the volt-seconds of any window of
+    /// Waits with the gates off until the next zero-vector centre of the free-running carrier (a
+    /// multiple of half its period). Samples taken there see no ripple, and the volt-seconds of any window of
     /// `Ts` = 2.5 periods starting there equal duty × `Ts` exactly, which is what the EKF assumes.
     fn resync(&mut self) -> Result<(), Infallible> {
         let half = 0.5 * self.inverter.pwm_period();
-        let sim = self.simulator_mut();
-        let t = sim.time();
+        let t = self.simulator().time();
         let next = (t / half - 1e-9).ceil() * half;
         if next - t > 1e-12 {
-            sim.step_voltages(Abc::new(0.0, 0.0, 0.0), next - t);
+            // Gates off while the carrier restarts: a turning rotor drives no current then.
+            self.probe.hold_off(next - t);
+            // The regulator's steps add up to the wait only to rounding: land on the centre exactly.
+            self.simulator_mut().set_time(next);
         }
-        sim.set_time(next);
         self.testing = false;
         self.carrier_running = true;
         Ok(())
+    }
+}
+
+impl<M: MagneticModel<f64>> SimBoard<M> {
+    /// Stops the carrier for a pulse or a short; at the first of a test, a new read-back stream.
+    fn begin_test(&mut self) {
+        if !self.testing {
+            let sensor = CurrentSensor::new(self.sensor_spec, self.probe_seed).ok();
+            self.probe_seed = self.probe_seed.wrapping_add(1);
+            self.probe.set_sensor(sensor);
+            self.testing = true;
+        }
+        self.carrier_running = false;
     }
 }
 
@@ -239,18 +271,16 @@ impl<M: MagneticModel<f64>> Probe<f64> for SimBoard<M> {
     type Error = SimProbeError;
 
     fn pulse(&mut self, vector: SwitchVector, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
-        if !self.testing {
-            // A new test: a new read-back stream.
-            let sensor = CurrentSensor::new(self.sensor_spec, self.probe_seed).ok();
-            self.probe_seed = self.probe_seed.wrapping_add(1);
-            self.probe.set_sensor(sensor);
-            self.testing = true;
-        }
-        self.carrier_running = false;
+        self.begin_test();
         self.probe.pulse(vector, duration)
     }
 
     fn decay(&mut self, timeout: f64) -> Result<f64, SimProbeError> {
         self.probe.decay(timeout)
+    }
+
+    fn short(&mut self, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        self.begin_test();
+        self.probe.short(duration)
     }
 }

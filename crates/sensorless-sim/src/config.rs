@@ -6,13 +6,15 @@
 //! polarity test works) on the switching inverter, and dead-time compensation whenever the plant's inverter
 //! has a dead time (it has none by default). The standstill resistance measurement is available but off.
 
-use foc_controller::{CurrentStrategy, DeadTimeCompensation, FocConfig, FocController, HysteresisConfig};
+use foc_controller::{
+    CurrentStrategy, DeadTimeCompensation, FocConfig, FocController, HysteresisConfig, LowSpeedCurrent,
+};
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, Saliency};
 use sensorless_drive::{
-    CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
+    CatchSettings, CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
 };
 
 use crate::error::ConfigError;
@@ -115,6 +117,9 @@ pub struct SimConfig {
     pub plant: PlantOptions,
     /// Seed of the sensor noise.
     pub seed: u64,
+    /// The motion check and catch before every start (`None`: the rotor is assumed at rest, and a fault
+    /// waits for standstill).
+    pub catch: Option<CatchSettings<f64>>,
     /// How many times a fault may restart the detection (0: a fault ends the run's control).
     pub max_restarts: u32,
     /// Time spent in the fault state, at zero voltage, before a restart (s).
@@ -136,7 +141,9 @@ impl SimConfig {
         Self {
             motor: MotorParams::chbeb2009(),
             inverter: InverterParams::chbeb2009(),
-            foc: FocConfig::chbeb2009().with_strategy(CurrentStrategy::Mtpa),
+            foc: FocConfig::chbeb2009()
+                .with_strategy(CurrentStrategy::Mtpa)
+                .with_low_speed_current(Some(LowSpeedCurrent::chbeb2009())),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
@@ -146,8 +153,9 @@ impl SimConfig {
             current_loop: CurrentLoop::DqPi,
             commission_resistance: None,
             seed: 1,
+            catch: Some(CatchSettings::chbeb2009()),
             max_restarts: 2,
-            restart_delay: 0.2,
+            restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
         }
     }
 
@@ -247,6 +255,7 @@ impl SimConfig {
                 delay: self.restart_delay,
                 ..RestartPolicy::chbeb2009()
             },
+            catch: self.catch,
         };
         settings.validate().map_err(|e| {
             let e = ConfigError::from(e);

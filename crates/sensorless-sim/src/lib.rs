@@ -36,4 +36,4 @@ pub use config::{CurrentLoop, DEAD_TIME_BAND, Magnetics, PlantOptions, SimConfig
 pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};
 pub use scenario::{Injection, Mismatch, Scenario, Start};
-pub use trace::{CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};
+pub use trace::{CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};

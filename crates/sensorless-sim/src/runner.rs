@@ -18,13 +18,16 @@ use pmsm_model::mechanics::{Load, electrical_to_rpm, rpm_to_electrical};
 use pmsm_model::params::MotorParams;
 use pmsm_model::sensor::CurrentSensor;
 use pmsm_model::sim::{RotorMode, Simulator};
+use pulse_position::motion::Motion;
 use sensorless_drive::{Command, DefaultEstimator, Drive, EkfEstimator, Estimator, Event, Output, PhaseKind};
 
 use crate::board::SimBoard;
 use crate::config::{CurrentLoop, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
 use crate::scenario::{Scenario, Start};
-use crate::trace::{CommissioningSummary, DetectionSummary, Events, FaultRecord, Record, Trace, summarise};
+use crate::trace::{
+    CatchSummary, CommissioningSummary, DetectionSummary, Events, FaultRecord, Record, Trace, summarise,
+};
 
 /// Runs `scenario` on the simulated drive `config`.
 ///
@@ -171,6 +174,7 @@ where
         let mut sim = Simulator::new(config.motor, magnetics, RotorMode::Free);
         sim.set_max_substep(config.plant.max_substep);
         sim.set_angle(scenario.initial_angle);
+        sim.set_speed(rpm_to_electrical(&config.motor, scenario.initial_speed_rpm));
         let backward = BackwardTravel::new(
             scenario.speed_profile.iter().map(|p| p.1).find(|n| *n != 0.0).unwrap_or(1.0).signum(),
             sim.angle_unwrapped(),
@@ -228,7 +232,8 @@ where
         if self.drive.phase() != PhaseKind::Detect {
             self.board.simulator_mut().set_load(load);
         }
-        let before = (self.board.simulator().time(), self.board.simulator().angle());
+        let sim = self.board.simulator();
+        let before = (sim.time(), sim.angle(), sim.speed());
         let moved_from = self.board.simulator().angle_unwrapped();
         let out = self.control_step(speed_ref);
         self.note_events(&out, before, moved_from);
@@ -262,7 +267,13 @@ where
     /// The drive's step on the board's measurements (the whole pulse test when the drive asks for it).
     fn control_step(&mut self, speed_ref: f64) -> Output<f64> {
         self.drive.set_speed_reference(rpm_to_electrical(&self.motor, speed_ref));
-        match self.drive.service(&mut self.board, self.ts) {
+        // The time since the drive's previous sampling instant: `Ts`, but for the carrier restart after
+        // a test (exactly `Ts`, not a rounded difference of clock readings, so that normal periods
+        // predict over the same `Ts`).
+        let now = self.board.simulator().time();
+        let dt = self.board.measured_at().map_or(self.ts, |t| now - t);
+        let dt = if (dt - self.ts).abs() < 1e-9 * self.ts { self.ts } else { dt };
+        match self.drive.service(&mut self.board, dt) {
             Ok(out) => out,
             Err(e) => match e {},
         }
@@ -283,15 +294,18 @@ where
                     }
                 }
             }
-            Command::Duties(_) | Command::Disable | Command::Resync | Command::Pulse(_) => {
-                self.board.hold(self.ts)
-            }
+            // Pulses and shorts are answered within the service call; they never reach here.
+            Command::Duties(_)
+            | Command::Disable
+            | Command::Resync
+            | Command::Pulse(_)
+            | Command::Short { .. } => self.board.hold(self.ts),
         }
     }
 
-    /// Updates the summaries with what this step reported. `before` is the time and angle at the start
-    /// of the step, `moved_from` the unwrapped angle then.
-    fn note_events(&mut self, out: &Output<f64>, before: (f64, f64), moved_from: f64) {
+    /// Updates the summaries with what this step reported. `before` is the time, angle and speed at the
+    /// start of the step, `moved_from` the unwrapped angle then.
+    fn note_events(&mut self, out: &Output<f64>, before: (f64, f64, f64), moved_from: f64) {
         let sim = self.board.simulator();
         let np = self.motor.np();
         let r = &mut self.recorder;
@@ -301,6 +315,7 @@ where
                 r.events.detections.push(DetectionSummary {
                     t: before.0,
                     true_angle: before.1,
+                    speed_rpm: electrical_to_rpm(&self.motor, before.2),
                     angle_mod_pi: d.angle_mod_pi,
                     angle,
                     error_deg: angle.map(|a| angle_diff(a, before.1).to_degrees()),
@@ -313,8 +328,19 @@ where
                 });
             }
             Some(Event::Seeded(seed)) => {
-                if let Some(d) = r.events.detections.last_mut() {
-                    d.seed_sigma_deg = Some(seed.sigma.to_degrees());
+                match r
+                    .events
+                    .catches
+                    .last_mut()
+                    .filter(|c| c.verdict == "turning" && c.angle_error_deg.is_none())
+                {
+                    // A caught rotor: the seed, advanced to this instant, against the truth now.
+                    Some(c) => c.angle_error_deg = Some(angle_diff(seed.angle, sim.angle()).to_degrees()),
+                    None => {
+                        if let Some(d) = r.events.detections.last_mut() {
+                            d.seed_sigma_deg = Some(seed.sigma.to_degrees());
+                        }
+                    }
                 }
             }
             Some(Event::Commissioned(estimate)) => {
@@ -323,6 +349,21 @@ where
                 }
             }
             Some(Event::Restarted) => r.seed_time = None,
+            Some(Event::Motion(m)) => {
+                let rpm = |w: f64| electrical_to_rpm(&self.motor, w);
+                let (verdict, speed_found_rpm) = match m {
+                    Motion::AtRest => ("at-rest", Some(0.0)),
+                    Motion::Unreadable { speed } => ("unreadable", Some(rpm(speed))),
+                    Motion::Turning { speed, .. } => ("turning", Some(rpm(speed))),
+                };
+                r.events.catches.push(CatchSummary {
+                    t: sim.time(),
+                    verdict,
+                    speed_rpm: rpm(sim.speed()),
+                    speed_found_rpm,
+                    angle_error_deg: None,
+                });
+            }
             None => {}
         }
         if out.fault.is_some() && r.backward.before_fault.is_none() {
@@ -349,6 +390,7 @@ where
 
     /// The record of this control period: the plant's truth beside the drive's telemetry.
     fn record(&mut self, out: &Output<f64>, speed_ref: f64, load: Load<f64>) {
+        let i_peak = self.board.simulator_mut().take_peak_current();
         let sim = self.board.simulator();
         let t = sim.time();
         let r = &mut self.recorder;
@@ -376,6 +418,7 @@ where
             i_beta_meas: tel.i_ab.beta,
             i_alpha: i_ab.alpha,
             i_beta: i_ab.beta,
+            i_peak,
             i_d: i_dq.d,
             i_q: i_dq.q,
             i_d_meas: tel.i_dq.d,

@@ -55,6 +55,11 @@ pub enum Injection {
         /// The new link voltage (V).
         voltage: f64,
     },
+    /// One sample of phase a reads `current` (A), then the sensor is sound again (a glitch).
+    SensorGlitch {
+        /// The reading (A).
+        current: f64,
+    },
 }
 
 /// Multiplicative errors of the EKF's motor model (1 = exact).
@@ -112,6 +117,8 @@ pub struct Scenario {
     pub duration: f64,
     /// Rotor electrical angle at the start (rad).
     pub initial_angle: f64,
+    /// Rotor speed at the start (rpm): a rotor that coasts, windmills or is still turning after a trip.
+    pub initial_speed_rpm: f64,
     /// Speed reference as `(time s, speed rpm)` breakpoints, linear in between, held after the last; two
     /// breakpoints at the same time make a step. Times count from the start of the closed loop.
     pub speed_profile: Vec<(f64, f64)>,
@@ -155,6 +162,9 @@ impl Scenario {
         "reversal",
         "mismatch",
         "low_speed",
+        "flying_start",
+        "windmill",
+        "trip_restart",
     ];
 
     fn base(name: &str, duration: f64, rpm: f64) -> Self {
@@ -162,6 +172,7 @@ impl Scenario {
             name: name.to_string(),
             duration,
             initial_angle: 0.0,
+            initial_speed_rpm: 0.0,
             speed_profile: vec![(0.0, rpm)],
             load_profile: Vec::new(),
             start: Start::Detect,
@@ -271,6 +282,41 @@ impl Scenario {
         s
     }
 
+    /// A flying start: the rotor coasts at `coast_rpm` (either way) when the drive starts; the
+    /// reference is 1000 rpm. The motion check catches it (no pulse test on a turning rotor), and a
+    /// rotor coasting backwards is brought through zero.
+    pub fn flying_start(coast_rpm: f64, angle: f64) -> Self {
+        let mut s = Self::base("flying_start", 0.3, 1000.0);
+        s.initial_angle = angle;
+        s.initial_speed_rpm = coast_rpm;
+        s.steady_window = Some((0.2, 0.28));
+        s
+    }
+
+    /// A windmilling fan: an active load holds the rotor at −1500 rpm (zero torque there, 3.9 N m
+    /// against the drive at +1000 rpm), the reference is +1000 rpm.
+    pub fn windmill() -> Self {
+        let mut s = Self::base("windmill", 1.0, 1000.0);
+        s.initial_speed_rpm = -1500.0;
+        s.initial_angle = 0.7;
+        // T = b (Ω − Ωw) with Ωw = −1500 rpm: a constant part b·|Ωw| and a viscous b.
+        let b = 0.015;
+        let wind = 1500.0 * core::f64::consts::PI / 30.0;
+        s.load_profile = vec![(0.0, Load { constant: b * wind, viscous: b })];
+        s.steady_window = Some((0.8, 0.95));
+        s
+    }
+
+    /// A trip while running: 2000 rpm against a load proportional to speed, a current-sensor glitch
+    /// reads 25 A at 0.3 s (an overcurrent); the drive must catch the still-turning rotor.
+    pub fn trip_restart() -> Self {
+        let mut s = Self::base("trip_restart", 0.7, 2000.0);
+        s.load_profile = vec![(0.0, viscous_load(RATED_TORQUE * 0.5, 2000.0))];
+        s.injections = vec![(0.3, Injection::SensorGlitch { current: 25.0 })];
+        s.steady_window = Some((0.55, 0.65));
+        s
+    }
+
     /// A preset by name (see [`Scenario::PRESETS`]).
     ///
     /// ```
@@ -294,6 +340,9 @@ impl Scenario {
             "reversal" => Self::reversal(),
             "mismatch" => Self::mismatch(Mismatch { psi_f: 1.1, ..Mismatch::NONE }),
             "low_speed" => Self::low_speed(100.0),
+            "flying_start" => Self::flying_start(-1000.0, 1.0),
+            "windmill" => Self::windmill(),
+            "trip_restart" => Self::trip_restart(),
             _ => {
                 return Err(ConfigError::new(
                     "scenario.preset",
@@ -337,6 +386,15 @@ impl Scenario {
         let d = self.duration;
         if !(d.is_finite() && d > 0.0 && d <= 600.0) {
             return Err(ConfigError::new("scenario.duration", d, "in (0, 600] s"));
+        }
+        if !(self.initial_speed_rpm.is_finite()
+            && self.initial_speed_rpm.abs() <= 2.0 * TABLE_III.max_speed_rpm)
+        {
+            return Err(ConfigError::new(
+                "scenario.initial_speed_rpm",
+                self.initial_speed_rpm,
+                "within ±8000 rpm",
+            ));
         }
         if !self.initial_angle.is_finite() {
             return Err(ConfigError::new("scenario.initial_angle", self.initial_angle, "finite (rad)"));
@@ -415,6 +473,16 @@ impl Scenario {
                     Some(phase)
                 }
                 Injection::SensorStuck { phase } | Injection::OpenPhase { phase } => Some(phase),
+                Injection::SensorGlitch { current } => {
+                    if !current.is_finite() {
+                        return Err(ConfigError::new(
+                            format!("scenario.injections[{k}].current"),
+                            current,
+                            "finite",
+                        ));
+                    }
+                    None
+                }
                 Injection::SensorRange { full_scale: v } | Injection::DcLink { voltage: v } => {
                     if !(v.is_finite() && v > 0.0) {
                         return Err(ConfigError::new(

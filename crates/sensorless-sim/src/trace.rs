@@ -37,6 +37,9 @@ pub struct Record {
     pub i_alpha: f64,
     /// True iβ (A).
     pub i_beta: f64,
+    /// Largest true phase current since the previous record (A): the PWM ripple's extremes and the
+    /// peaks of any pulse or short the board applied in between included.
+    pub i_peak: f64,
     /// True id, iq (rotor frame of the true angle, A).
     pub i_d: f64,
     /// True iq (A).
@@ -74,6 +77,8 @@ pub struct DetectionSummary {
     pub t: f64,
     /// True rotor angle during the test (rad, at its start).
     pub true_angle: f64,
+    /// True rotor speed at its start (rpm).
+    pub speed_rpm: f64,
     /// θ modulo π (rad).
     pub angle_mod_pi: f64,
     /// Full angle (rad), `None` when the polarity was ambiguous.
@@ -107,6 +112,22 @@ pub struct CommissioningSummary {
     pub duration: f64,
     /// Largest rotor movement from the angle at its start (degrees mechanical).
     pub rotor_movement_mech_deg: f64,
+}
+
+/// The outcome of one motion check (before every start).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CatchSummary {
+    /// When it ended (s).
+    pub t: f64,
+    /// What it found: `at-rest`, `turning` or `unreadable`.
+    pub verdict: &'static str,
+    /// True speed then (rpm).
+    pub speed_rpm: f64,
+    /// The speed it found (rpm; for `unreadable` the size of the current's suggestion, unsigned).
+    pub speed_found_rpm: Option<f64>,
+    /// For a caught rotor: the error of the seed (the angle found, advanced to the seed's instant)
+    /// against the truth then (degrees electrical).
+    pub angle_error_deg: Option<f64>,
 }
 
 /// A fault during the run.
@@ -148,12 +169,16 @@ pub struct Summary {
     /// [`max_backward_mech_deg`](Self::max_backward_mech_deg) up to the first fault: how far the rotor
     /// turned the wrong way before the drive noticed (degrees mechanical).
     pub backward_before_fault_mech_deg: f64,
+    /// Largest true phase current of the whole run, probe pulses and PWM ripple included (A).
+    pub peak_current: f64,
     /// Speed at the end (rpm).
     pub final_speed_rpm: f64,
     /// Estimated speed at the end (rpm).
     pub final_speed_hat_rpm: f64,
     /// Mean NIS over the steady window.
     pub nis_mean: Option<f64>,
+    /// Every motion check.
+    pub catches: Vec<CatchSummary>,
     /// Every pulse test.
     pub detections: Vec<DetectionSummary>,
     /// Every resistance measurement (none unless [`DriveConfig::commission_resistance`] is set).
@@ -178,6 +203,7 @@ pub struct Trace {
 /// What happened besides the control periods.
 #[derive(Debug, Default)]
 pub(crate) struct Events {
+    pub(crate) catches: Vec<CatchSummary>,
     pub(crate) detections: Vec<DetectionSummary>,
     pub(crate) commissionings: Vec<CommissioningSummary>,
     pub(crate) faults: Vec<FaultRecord>,
@@ -195,7 +221,8 @@ pub(crate) fn summarise(
     let band = CONVERGENCE_BAND_DEG.to_radians();
     let running = |r: &&Record| r.phase == PhaseKind::Run;
     let convergence_time = seed_time.and_then(|t0| {
-        let run: Vec<&Record> = records.iter().filter(running).collect();
+        // Only the run since the last seed: an earlier run (before a fault) says nothing of this one.
+        let run: Vec<&Record> = records.iter().filter(running).filter(|r| r.t >= t0).collect();
         let last_out = run.iter().rposition(|r| r.angle_error.abs() >= band);
         match last_out {
             None => run.first().map(|r| r.t - t0),
@@ -240,9 +267,11 @@ pub(crate) fn summarise(
         max_backward_mech_deg,
         backward_travel_mech_deg,
         backward_before_fault_mech_deg,
+        peak_current: records.iter().map(|r| r.i_peak).fold(0.0, f64::max),
         final_speed_rpm: last.map_or(0.0, |r| r.speed_rpm),
         final_speed_hat_rpm: last.map_or(0.0, |r| r.speed_hat_rpm),
         nis_mean: stat(&|r| r.nis).map(|s| s.0),
+        catches: events.catches,
         detections: events.detections,
         commissionings: events.commissionings,
         faults: events.faults,

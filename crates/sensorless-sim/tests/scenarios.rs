@@ -53,14 +53,20 @@ fn fig5_seeded_at_the_true_angle() {
 
 #[test]
 fn fig6_seeded_90_degrees_off() {
-    // With the monitor: the filter loses the rotor, the NIS trips, the drive waits for standstill,
-    // detects the rotor and starts properly.
+    // With the monitor: the filter loses the rotor, the NIS trips, the gates go off; 20 ms later the
+    // motion check finds the rotor (still lurching backwards, or at rest) and the drive starts properly
+    // — by catching it or by the pulse test.
     let s = run_default(&Scenario::fig6()).summary;
     print(&s);
     let first = &s.faults[0];
     assert!(lost_the_rotor(&first.reason) && first.t < 0.05, "{first:?}");
-    assert_eq!(s.detections.len(), 1);
-    assert!(s.detections[0].error_deg.unwrap().abs() < 5.0);
+    println!(
+        "fig6 restart: {:?}, detections {:?}",
+        s.catches,
+        s.detections.iter().map(|d| d.error_deg).collect::<Vec<_>>()
+    );
+    let caught = s.catches.iter().any(|c| c.verdict == "turning");
+    assert!(caught || s.detections.iter().any(|d| d.error_deg.is_some_and(|e| e.abs() < 5.0)), "{s:?}");
     assert_eq!(s.final_phase, PhaseKind::Run);
     assert!((s.final_speed_rpm - 1000.0).abs() < 10.0);
     assert!(angle_bound(&s) < 1.0);
@@ -132,6 +138,7 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         name,
         duration: ramp + 0.45,
         initial_angle: 1.0,
+        initial_speed_rpm: 0.0,
         speed_profile: vec![(0.0, 0.0), (ramp, rpm)],
         load_profile: vec![(ramp + 0.05, load_for_torque(RATED_TORQUE, rpm))],
         start: Start::Detect,

@@ -68,6 +68,12 @@ impl Probe<f64> for MotorProbe {
             MotorProbe::Saturating(p) => p.pulse(v, t),
         }
     }
+    fn short(&mut self, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        match self {
+            MotorProbe::Linear(p) => p.short(duration),
+            MotorProbe::Saturating(p) => p.short(duration),
+        }
+    }
     fn decay(&mut self, timeout: f64) -> Result<f64, SimProbeError> {
         match self {
             MotorProbe::Linear(p) => p.decay(timeout),
@@ -129,6 +135,9 @@ impl Probe<f64> for Replay<'_> {
     }
     fn decay(&mut self, _timeout: f64) -> Result<f64, SimProbeError> {
         Ok(self.wait)
+    }
+    fn short(&mut self, _duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        Ok(PhaseCurrents::new(0.0, 0.0, 0.0))
     }
 }
 

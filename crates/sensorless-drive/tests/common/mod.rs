@@ -83,10 +83,19 @@ impl MockBoard {
     /// One control period of the hardware: the timer runs `Ts` with the compare registers, then the
     /// ADC converts.
     pub(crate) fn run_period(&mut self, ts: f64) {
-        let d = |k: usize| f64::from(self.regs.ccr[k]) / f64::from(ARR);
-        let duties = if self.regs.moe { Abc::new(d(0), d(1), d(2)) } else { Abc::new(0.5, 0.5, 0.5) };
-        let inverter = self.inverter;
-        self.plant.simulator_mut().step_pwm(duties, &inverter, PwmMode::Switching, ts);
+        if self.regs.moe {
+            let d = |k: usize| f64::from(self.regs.ccr[k]) / f64::from(ARR);
+            let inverter = self.inverter;
+            self.plant.simulator_mut().step_pwm(
+                Abc::new(d(0), d(1), d(2)),
+                &inverter,
+                PwmMode::Switching,
+                ts,
+            );
+        } else {
+            // Gates off: below the rectifying speed the diodes carry no current.
+            self.plant.hold_off(ts);
+        }
         self.convert();
     }
 }
@@ -138,6 +147,12 @@ impl Probe<f32> for MockBoard {
 
     fn decay(&mut self, timeout: f32) -> Result<f32, SimProbeError> {
         self.plant.decay(f64::from(timeout)).map(|t| t as f32)
+    }
+
+    fn short(&mut self, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
+        let i = self.plant.short(f64::from(duration))?;
+        let count = |x: f64| (x as f32 / AMPS_PER_COUNT).round() * AMPS_PER_COUNT;
+        Ok(PhaseCurrents::new(count(i.a), count(i.b), count(i.c)))
     }
 }
 
