@@ -185,6 +185,68 @@ impl<T: Scalar> MotionConfig<T> {
     }
 }
 
+impl<T: Scalar> MotionConfig<T> {
+    /// This configuration made able to tell "at rest" at its noise (the condition of
+    /// [`MotionCheck::new`]: a rotor at `rest_speed` must drive six noise deviations in the longest
+    /// short). First `max_short` is doubled, at most up to `max_spacing`; the short-circuit current of a
+    /// slow rotor is about `ω ψf / R` at most, so a noisy sensor may need more: then `rest_speed` is
+    /// doubled, at most eight times — the pulse test then runs on rotors that slow (at 40 rad/s it would
+    /// see the rotor turn by 27° in its 12 ms). The defaults suit the built-in motor at 20 mA.
+    ///
+    /// ```
+    /// use pmsm_model::params::MotorParams;
+    /// use pulse_position::motion::{MotionCheck, MotionConfig, ShortCircuit};
+    /// let model = ShortCircuit::new(&MotorParams::<f64>::chbeb2009());
+    /// assert_eq!(MotionConfig::<f64>::default().fitted(&model)?, MotionConfig::default());
+    /// let noisy = MotionConfig { noise_rms: 0.05, ..MotionConfig::default() };
+    /// assert!(MotionCheck::new(noisy, model).is_err()); // 4 ms cannot tell 5 rad/s from 50 mA
+    /// let fitted = noisy.fitted(&model)?;
+    /// assert_eq!((fitted.max_short, fitted.rest_speed), (16e-3, 10.0));
+    /// assert!(MotionCheck::new(fitted, model).is_ok());
+    /// # Ok::<(), pulse_position::FieldError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// An invalid setting, or no short up to `max_spacing` long enough even at eight times
+    /// `rest_speed` (`noise_rms` named: the sensor is too noisy for the check on this motor).
+    pub fn fitted(mut self, model: &ShortCircuit<T>) -> Result<Self, FieldError> {
+        self.validate()?;
+        let slowest = self.rest_speed * of(8.0);
+        while !self.tells_rest(model) {
+            if self.max_short + self.max_short <= self.max_spacing {
+                self.max_short = self.max_short + self.max_short;
+            } else if self.rest_speed + self.rest_speed <= slowest {
+                self.rest_speed = self.rest_speed + self.rest_speed;
+            } else {
+                return Err(FieldError::new(
+                    "noise_rms",
+                    crate::saliency::to_f64(self.noise_rms),
+                    "small enough that shorts up to max_spacing tell a rotor at 8 × rest_speed from rest",
+                ));
+            }
+        }
+        Ok(self)
+    }
+
+    /// The noise of each αβ component of a read-back: √(2/3) of a phase's.
+    fn sigma(&self) -> T {
+        self.noise_rms * of(0.816_496_580_927_726)
+    }
+
+    /// Whether a rotor at `rest_speed` drives at least six deviations of the noise in the longest short.
+    fn tells_rest(&self, model: &ShortCircuit<T>) -> bool {
+        model.magnitude(self.rest_speed, self.max_short) >= of::<T>(6.0) * self.sigma()
+    }
+}
+
+fn too_short<T: Scalar>(max_short: T) -> FieldError {
+    FieldError::new(
+        "max_short",
+        crate::saliency::to_f64(max_short),
+        "long enough that a rotor at rest_speed drives six noise deviations in it",
+    )
+}
+
 /// A short the caller must apply: the zero vector for `duration` from zero current, the phase currents
 /// read at its end, then the current brought back to zero within `decay_timeout`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -317,20 +379,13 @@ impl<T: Scalar> MotionCheck<T> {
     ///
     /// # Errors
     /// The [`FieldError`] of an invalid setting, or `max_short` too short for `rest_speed` at this
-    /// noise.
+    /// noise ([`MotionConfig::fitted`] lengthens it).
     pub fn new(config: MotionConfig<T>, model: ShortCircuit<T>) -> Result<Self, FieldError> {
         config.validate()?;
-        // The noise of each αβ component of the read-back: √(2/3) of a phase's.
-        let sigma = config.noise_rms * of(0.816_496_580_927_726);
-        let at_limit = model.magnitude(config.rest_speed, config.max_short);
-        if !(at_limit >= of::<T>(6.0) * sigma) {
-            return Err(FieldError::new(
-                "max_short",
-                crate::saliency::to_f64(config.max_short),
-                "long enough that a rotor at rest_speed drives six noise deviations in it",
-            ));
+        if !config.tells_rest(&model) {
+            return Err(too_short(config.max_short));
         }
-        let rest_level = at_limit - of::<T>(2.0) * sigma;
+        let rest_level = model.magnitude(config.rest_speed, config.max_short) - of::<T>(2.0) * config.sigma();
         Ok(Self { config, model, rest_level, stage: Stage::Size { duration: config.first_short }, shorts: 0 })
     }
 

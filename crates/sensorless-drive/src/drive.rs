@@ -49,7 +49,7 @@ use num_traits::Float;
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
 use pmsm_model::inverter::SwitchState;
 use pmsm_model::params::MotorSpec;
-use pulse_position::motion::{Motion, MotionCheck, MotionStep, ShortCircuit};
+use pulse_position::motion::{Motion, MotionCheck, MotionStep};
 use pulse_position::{Detection, DetectionSequence, Detector, PhaseCurrents, ProbeErrorKind, SequenceStep};
 
 use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
@@ -263,8 +263,9 @@ impl<T: Scalar> Phase<T> {
 pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     settings: DriveSettings<T>,
     detector: Detector<T>,
-    /// The catch's settings with the drive's sensor noise, and the short-circuit model of the motor.
-    catch: Option<(CatchSettings<T>, ShortCircuit<T>)>,
+    /// The catch's settings, and the motion check each start begins with (fitted to the motor at the
+    /// sensor's noise: [`DriveSettings::motion_check`]).
+    catch: Option<(CatchSettings<T>, MotionCheck<T>)>,
     estimator: E,
     foc: FocController<T, C>,
     divergence: Divergence<T>,
@@ -310,10 +311,12 @@ where
         settings.validate()?;
         let detector = Detector::new(settings.detector).map_err(|e| e.within("detector"))?;
         let divergence = Divergence::new(settings.monitor.nis_limit)?;
-        let catch = settings.catch.map(|mut c| {
-            c.motion.noise_rms = settings.sensor.noise_rms;
-            (c, ShortCircuit::new(&settings.motor))
-        });
+        let catch = match (settings.catch, settings.motion_check()?) {
+            (Some(c), Some((motion, model))) => {
+                Some((c, MotionCheck::new(motion, model).map_err(|e| e.within("catch.motion"))?))
+            }
+            _ => None,
+        };
         let mut drive = Self {
             settings,
             detector,
@@ -483,11 +486,7 @@ where
     /// A new start: the motion check when configured, the pulse test otherwise.
     fn begin_start(&mut self) {
         match self.catch {
-            Some((c, model)) => match MotionCheck::new(c.motion, model) {
-                Ok(check) => self.phase = Phase::Catch { check, elapsed: None, issued: false },
-                // Validated at construction.
-                Err(_) => self.begin_detection(),
-            },
+            Some((_, check)) => self.phase = Phase::Catch { check, elapsed: None, issued: false },
             None => self.begin_detection(),
         }
     }

@@ -146,7 +146,8 @@ pub enum FaultReason<T> {
         /// The reference (electrical rad/s).
         speed_ref: T,
     },
-    /// The torque has been at its limit with the rotor (nearly) stopped for the stall time.
+    /// The torque has been at its limit for the stall time without bringing the speed closer to its
+    /// reference: a stopped rotor, or an estimate that has lost the rotor.
     Stall {
         /// The estimated electrical speed (rad/s).
         speed: T,
@@ -279,7 +280,7 @@ impl<T: fmt::Debug + fmt::Display> fmt::Display for FaultReason<T> {
                 "overload: torque at its limit, speed {speed:.1} rad/s moving away from the reference {speed_ref:.1} rad/s"
             ),
             FaultReason::Stall { speed } => {
-                write!(f, "stall: torque at its limit with the rotor at {speed:.2} rad/s")
+                write!(f, "stall: torque at its limit, no progress towards the reference at {speed:.2} rad/s")
             }
             FaultReason::Catch(kind) => {
                 write!(f, "motion check: the board failed to short the winding or to decay ({kind:?})")

@@ -49,8 +49,9 @@ pub struct MonitorConfig<T> {
     pub overload_speed: T,
     /// How long the speed must stay that far against the torque (s).
     pub overload_time: T,
-    /// Time (s) at the torque limit with the rotor stopped, while the reference asks for motion, that is
-    /// a stall.
+    /// Time (s) at the torque limit without the speed getting `overload_speed` closer to its reference
+    /// that is a stall: a stopped rotor, a load the limit torque only just balances, or an estimate
+    /// that has lost the rotor and settled where its errors balance.
     pub stall_time: T,
 }
 
@@ -327,24 +328,31 @@ impl<T: Scalar> SensorMonitor<T> {
 }
 
 /// The overload and stall checks: the torque at its limit while the speed moves against it, or while
-/// the rotor stays stopped although the reference asks for motion.
+/// the speed makes no progress towards its reference.
 ///
 /// "Against the torque" is measured from the speed at which the limit was reached, so a drive that
 /// accelerates or decelerates at its limit in the direction of its torque (a speed step, a reversal)
 /// never trips; a load larger than the limit torque trips as soon as it has pulled the speed
-/// `overload_speed` the other way — before the rotor can turn backwards.
+/// `overload_speed` the other way — before the rotor can turn backwards. "No progress" is measured from
+/// the closest the speed has come to its reference since the limit was reached: a drive at its limit
+/// closes that gap, one that has not closed it by `overload_speed` more within `stall_time` is stuck,
+/// whatever the speed it is stuck at (a rotor held at standstill, or an estimate that has lost the
+/// rotor and settled, its current at the limit, where its own errors balance).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct MotionMonitor<T> {
     /// Speed when the limit was reached, and the torque's sign then.
     limited_from: Option<(T, T)>,
     /// Time the speed has stayed `overload_speed` against the torque (s).
     against: T,
+    /// The smallest `|speed_ref − ω|` since the limit was reached, and the time since it last shrank
+    /// by `overload_speed` (s).
+    closest: Option<T>,
     stalled: T,
 }
 
 impl<T: Scalar> MotionMonitor<T> {
     pub(crate) fn new() -> Self {
-        Self { limited_from: None, against: T::zero(), stalled: T::zero() }
+        Self { limited_from: None, against: T::zero(), closest: None, stalled: T::zero() }
     }
 
     /// One closed-loop sample: the reference and estimated speed (electrical rad/s), whether the current
@@ -368,9 +376,14 @@ impl<T: Scalar> MotionMonitor<T> {
         if falling_away && self.against >= limits.overload_time {
             return Some(FaultReason::Overload { speed: omega, speed_ref });
         }
-        let stopped =
-            Float::abs(omega) < limits.overload_speed && Float::abs(speed_ref) > limits.overload_speed;
-        self.stalled = if stopped { self.stalled + dt } else { T::zero() };
+        let gap = Float::abs(speed_ref - omega);
+        let closest = *self.closest.get_or_insert(gap);
+        if gap < closest - limits.overload_speed {
+            self.closest = Some(gap);
+            self.stalled = T::zero();
+        } else {
+            self.stalled += dt;
+        }
         (self.stalled >= limits.stall_time).then_some(FaultReason::Stall { speed: omega })
     }
 }
@@ -427,5 +440,55 @@ impl<T: Scalar> StandstillWait<T> {
     /// Whether the rotor has stood still for the policy's delay.
     pub(crate) fn ready(&self, policy: &RestartPolicy<T>) -> bool {
         self.quiet >= policy.delay
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TS: f64 = 500e-6;
+
+    /// Runs the monitor over `n` samples at the limit with the speed `omega(k)` and the reference
+    /// `speed_ref`; the first fault and its sample.
+    fn limited_run(
+        speed_ref: f64,
+        omega: impl Fn(usize) -> f64,
+        n: usize,
+    ) -> Option<(usize, FaultReason<f64>)> {
+        let limits = MonitorConfig::<f64>::chbeb2009();
+        let mut m = MotionMonitor::new();
+        (0..n).find_map(|k| m.check(&limits, speed_ref, omega(k), true, 15.0, TS).map(|f| (k, f)))
+    }
+
+    #[test]
+    fn a_drive_accelerating_at_its_limit_is_not_stuck() {
+        // 0 → 500 rad/s at 1000 rad/s² (0.5 s at the limit): always closing the gap.
+        assert_eq!(limited_run(520.0, |k| k as f64 * TS * 1000.0, 1000), None);
+    }
+
+    #[test]
+    fn a_speed_stuck_at_the_limit_is_a_stall_whatever_the_speed() {
+        let limits = MonitorConfig::<f64>::chbeb2009();
+        let samples = (limits.stall_time / TS).round() as usize;
+        for stuck in [0.0, -42.0, 300.0] {
+            let (k, f) = limited_run(520.0, |k| stuck + 2.0 * (k as f64 * 0.1).sin(), 2 * samples).unwrap();
+            assert!(matches!(f, FaultReason::Stall { .. }), "{stuck}: {f:?}");
+            assert!(k + 1 >= samples && k <= samples + 1, "{stuck}: after {k} samples");
+        }
+    }
+
+    #[test]
+    fn leaving_the_limit_forgets_the_gap() {
+        let limits = MonitorConfig::<f64>::chbeb2009();
+        let mut m = MotionMonitor::new();
+        let half = (0.6 * limits.stall_time / TS) as usize;
+        for _ in 0..half {
+            assert_eq!(m.check(&limits, 520.0, 100.0, true, 15.0, TS), None);
+        }
+        assert_eq!(m.check(&limits, 520.0, 100.0, false, 15.0, TS), None);
+        for _ in 0..half {
+            assert_eq!(m.check(&limits, 520.0, 100.0, true, 15.0, TS), None);
+        }
     }
 }

@@ -6,7 +6,7 @@
 use foc_controller::FocConfig;
 use pmsm_model::FieldError;
 use pmsm_model::params::MotorParams;
-use pulse_position::motion::MotionConfig;
+use pulse_position::motion::{MotionConfig, ShortCircuit};
 use pulse_position::{Detector, DetectorConfig, Saliency};
 
 use crate::commission::CommissionSettings;
@@ -195,7 +195,34 @@ impl<T: Scalar> DriveSettings<T> {
         }
         if let Some(c) = &self.catch {
             c.validate().map_err(|e| e.within("catch"))?;
+            self.motion_check()?;
         }
         self.restart.validate().map_err(|e| e.within("restart"))
+    }
+
+    /// The motion check as the drive runs it: the catch's settings at the sensor's noise, fitted to the
+    /// motor ([`MotionConfig::fitted`]), and the motor's short-circuit model; `None` without the catch.
+    ///
+    /// ```
+    /// use sensorless_drive::DriveSettings;
+    /// let mut s = DriveSettings::<f64>::chbeb2009();
+    /// assert_eq!(s.motion_check()?.unwrap().0.max_short, 4e-3);
+    /// s.sensor.noise_rms = 0.05; // a noisier sensor needs longer shorts, and tolerates a faster "rest"
+    /// let (fitted, _) = s.motion_check()?.unwrap();
+    /// assert_eq!((fitted.max_short, fitted.rest_speed), (16e-3, 10.0));
+    /// # Ok::<(), pmsm_model::FieldError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// The catch's settings, or a sensor too noisy for the check on this motor (`sensor.noise_rms`).
+    pub fn motion_check(&self) -> Result<Option<(MotionConfig<T>, ShortCircuit<T>)>, FieldError> {
+        let Some(c) = &self.catch else { return Ok(None) };
+        let model = ShortCircuit::new(&self.motor);
+        let motion = MotionConfig { noise_rms: self.sensor.noise_rms, ..c.motion };
+        let fitted = motion.fitted(&model).map_err(|e| {
+            // The check's noise is the sensor's.
+            if e.field == "noise_rms" { e.within("sensor") } else { e.within("motion").within("catch") }
+        })?;
+        Ok(Some((fitted, model)))
     }
 }
