@@ -1,7 +1,9 @@
-//! Plant simulator cost: one RK4 sub-step, and one simulated second of the drive plant on the switching
-//! inverter (the averaged inverter as the baseline in the same group). Run with `cargo bench --bench plant`.
+//! Plant simulator cost: one RK4 sub-step, one simulated second of the drive plant on the switching
+//! inverter (the averaged inverter as the baseline in the same group), and one pulse test on the
+//! simulated probe (the unit of work of `sensorless detect`). Run with `cargo bench --bench plant`.
 //!
-//! The real-time factor is `1 s / (time of one simulated second)`; the target is ≥ 20× on one core.
+//! The real-time factor is `1 s / (time of one simulated second)`; the target is ≥ 100× on one core with
+//! the switching inverter and the saturating magnetics.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -12,7 +14,10 @@ use pmsm_model::inverter::PwmMode;
 use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
 use pmsm_model::mechanics::{Load, rpm_to_electrical};
 use pmsm_model::params::{InverterParams, MotorParams, chbeb2009::TABLE_III};
+use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pmsm_model::sim::{DEFAULT_MAX_SUBSTEP, RotorMode, Simulator};
+use pulse_position::sim::SimProbe;
+use pulse_position::{Detector, DetectorConfig};
 
 fn substep(c: &mut Criterion) {
     let p = MotorParams::<f64>::chbeb2009();
@@ -72,5 +77,25 @@ fn simulated_second(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, substep, simulated_second);
+/// One pulse test with the detector's defaults (12 short and 18 long pulses, each followed by its decay:
+/// the opposite vector, then the 1 µs regulator) on the locked saturating motor, read through a 12-bit
+/// sensor with 20 mA of noise.
+fn pulse_test(c: &mut Criterion) {
+    let p = MotorParams::<f64>::chbeb2009();
+    let vdc = InverterParams::<f64>::chbeb2009().dc_voltage();
+    let detector = Detector::new(DetectorConfig::default()).expect("the default detector");
+    let mut g = c.benchmark_group("pulse_test");
+    g.bench_function("detect_saturating_20mA", |b| {
+        b.iter(|| {
+            let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), RotorMode::Locked);
+            sim.set_angle(black_box(1.0));
+            let sensor = CurrentSensor::new(CurrentSensorSpec::adc12(0.02), 7).expect("a valid sensor");
+            let mut probe = SimProbe::new(sim, vdc).with_sensor(sensor);
+            detector.detect(&mut probe).expect("a detection").angle_mod_pi
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, substep, simulated_second, pulse_test);
 criterion_main!(benches);

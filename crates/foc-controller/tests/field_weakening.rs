@@ -401,6 +401,7 @@ fn measured(sim: &Simulator<f64, Linear<f64>>, speed_ref: f64, dc_voltage: f64) 
         omega: sim.speed(),
         speed_ref,
         dc_voltage,
+        v_injection: Default::default(),
     }
 }
 
@@ -688,7 +689,8 @@ fn dc_link_sag_at_4000_rpm_under_rated_torque() {
     assert!(recovered < 20e-3 && lowest > 4000.0 - 10.0);
 }
 
-/// Duties of the controller before field weakening existed (built from the parent commit), as bits:
+/// Duties of the controller before field weakening existed (built from the parent commit, on the
+/// current plant simulator: a change of the plant by an ulp changes them), as bits:
 /// (sample, duties a, b, c, voltage limited), for the run of [`pinned_run`].
 type Pinned = (usize, [u64; 3], bool);
 
@@ -729,25 +731,25 @@ fn pinned_run(config: FocConfig<f64>, pins: &[Pinned]) {
 fn without_field_weakening_the_outputs_are_those_of_the_earlier_controller() {
     let at_100_us: [Pinned; 9] = [
         (0, [0x3f997be86455ceb0, 0x3fef3420bcdd518a, 0x3fcd7694617e93e0], true),
-        (1, [0x3fc8d8119253b0f6, 0x3fe9c9fb9b6b13c2, 0x3fd3fa70697836fe], false),
-        (100, [0x3fdc38838ff10f67, 0x3fe1e3be3807784d, 0x3fdd146ec7aa0a59], false),
-        (2000, [0x3fe357d763d427ac, 0x3fefcc4bd304a406, 0x3f79da167dadfcc0], false),
-        (5999, [0x3fe59e90c3538731, 0x3fefaae8c00ab7f2, 0x3f8545cffd520380], true),
-        (6000, [0x3fe16f282737489e, 0x3feffa82d93dca3a, 0x3f45f49b08d71800], true),
-        (6001, [0x3fd94c8e61a73f40, 0x3fefe1f462888478, 0x3f6e0b9d777b8800], true),
-        (6050, [0x3fefff23a4f8c9f7, 0x3f1b8b60e6c12000, 0x3fdedd2045355a4d], true),
-        (6999, [0x3f90e5d3eb0ce1c0, 0x3fe70f9945d3313d, 0x3fef78d160a798f2], true),
+        (1, [0x3fc8d8119253b0fa, 0x3fe9c9fb9b6b13c2, 0x3fd3fa70697836fd], false),
+        (100, [0x3fdc38838ff10f66, 0x3fe1e3be3807784d, 0x3fdd146ec7aa0a57], false),
+        (2000, [0x3fe357d763d42889, 0x3fefcc4bd304a3f4, 0x3f79da167dae05c0], false),
+        (5999, [0x3fe59e90c353873e, 0x3fefaae8c00ab7f0, 0x3f8545cffd520420], true),
+        (6000, [0x3fe16f28273748a1, 0x3feffa82d93dca3a, 0x3f45f49b08d71800], true),
+        (6001, [0x3fd94c8e61a73f4b, 0x3fefe1f462888478, 0x3f6e0b9d777b8800], true),
+        (6050, [0x3fefff23a4f8c9f7, 0x3f1b8b60e6c12000, 0x3fdedd2045355a5f], true),
+        (6999, [0x3f90e5d3eb0ce1f0, 0x3fe70f9945d33140, 0x3fef78d160a798f0], true),
     ];
     pinned_run(config(table_iii(), None), &at_100_us);
     let preset: [Pinned; 8] = [
         (0, [0x3fd838aa71c1263f, 0x3fe79fdb50f19030, 0x3fd0c0495e1cdfa0], false),
-        (1, [0x3fda63a13b556ad1, 0x3fe54a91882cca91, 0x3fd56adcefa66ade], false),
-        (100, [0x3fe51b42e08ac4da, 0x3fd5c97a3eea764c, 0x3fdfc2d7906bfe00], false),
-        (1199, [0x3fed64003efe4424, 0x3fb4dffe080ddee4, 0x3fd1817b33a3a78a], false),
-        (1200, [0x3fee9f58047f1bff, 0x3feb3fe4682af462, 0x3fa60a7fb80e4010], true),
-        (1201, [0x3fd0ab85de294102, 0x3fed679e0760939e, 0x3fb4c30fc4fb6310], false),
-        (1210, [0x3fe7ae91d873ab3a, 0x3f94104f81733970, 0x3fef5f7d83f46634], true),
-        (1399, [0x3fdc543ebd6e4de4, 0x3feff701a15fdc7c, 0x3f51fcbd40470700], true),
+        (1, [0x3fda63a13b556ad2, 0x3fe54a91882cca91, 0x3fd56adcefa66ade], false),
+        (100, [0x3fe51b42e08ac4da, 0x3fd5c97a3eea764c, 0x3fdfc2d7906bfe11], false),
+        (1199, [0x3fed5d77c4ecc7a8, 0x3fb51441d899c2bc, 0x3fd139d06e45b4f3], false),
+        (1200, [0x3fee953b39f44584, 0x3feb6701aa81a03b, 0x3fa6ac4c60bba7b8], true),
+        (1201, [0x3fd063c8b9240b64, 0x3fed60b604daaddd, 0x3fb4fa4fd92a9118], false),
+        (1210, [0x3fe7d7b60b27dbdb, 0x3f94ee16e1ebae70, 0x3fef588f48f0a28c], true),
+        (1399, [0x3fdbfebcad414179, 0x3feff54b02c33157, 0x3f5569fa799d5200], true),
     ];
     pinned_run(FocConfig::chbeb2009().with_strategy(CurrentStrategy::Mtpa), &preset);
 }
@@ -965,6 +967,7 @@ fn f32_agrees_with_f64() {
             omega: sim.speed() as f32,
             speed_ref: rpm(8000.0) as f32,
             dc_voltage: VDC as f32,
+            v_injection: Default::default(),
         };
         let d = foc.step(input).unwrap().duties().unwrap();
         sim.step_pwm(

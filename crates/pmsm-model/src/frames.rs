@@ -199,6 +199,41 @@ impl<T: Real> Rotation<T> {
     pub fn inverse_park(self, v: Dq<T>) -> AlphaBeta<T> {
         AlphaBeta { alpha: v.d * self.cos - v.q * self.sin, beta: v.d * self.sin + v.q * self.cos }
     }
+
+    /// The rotation by `θ + delta`, from this one by `θ`, by the angle-sum formulas: an integrator's
+    /// stages move the angle by a small step, for which the sine and cosine of the step are short
+    /// polynomials, far cheaper than a `sin_cos` of the whole angle. Steps of more than 1/32 rad take
+    /// `sin_cos`. Each call adds about one rounding (the result drifts off the unit circle by that
+    /// much), so a caller chaining it over many steps should start again from [`Rotation::new`] now
+    /// and then. A zero step returns this rotation unchanged.
+    ///
+    /// ```
+    /// use pmsm_model::frames::Rotation;
+    /// // Within an ulp of `sin_cos` of the (exactly representable) sum.
+    /// let r = Rotation::new(1.0_f64).advanced(0.015625);
+    /// let exact = Rotation::new(1.015625_f64);
+    /// assert!((r.sin - exact.sin).abs() <= f64::EPSILON && (r.cos - exact.cos).abs() <= f64::EPSILON);
+    /// ```
+    #[inline]
+    pub fn advanced(self, delta: T) -> Self {
+        // Taylor series to the first neglected term below f64's half ulp at |δ| = 1/32: δ⁹/9! for the
+        // sine (relative to δ), δ⁸/8! for the cosine. cos δ − 1 is kept apart so the result is this
+        // rotation plus a small correction, which keeps its rounding to about one ulp.
+        let (s, cm1) = if delta.abs() <= T::of(1.0 / 32.0) {
+            let d2 = delta * delta;
+            let s = delta
+                + delta * d2 * (T::of(-1.0 / 6.0) + d2 * (T::of(1.0 / 120.0) + d2 * T::of(-1.0 / 5040.0)));
+            let cm1 = d2 * (T::of(-0.5) + d2 * (T::of(1.0 / 24.0) + d2 * T::of(-1.0 / 720.0)));
+            (s, cm1)
+        } else {
+            let (s, c) = delta.sin_cos();
+            (s, c - T::one())
+        };
+        Self {
+            sin: self.sin + (self.sin * cm1 + self.cos * s),
+            cos: self.cos + (self.cos * cm1 - self.sin * s),
+        }
+    }
 }
 
 /// Wraps an angle into `[0, 2π)`.
@@ -254,3 +289,31 @@ macro_rules! vector_ops {
 vector_ops!(Abc { a, b, c });
 vector_ops!(AlphaBeta { alpha, beta });
 vector_ops!(Dq { d, q });
+
+#[cfg(test)]
+mod tests {
+    use super::Rotation;
+
+    /// The angle-sum step against `sin_cos` of the sum, over every step size the simulator takes and
+    /// beyond (the `sin_cos` branch): angles on a 2⁻²⁰ grid and steps on a 2⁻⁴⁰ grid, so that the sum
+    /// is exact and the reference has no rounding of its own.
+    #[test]
+    fn advanced_is_within_an_ulp_of_sin_cos() {
+        let mut seed = 12345u64;
+        let mut uniform = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst = 0.0f64;
+        for _ in 0..20_000 {
+            let theta = ((uniform() * 14.0 - 7.0) * 1_048_576.0).round() / 1_048_576.0;
+            let delta = ((uniform() * 0.08 - 0.04) * 1_099_511_627_776.0).round() / 1_099_511_627_776.0;
+            let r = Rotation::new(theta).advanced(delta);
+            let exact = Rotation::new(theta + delta);
+            worst = worst.max((r.sin - exact.sin).abs()).max((r.cos - exact.cos).abs());
+        }
+        assert!(worst <= f64::EPSILON, "{worst:e}");
+        let r = Rotation::new(0.7_f64);
+        assert_eq!(r.advanced(0.0), r);
+    }
+}

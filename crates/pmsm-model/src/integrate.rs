@@ -21,12 +21,48 @@ pub fn rk4_step<T: Real, const N: usize>(
     x: &[T; N],
     h: T,
 ) -> [T; N] {
+    let k1 = f(t, x);
+    rk4_step_from(&k1, f, t, x, h)
+}
+
+/// The right-hand side `f(t, x)` of `dx/dt = f(t, x)`, for [`rk4_step_from`]; every closure of the
+/// right shape is one.
+///
+/// A type of its own can mark its method `#[inline(always)]`: the compiler leaves a large closure
+/// that is called from three stages out of line, and the stages' values then pass through memory.
+pub trait Rate<T, const N: usize> {
+    /// `dx/dt` at `(t, x)`.
+    fn rate(&mut self, t: T, x: &[T; N]) -> [T; N];
+}
+
+impl<T, const N: usize, F: FnMut(T, &[T; N]) -> [T; N]> Rate<T, N> for F {
+    #[inline(always)]
+    fn rate(&mut self, t: T, x: &[T; N]) -> [T; N] {
+        self(t, x)
+    }
+}
+
+/// [`rk4_step`] given the derivative `k1 = f(t, x)` at the start: a caller that already holds it (the
+/// end of its previous step is this step's start) saves one evaluation.
+///
+/// ```
+/// use pmsm_model::integrate::{rk4_step, rk4_step_from};
+/// let mut f = |_t, x: &[f64; 1]| [-x[0]];
+/// assert_eq!(rk4_step_from(&[-1.0], &mut f, 0.0, &[1.0], 0.1), rk4_step(&mut f, 0.0, &[1.0], 0.1));
+/// ```
+#[inline]
+pub fn rk4_step_from<T: Real, const N: usize>(
+    k1: &[T; N],
+    f: &mut impl Rate<T, N>,
+    t: T,
+    x: &[T; N],
+    h: T,
+) -> [T; N] {
     let half = T::of(0.5) * h;
     let axpy = |x: &[T; N], k: &[T; N], a: T| core::array::from_fn(|j| x[j] + a * k[j]);
-    let k1 = f(t, x);
-    let k2 = f(t + half, &axpy(x, &k1, half));
-    let k3 = f(t + half, &axpy(x, &k2, half));
-    let k4 = f(t + h, &axpy(x, &k3, h));
+    let k2 = f.rate(t + half, &axpy(x, k1, half));
+    let k3 = f.rate(t + half, &axpy(x, &k2, half));
+    let k4 = f.rate(t + h, &axpy(x, &k3, h));
     let sixth = h * T::of(1.0 / 6.0);
     core::array::from_fn(|j| x[j] + sixth * (k1[j] + T::of(2.0) * (k2[j] + k3[j]) + k4[j]))
 }
@@ -52,6 +88,19 @@ pub fn rk4<T: Real, const N: usize>(
 /// Number of equal steps of at most `max_step` covering `dt` (at least one).
 #[inline]
 pub fn substeps<T: Real>(dt: T, max_step: T) -> usize {
-    let n = (dt / max_step).ceil();
-    if n >= T::one() { n.to_usize().unwrap_or(1) } else { 1 }
+    // Most intervals of a switching inverter are shorter than a sub-step: those skip the division.
+    if dt <= max_step {
+        return 1;
+    }
+    let q = dt / max_step;
+    if !(q > T::one()) {
+        return 1;
+    }
+    // The ceiling by truncation: `ceil` is a library call on x86-64 without SSE4.1, and the simulator
+    // asks for every interval of constant voltage.
+    match q.to_usize() {
+        Some(n) if T::of(n as f64) < q => n + 1,
+        Some(n) => n,
+        None => 1,
+    }
 }

@@ -27,24 +27,31 @@ pub trait MagneticModel<T: Real> {
 }
 
 /// Constant inductances: `ψd = Ld id + ψf`, `ψq = Lq iq`.
+///
+/// The currents are the fluxes times reciprocal inductances kept from construction (within an ulp of
+/// the quotients): a division's latency is that of three multiplications, and the simulator's stages
+/// wait for this one in turn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Linear<T> {
     ld: T,
     lq: T,
     psi_f: T,
+    inv_ld: T,
+    inv_lq: T,
 }
 
 impl<T: Real> Linear<T> {
     /// The linear magnetics of a motor.
     pub fn new(params: &MotorParams<T>) -> Self {
-        Self { ld: params.ld(), lq: params.lq(), psi_f: params.psi_f() }
+        let (ld, lq) = (params.ld(), params.lq());
+        Self { ld, lq, psi_f: params.psi_f(), inv_ld: T::one() / ld, inv_lq: T::one() / lq }
     }
 }
 
 impl<T: Real> MagneticModel<T> for Linear<T> {
     #[inline]
     fn current(&self, psi: Dq<T>) -> Dq<T> {
-        Dq::new((psi.d - self.psi_f) / self.ld, psi.q / self.lq)
+        Dq::new((psi.d - self.psi_f) * self.inv_ld, psi.q * self.inv_lq)
     }
     #[inline]
     fn flux(&self, i: Dq<T>) -> Dq<T> {
@@ -65,6 +72,8 @@ impl<T: Real> MagneticModel<T> for Linear<T> {
 /// inductance there is `ψf / (A + N B)`. Current that adds to the magnet flux (`u > 1`) drives the
 /// `u^N` term up and saturates the iron; current that opposes it (`u < 1`) sees an almost linear
 /// characteristic. `A, B > 0` make the map strictly increasing, hence invertible.
+///
+/// As in [`Linear`], `u` and `iq` are the fluxes times reciprocals kept from construction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaturatingD<T> {
     a: T,
@@ -72,6 +81,8 @@ pub struct SaturatingD<T> {
     n: i32,
     psi_f: T,
     lq: T,
+    inv_psi_f: T,
+    inv_lq: T,
 }
 
 /// Exponent `N` of the saturation term used by the built-in calibration.
@@ -83,7 +94,7 @@ impl<T: Real> SaturatingD<T> {
         if n < 2 {
             return Err(FieldError::new("n", f64::from(n), ">= 2"));
         }
-        Ok(Self { a: positive("a", a)?, b: positive("b", b)?, n, psi_f: params.psi_f(), lq: params.lq() })
+        Ok(Self::of(positive("a", a)?, positive("b", b)?, n, params))
     }
 
     /// The model with `A + N B = ψf / Ld`, i.e. the incremental d inductance at `ψd = ψf` equals the
@@ -100,7 +111,13 @@ impl<T: Real> SaturatingD<T> {
         let params = MotorParams::<T>::chbeb2009();
         let b = T::of(CHBEB2009_B);
         let a = params.psi_f() / params.ld() - T::of(f64::from(SATURATION_EXPONENT)) * b;
-        Self { a, b, n: SATURATION_EXPONENT, psi_f: params.psi_f(), lq: params.lq() }
+        Self::of(a, b, SATURATION_EXPONENT, &params)
+    }
+
+    /// The model with checked coefficients.
+    fn of(a: T, b: T, n: i32, params: &MotorParams<T>) -> Self {
+        let (psi_f, lq) = (params.psi_f(), params.lq());
+        Self { a, b, n, psi_f, lq, inv_psi_f: T::one() / psi_f, inv_lq: T::one() / lq }
     }
 
     /// Coefficient `A` (A).
@@ -117,11 +134,11 @@ impl<T: Real> SaturatingD<T> {
     }
 
     fn id_of_u(&self, u: T) -> T {
-        self.a * u + self.b * u.powi(self.n) - (self.a + self.b)
+        self.a * u + self.b * powi(u, self.n) - (self.a + self.b)
     }
 
     fn did_du(&self, u: T) -> T {
-        self.a + T::of(f64::from(self.n)) * self.b * u.powi(self.n - 1)
+        self.a + T::of(f64::from(self.n)) * self.b * powi(u, self.n - 1)
     }
 
     /// `u = ψd/ψf` with `id(u) = id`, by Newton's method safeguarded by bisection (the map is strictly
@@ -160,29 +177,55 @@ impl<T: Real> SaturatingD<T> {
     }
 }
 
+/// `u^n` by binary powering: the multiplications, in their order, of the library routine that
+/// `powi` calls for an exponent known only at run time (`__powidf2`), so the values are the same.
+/// Inlined, it saves the simulator's stages that call and the spills of every vector register around
+/// it; starting from the lowest power used rather than from 1 saves a multiplication (`1 · x` is `x`).
+#[inline]
+fn powi<T: Real>(mut u: T, n: i32) -> T {
+    let mut e = n.unsigned_abs();
+    if e == 0 {
+        return T::one();
+    }
+    while e & 1 == 0 {
+        u = u * u;
+        e >>= 1;
+    }
+    let mut r = u;
+    e >>= 1;
+    while e != 0 {
+        u = u * u;
+        if e & 1 == 1 {
+            r = r * u;
+        }
+        e >>= 1;
+    }
+    if n < 0 { T::one() / r } else { r }
+}
+
 /// `B` of the built-in calibration (A), reproduced by [`calibrate_b`] in the tests.
 pub const CHBEB2009_B: f64 = 0.131_633_837_52;
 
 impl<T: Real> MagneticModel<T> for SaturatingD<T> {
     #[inline]
     fn current(&self, psi: Dq<T>) -> Dq<T> {
-        Dq::new(self.id_of_u(psi.d / self.psi_f), psi.q / self.lq)
+        Dq::new(self.id_of_u(psi.d * self.inv_psi_f), psi.q * self.inv_lq)
     }
     fn flux(&self, i: Dq<T>) -> Dq<T> {
         Dq::new(self.u_of_id(i.d) * self.psi_f, self.lq * i.q)
     }
     fn energy(&self, psi: Dq<T>) -> T {
-        let u = psi.d / self.psi_f;
+        let u = psi.d * self.inv_psi_f;
         let one = T::one();
         let n1 = T::of(f64::from(self.n + 1));
         let wd = self.psi_f
-            * (self.a * (u * u - one) * T::of(0.5) + self.b * (u.powi(self.n + 1) - one) / n1
+            * (self.a * (u * u - one) * T::of(0.5) + self.b * (powi(u, self.n + 1) - one) / n1
                 - (self.a + self.b) * (u - one));
-        let iq = psi.q / self.lq;
+        let iq = psi.q * self.inv_lq;
         T::of(1.5) * wd + T::of(0.75) * self.lq * iq * iq
     }
     fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T> {
-        Dq::new(self.psi_f / self.did_du(psi.d / self.psi_f), self.lq)
+        Dq::new(self.psi_f / self.did_du(psi.d * self.inv_psi_f), self.lq)
     }
 }
 
@@ -230,4 +273,22 @@ pub fn calibrate_b<T: Real>(
         }
     }
     Some((lo + hi) * T::of(0.5))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::powi;
+
+    /// The inlined powering is bit for bit the `powi` it replaces, in both precisions.
+    #[test]
+    fn powi_is_the_library_powi() {
+        for k in 0..2000 {
+            let u = -3.0 + 6.0 * f64::from(k) / 1999.0 + 1e-3 * f64::from(k % 7);
+            for n in -3..12 {
+                assert_eq!(powi(u, n).to_bits(), num_traits::Float::powi(u, n).to_bits(), "{u}^{n}");
+                let u32 = u as f32;
+                assert_eq!(powi(u32, n).to_bits(), num_traits::Float::powi(u32, n).to_bits(), "{u32}^{n}");
+            }
+        }
+    }
 }

@@ -10,7 +10,7 @@
 use crate::Real;
 use crate::dq;
 use crate::frames::{Abc, AlphaBeta, Dq, Rotation, wrap_2pi};
-use crate::integrate::{rk4_step, substeps};
+use crate::integrate::{Rate, rk4_step_from, substeps};
 use crate::inverter::{Carrier, PwmMode, SwitchState, averaged_phase_voltages};
 use crate::magnetics::MagneticModel;
 use crate::mechanics::{Load, speed_derivative};
@@ -31,6 +31,69 @@ pub enum RotorMode {
 /// Default largest RK4 sub-step (s): `ω h` = 0.02 rad at 4000 rpm on the built-in motor.
 pub const DEFAULT_MAX_SUBSTEP: f64 = 10e-6;
 
+/// Sub-steps after which the state's rotation is taken from `sin_cos` again rather than from the
+/// angle-sum steps, each of which adds about one rounding: it then stays within a few ulps of the
+/// exact one.
+const RESYNC_SUBSTEPS: u32 = 64;
+
+/// What the state's flux implies, evaluated once after every change of the state: the accessors read
+/// it, and it is the first RK4 stage of the next sub-step.
+#[derive(Debug, Clone, Copy)]
+struct Evaluated<T> {
+    /// The rotation by the state's angle.
+    rotation: Rotation<T>,
+    /// Flux linkage in the rotor frame (Wb).
+    psi: Dq<T>,
+    /// Currents in the rotor frame (A).
+    i: Dq<T>,
+    /// Currents in the stationary frame (A).
+    i_ab: AlphaBeta<T>,
+}
+
+impl<T: Real> Evaluated<T> {
+    /// The evaluation at flux `psi` (stationary frame) seen through `rotation`.
+    #[inline]
+    fn at<M: MagneticModel<T>>(magnetics: &M, psi: AlphaBeta<T>, rotation: Rotation<T>) -> Self {
+        let psi = rotation.park(psi);
+        let i = magnetics.current(psi);
+        Self { rotation, psi, i, i_ab: rotation.inverse_park(i) }
+    }
+}
+
+/// The state of a [`Simulator`] at one instant (flux, speed, angle, time, the peak-current tracker),
+/// saved by [`Simulator::snapshot`] to return to with [`Simulator::restore`]: a caller that looks ahead
+/// (integrates an interval, then decides it went too far) needs no clone of the magnetic model.
+#[derive(Debug, Clone, Copy)]
+pub struct Snapshot<T> {
+    x: [T; 4],
+    time: T,
+    peak_current: T,
+    at: Evaluated<T>,
+    turned: u32,
+}
+
+/// The RK4 stages of one sub-step from angle `theta`, whose rotation is `rotation`, under voltages `v`.
+///
+/// Each stage turns that rotation by its small angle step instead of taking a `sin_cos` of its angle
+/// (which cost half the time). A type rather than a closure, so that its method can be inlined into
+/// all three stages (as a closure it was left out of line), and free of side effects for the same
+/// reason.
+struct Stages<'a, T, M> {
+    sim: &'a Simulator<T, M>,
+    theta: T,
+    rotation: Rotation<T>,
+    v: AlphaBeta<T>,
+}
+
+impl<T: Real, M: MagneticModel<T>> Rate<T, 4> for Stages<'_, T, M> {
+    #[inline(always)]
+    fn rate(&mut self, _t: T, s: &[T; 4]) -> [T; 4] {
+        let rotation = self.rotation.advanced(s[3] - self.theta);
+        let e = Evaluated::at(&self.sim.magnetics, AlphaBeta::new(s[0], s[1]), rotation);
+        self.sim.derivative(s, &e, self.v)
+    }
+}
+
 /// A PMSM on a two-level inverter, integrated with fixed-step RK4.
 #[derive(Debug, Clone)]
 pub struct Simulator<T, M> {
@@ -45,6 +108,10 @@ pub struct Simulator<T, M> {
     phase_resistance: Option<Abc<T>>,
     /// Largest phase current at the end of an interval since the last [`Simulator::take_peak_current`].
     peak_current: T,
+    /// The state evaluated, with its rotation turned by the angle-sum steps since `Rotation::new`.
+    at: Evaluated<T>,
+    /// Sub-steps that turned the rotation since it last came from `Rotation::new`.
+    turned: u32,
 }
 
 impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
@@ -62,6 +129,7 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
     /// ```
     pub fn new(params: MotorParams<T>, magnetics: M, mode: RotorMode) -> Self {
         let psi0 = magnetics.flux(Dq::default());
+        let at = Evaluated::at(&magnetics, AlphaBeta::new(psi0.d, psi0.q), Rotation::new(T::zero()));
         Self {
             params,
             magnetics,
@@ -72,6 +140,8 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
             max_substep: T::of(DEFAULT_MAX_SUBSTEP),
             peak_current: T::zero(),
             phase_resistance: None,
+            at,
+            turned: 0,
         }
     }
 
@@ -135,9 +205,12 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
 
     /// Sets the dq currents (through the magnetic model's flux).
     pub fn set_currents_dq(&mut self, i: Dq<T>) {
-        let psi = self.magnetics.flux(i).to_alpha_beta(self.x[3]);
+        let rotation = Rotation::new(self.x[3]);
+        let psi = rotation.inverse_park(self.magnetics.flux(i));
         self.x[0] = psi.alpha;
         self.x[1] = psi.beta;
+        self.at = Evaluated::at(&self.magnetics, psi, rotation);
+        self.turned = 0;
     }
 
     /// Resets the clock to `t`.
@@ -183,15 +256,15 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
     }
     /// Stator flux linkage in the rotor frame (Wb).
     pub fn flux_dq(&self) -> Dq<T> {
-        self.flux_alpha_beta().to_dq(self.x[3])
+        self.at.psi
     }
     /// dq currents (A).
     pub fn currents_dq(&self) -> Dq<T> {
-        self.magnetics.current(self.flux_dq())
+        self.at.i
     }
     /// αβ currents (A).
     pub fn currents_alpha_beta(&self) -> AlphaBeta<T> {
-        self.currents_dq().to_alpha_beta(self.x[3])
+        self.at.i_ab
     }
     /// Phase currents (A).
     pub fn currents(&self) -> Abc<T> {
@@ -233,21 +306,50 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
         self.x
     }
 
-    fn derivative(&self, x: &[T; 4], v: AlphaBeta<T>) -> [T; 4] {
-        let rot = Rotation::new(x[3]);
-        let psi = rot.park(AlphaBeta::new(x[0], x[1]));
-        let i = self.magnetics.current(psi);
-        let i_ab = rot.inverse_park(i);
+    /// The state now, to return to with [`Simulator::restore`].
+    ///
+    /// ```
+    /// use pmsm_model::frames::Abc;
+    /// use pmsm_model::magnetics::Linear;
+    /// use pmsm_model::params::MotorParams;
+    /// use pmsm_model::sim::{RotorMode, Simulator};
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let mut sim = Simulator::new(p, Linear::new(&p), RotorMode::Free);
+    /// let before = sim.snapshot();
+    /// sim.step_voltages(Abc::new(20.0, -10.0, -10.0), 1e-3);
+    /// sim.restore(&before);
+    /// assert_eq!((sim.time(), sim.currents().a), (0.0, 0.0));
+    /// ```
+    pub fn snapshot(&self) -> Snapshot<T> {
+        Snapshot {
+            x: self.x,
+            time: self.time,
+            peak_current: self.peak_current,
+            at: self.at,
+            turned: self.turned,
+        }
+    }
+
+    /// Returns to a state saved by [`Simulator::snapshot`] of this simulator (the settings — mode, load,
+    /// phase resistances, sub-step — stay as they are now).
+    pub fn restore(&mut self, saved: &Snapshot<T>) {
+        let Snapshot { x, time, peak_current, at, turned } = *saved;
+        (self.x, self.time, self.peak_current, self.at, self.turned) = (x, time, peak_current, at, turned);
+    }
+
+    /// The state's derivative at `x`, evaluated as `e`, under voltages `v`.
+    #[inline]
+    fn derivative(&self, x: &[T; 4], e: &Evaluated<T>, v: AlphaBeta<T>) -> [T; 4] {
         let domega = match self.mode {
             RotorMode::Free => {
-                speed_derivative(&self.params, dq::torque(&self.params, psi, i), x[2], &self.load)
+                speed_derivative(&self.params, dq::torque(&self.params, e.psi, e.i), x[2], &self.load)
             }
             RotorMode::Locked | RotorMode::FixedSpeed => T::zero(),
         };
         let drop = match self.phase_resistance {
-            None => i_ab * self.params.rs(),
+            None => e.i_ab * self.params.rs(),
             Some(r) => {
-                let i = i_ab.to_abc();
+                let i = e.i_ab.to_abc();
                 Abc::new(r.a * i.a, r.b * i.b, r.c * i.c).to_alpha_beta()
             }
         };
@@ -261,12 +363,35 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
         }
         let v_ab = v.to_alpha_beta();
         let n = substeps(dt, self.max_substep);
-        let h = dt / T::of(n as f64);
+        // `dt / 1` is `dt`: most intervals of a switching inverter are one sub-step, and their first
+        // stage need not wait for a division.
+        let h = if n == 1 { dt } else { dt / T::of(n as f64) };
         let mut x = self.x;
+        let mut at = self.at;
+        let mut turned = self.turned;
         for _ in 0..n {
-            x = rk4_step(&mut |_t, x: &[T; 4]| self.derivative(x, v_ab), self.time, &x, h);
+            let (theta, rotation) = (x[3], at.rotation);
+            let k1 = self.derivative(&x, &at, v_ab);
+            let next =
+                rk4_step_from(&k1, &mut Stages { sim: self, theta, rotation, v: v_ab }, self.time, &x, h);
+            // The next sub-step's rotation is turned from this one's too, across intervals; a
+            // `sin_cos` at the end of each interval lay on the critical path. A locked rotor's angle
+            // does not move, and its rotation stays the one `Rotation::new` gave.
+            let rotation = if next[3] == theta {
+                rotation
+            } else if turned >= RESYNC_SUBSTEPS {
+                turned = 0;
+                Rotation::new(next[3])
+            } else {
+                turned += 1;
+                rotation.advanced(next[3] - theta)
+            };
+            at = Evaluated::at(&self.magnetics, AlphaBeta::new(next[0], next[1]), rotation);
+            x = next;
         }
         self.x = x;
+        self.at = at;
+        self.turned = turned;
         self.time = self.time + dt;
         // Kept out of the integrator's stages: a side effect there stops the compiler inlining them.
         let i = self.currents();

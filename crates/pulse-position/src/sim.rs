@@ -163,11 +163,54 @@ impl<T: Real, M: MagneticModel<T>> SimProbe<T, M> {
         let ki = self.gain * self.gain / (T::of(4.0) * self.sim.params().ld());
         *emf = AlphaBeta::new(emf.alpha - ki * h * i_ab.alpha, emf.beta - ki * h * i_ab.beta);
         let mut v = AlphaBeta::new(emf.alpha - self.gain * i_ab.alpha, emf.beta - self.gain * i_ab.beta);
-        let n = v.norm();
-        if n > v_max {
+        // The limit tested on the square: the `hypot` of the magnitude, a library call, lay between the
+        // current and the next step on every step, and is needed only on the few that limit.
+        if v.alpha * v.alpha + v.beta * v.beta > v_max * v_max {
+            let n = v.norm();
             v = AlphaBeta::new(v.alpha * v_max / n, v.beta * v_max / n);
         }
         self.sim.step_voltages(v.to_abc(), h);
+    }
+
+    /// Applies the opposite of the pulsed vector `v` until the current along it is back to zero: the
+    /// first point of the probe's step grid (from the decay's `start`) where it is, or where `timeout`
+    /// has elapsed.
+    ///
+    /// The current along the vector falls monotonically under the opposite vector (each rotor axis
+    /// decays towards a steady state beyond zero), so the grid points where it is sure to stay positive
+    /// are integrated in one interval, at the simulator's sub-step rather than at the probe's step: the
+    /// fall so far predicts how many remain, three quarters of them are taken, and an interval that
+    /// crossed zero is undone and halved. The decay ends on the same grid point as stepping point by
+    /// point (the times are summed the same way), with a state that differs only by the integration
+    /// error of the longer sub-steps.
+    fn reverse_to_zero(&mut self, v: SwitchVector, start: T, timeout: T) {
+        let back = Self::state(v.opposite());
+        let along = |sim: &Simulator<T, M>| {
+            let i = sim.currents();
+            v.along(PhaseCurrents::new(i.a, i.b, i.c))
+        };
+        let mut now = along(&self.sim);
+        let mut ahead = 1usize;
+        while self.sim.time() - start < timeout && now > T::zero() {
+            let (mut end, mut steps) = (self.sim.time(), 0usize);
+            while steps < ahead && end - start < timeout {
+                end = end + self.step;
+                steps += 1;
+            }
+            let saved = self.sim.snapshot();
+            self.sim.step_switch_state(back, self.dc_voltage, end - self.sim.time());
+            self.sim.set_time(end);
+            let next = along(&self.sim);
+            if next <= T::zero() && steps > 1 {
+                self.sim.restore(&saved);
+                ahead = steps / 2;
+                continue;
+            }
+            let fall = (now - next) / T::of(steps as f64);
+            let left = (T::of(0.75) * next / fall).floor();
+            ahead = if left >= T::one() { left.to_usize().unwrap_or(1) } else { 1 };
+            now = next;
+        }
     }
 }
 
@@ -236,14 +279,7 @@ impl<T: Real, M: MagneticModel<T>> Probe<T> for SimProbe<T, M> {
             }
         }
         if let Some(v) = self.last.take() {
-            let back = Self::state(v.opposite());
-            while elapsed(&self.sim) < timeout {
-                let i = self.sim.currents();
-                if v.along(PhaseCurrents::new(i.a, i.b, i.c)) <= T::zero() {
-                    break;
-                }
-                self.sim.step_switch_state(back, self.dc_voltage, self.step);
-            }
+            self.reverse_to_zero(v, start, timeout);
         }
         // The integral learns the back-EMF of a rotor that creeps (below the motion check's rest speed),
         // which a proportional regulator alone would leave as a residual above the tolerance.

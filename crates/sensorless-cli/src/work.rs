@@ -118,20 +118,21 @@ pub(crate) fn run(drive: &SimConfig, scenario: &Scenario) -> Result<Work, Config
     })
 }
 
-/// The work of a detector sweep of `tests` pulse tests with `detector` at plant sub-step `h`, or why
-/// it is refused.
-pub(crate) fn sweep(tests: f64, detector: &DetectorConfig<f64>, h: f64) -> Result<Work, String> {
+/// The work of a detector sweep of `tests` pulse tests on `plants` simulated plants (tests that share
+/// a plant replay its answers) with `detector` at plant sub-step `h`, or why it is refused.
+pub(crate) fn sweep(tests: f64, plants: f64, detector: &DetectorConfig<f64>, h: f64) -> Result<Work, String> {
     if !(tests <= MAX_DETECTOR_TESTS) {
         return Err(format!(
             "the sweep needs {tests:.3e} pulse tests, more than the limit of {MAX_DETECTOR_TESTS:.0e}; \
              raise --step-deg, or lower --trials or the number of --noise-ma levels"
         ));
     }
-    let total = tests * pulse_test_substeps(detector, h);
+    let total = plants * pulse_test_substeps(detector, h);
     if !(total <= MAX_SWEEP_SUBSTEPS) {
         return Err(format!(
             "the sweep needs up to {total:.3e} plant sub-steps, more than the limit of {MAX_SWEEP_SUBSTEPS:.0e}; \
-             use fewer tests (--step-deg, --trials, --noise-ma) or shorten `pulse_test.decay_timeout`"
+             simulate fewer plants (one per angle and model: --step-deg, --model) or shorten \
+             `pulse_test.decay_timeout`"
         ));
     }
     Ok(Work {

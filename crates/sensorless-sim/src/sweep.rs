@@ -11,7 +11,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// assert_eq!(squares, vec![1, 4, 9, 16]);
 /// ```
 pub fn parallel_map<I: Sync, O: Send>(items: &[I], f: impl Fn(&I) -> O + Sync) -> Vec<O> {
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(items.len().max(1));
+    parallel_map_on(std::thread::available_parallelism().map_or(2, |n| n.get()), items, f)
+}
+
+/// [`parallel_map`] on `threads` threads (at least one, at most one per item).
+///
+/// ```
+/// let squares = sensorless_sim::sweep::parallel_map_on(3, &[1, 2, 3, 4], |&x| x * x);
+/// assert_eq!(squares, vec![1, 4, 9, 16]);
+/// ```
+pub fn parallel_map_on<I: Sync, O: Send>(threads: usize, items: &[I], f: impl Fn(&I) -> O + Sync) -> Vec<O> {
+    let threads = threads.clamp(1, items.len().max(1));
     let next = AtomicUsize::new(0);
     let mut out: Vec<(usize, O)> = std::thread::scope(|s| {
         let workers: Vec<_> = (0..threads)
