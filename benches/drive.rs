@@ -6,19 +6,25 @@
 //! replayed.
 //!
 //! * `drive/ekf_step`: one measurement update plus one prediction of the salient EKF as the drive uses
-//!   it (RK4, 2 sub-steps, analytic Jacobian of the discrete map), and the forward-Euler baseline, in
-//!   f64 and f32. Targets: ≤ 400 ns (f64).
+//!   it (`exact`: the closed-form solution over the sample, the default, with its exact Jacobian), the
+//!   previous default (`rk4x2`: RK4 with 2 sub-steps, Jacobian of that map) and the forward-Euler
+//!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM. Target:
-//!   ≤ 1 µs (f64).
+//!   ≤ 250 ns (f64).
 //!
 //! After the criterion measurements each case is timed once more over whole replays and printed with
 //! its fraction of the 500 µs budget.
+//!
+//! With `DRIVE_BENCH_COUNT=control_step/f64` (any part of a row's name) the binary instead makes
+//! [`COUNT_STEPS`] steps of each matching row through the out-of-line [`counted`] and exits, for
+//! `valgrind --tool=callgrind --collect-atstart=no --toggle-collect=drive::counted`: the instructions
+//! collected divided by [`COUNT_STEPS`] are the row's instructions per step.
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::Criterion;
 use ekf::Ekf;
 use foc_controller::FocConfig;
 use nalgebra::SVector;
@@ -91,7 +97,11 @@ impl<T: Scalar> ControlReplay<T> {
         // The first wave's bench configuration: id = 0 (the drive's default is MTPA).
         let mut cfg = DriveSettings::<T> { foc: FocConfig::chbeb2009(), ..DriveSettings::chbeb2009() };
         cfg.monitor.nis_limit = T::of(1e30);
-        cfg.monitor.overcurrent = T::of(1e6);
+        // The largest trip the sensor's range allows (the replayed currents stay below 10 A).
+        cfg.monitor.overcurrent = cfg.sensor.full_scale * T::of(0.99);
+        // The loop cannot reach its reference on currents that do not answer it: no overload or stall.
+        cfg.monitor.overload_time = T::of(1e30);
+        cfg.monitor.stall_time = T::of(1e30);
         let mut drive = Drive::new(cfg).expect("valid drive");
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
@@ -149,31 +159,53 @@ fn report(name: &str, ns: f64, target_ns: Option<f64>) {
     );
 }
 
-fn benches(c: &mut Criterion) {
-    let rec = recording();
-    let rk4_64 = Replay::<f64>::new(&rec, Discretisation::default());
-    let euler_64 = Replay::<f64>::new(&rec, Discretisation::ForwardEuler);
-    let rk4_32 = Replay::<f32>::new(&rec, Discretisation::default());
-    let euler_32 = Replay::<f32>::new(&rec, Discretisation::ForwardEuler);
-    let control_64 = ControlReplay::<f64>::new(&rec);
-    let control_32 = ControlReplay::<f32>::new(&rec);
+/// One row: its name under `drive/`, what it runs (`n` steps) and its target (ns, f64).
+type Case<'a> = (String, Box<dyn Fn(u64) + 'a>, Option<f64>);
 
+/// The EKF rows' replays: each discretisation in f64 and f32, by its short name.
+type EkfReplays = Vec<(&'static str, Replay<f64>, Replay<f32>)>;
+
+/// The recorded inputs, ready to replay in every row.
+fn setup() -> (EkfReplays, (ControlReplay<f64>, ControlReplay<f32>)) {
+    let rec = recording();
+    let ekf = [
+        ("exact", Discretisation::Exact),
+        ("rk4x2", Discretisation::Rk4 { substeps: 2 }),
+        ("euler", Discretisation::ForwardEuler),
+    ]
+    .into_iter()
+    .map(|(name, d)| (name, Replay::new(&rec, d), Replay::new(&rec, d)))
+    .collect();
+    (ekf, (ControlReplay::new(&rec), ControlReplay::new(&rec)))
+}
+
+fn cases<'a>(ekf: &'a EkfReplays, control: &'a (ControlReplay<f64>, ControlReplay<f32>)) -> Vec<Case<'a>> {
+    let mut rows: Vec<Case<'a>> = Vec::new();
+    for (name, r64, _) in ekf {
+        let target = (*name == "exact").then_some(160.0);
+        rows.push((format!("ekf_step/f64/{name}"), Box::new(|n| r64.run(n)), target));
+    }
+    for (name, _, r32) in ekf {
+        rows.push((format!("ekf_step/f32/{name}"), Box::new(|n| r32.run(n)), None));
+    }
+    rows.push(("control_step/f64".into(), Box::new(|n| control.0.run(n)), Some(250.0)));
+    rows.push(("control_step/f32".into(), Box::new(|n| control.1.run(n)), None));
+    rows
+}
+
+fn benches(c: &mut Criterion) {
+    let (ekf, control) = setup();
+    let rows = cases(&ekf, &control);
     let mut g = c.benchmark_group("drive");
-    g.bench_function("ekf_step/f64/rk4x2", |b| b.iter_custom(|n| time(n, |n| rk4_64.run(n))));
-    g.bench_function("ekf_step/f64/euler", |b| b.iter_custom(|n| time(n, |n| euler_64.run(n))));
-    g.bench_function("ekf_step/f32/rk4x2", |b| b.iter_custom(|n| time(n, |n| rk4_32.run(n))));
-    g.bench_function("ekf_step/f32/euler", |b| b.iter_custom(|n| time(n, |n| euler_32.run(n))));
-    g.bench_function("control_step/f64", |b| b.iter_custom(|n| time(n, |n| control_64.run(n))));
-    g.bench_function("control_step/f32", |b| b.iter_custom(|n| time(n, |n| control_32.run(n))));
+    for (name, run, _) in &rows {
+        g.bench_function(name, |b| b.iter_custom(|n| time(n, run)));
+    }
     g.finish();
 
     const N: u64 = 200_000;
-    report("drive/ekf_step/f64/rk4x2", time_per_step(N, |n| rk4_64.run(n)), Some(400.0));
-    report("drive/ekf_step/f64/euler", time_per_step(N, |n| euler_64.run(n)), None);
-    report("drive/ekf_step/f32/rk4x2", time_per_step(N, |n| rk4_32.run(n)), None);
-    report("drive/ekf_step/f32/euler", time_per_step(N, |n| euler_32.run(n)), None);
-    report("drive/control_step/f64", time_per_step(N, |n| control_64.run(n)), Some(1000.0));
-    report("drive/control_step/f32", time_per_step(N, |n| control_32.run(n)), None);
+    for (name, run, target) in &rows {
+        report(&format!("drive/{name}"), time_per_step(N, run), *target);
+    }
 }
 
 fn time(n: u64, f: impl Fn(u64)) -> std::time::Duration {
@@ -182,5 +214,25 @@ fn time(n: u64, f: impl Fn(u64)) -> std::time::Duration {
     start.elapsed()
 }
 
-criterion_group!(drive, benches);
-criterion_main!(drive);
+/// Steps per row in the instruction-counting mode: the replay ten times.
+const COUNT_STEPS: u64 = 4000;
+
+/// `COUNT_STEPS` steps of one row, out of line: the unit callgrind collects.
+#[inline(never)]
+fn counted(run: &dyn Fn(u64)) {
+    run(black_box(COUNT_STEPS));
+}
+
+fn main() {
+    if let Ok(filter) = std::env::var("DRIVE_BENCH_COUNT") {
+        let (ekf, control) = setup();
+        for (name, run, _) in cases(&ekf, &control).iter().filter(|r| r.0.contains(&filter)) {
+            counted(run);
+            println!("counted {COUNT_STEPS} steps of drive/{name}");
+        }
+        return;
+    }
+    let mut c = Criterion::default().configure_from_args();
+    benches(&mut c);
+    c.final_summary();
+}

@@ -6,21 +6,35 @@
 //! over the sample (zero-order hold), which is what the inverter produces on average.
 //!
 //! **Discretisation.** At `Ts = 500 µs` and 4000 rpm the rotor turns 60° electrical per sample, so forward
-//! Euler (`x + Ts f(x)`) mispredicts the rotating back-EMF badly. [`Discretisation::Rk4`] integrates the
-//! model over the sample with classical RK4 sub-steps. Because `ω` is constant over the sample, `θ` is
-//! known exactly at every stage (`θ + t ω`): its sines and cosines are obtained by rotating the first
-//! ones by `ω h / 2`, so one prediction costs two `sin_cos` whatever the number of sub-steps.
+//! Euler (`x + Ts f(x)`) mispredicts the rotating back-EMF badly. The default,
+//! [`Discretisation::Exact`], has no discretisation error: with `ω` constant over the sample the current
+//! equations are linear and time-invariant in the rotor frame,
+//! `di/dt = A(ω) i + L⁻¹ v_dq(t) + c(ω)`, `A = [[−Rs/Ld, ω Lq/Ld], [−ω Ld/Lq, −Rs/Lq]]`,
+//! `c = (0, −ω ψf/Lq)`, and the held αβ voltage is a vector turning backwards at `ω` there,
+//! `v_dq(t) = P(ωt) v_dq(0)`. The solution is the steady state under that voltage plus a decaying
+//! transient, `i(t) = M v_dq(t) + k + e^{At} (i(0) − M v_dq(0) − k)`: `M = [Re m, Im m]` with
+//! `m = −(A − jω I)⁻¹ (1/Ld, j/Lq)` (the particular solution of `A M − ω M G = −L⁻¹`, `G` the rotation
+//! generator), `k = −A⁻¹ c` the short-circuit current, and `e^{At} = e^{μt} (cos νt I + sin νt/ν (A − μI))`
+//! since `(A − μI)² = −ν² I` with `μ = −Rs (1/Ld + 1/Lq)/2` and `ν² = ω² − (Rs (1/Lq − 1/Ld)/2)²`. The
+//! sines and cosines of `θ`, `ω Ts` and `ν Ts`, and `e^{μ Ts}`, are Taylor series summed to full
+//! precision, so a prediction over the drive's range calls no library function (they take over far
+//! outside it). [`Discretisation::Rk4`]
+//! integrates the model with classical RK4 sub-steps instead (the angle exact at every stage, its sines
+//! rotated from the first ones), and [`Discretisation::ForwardEuler`] is the textbook baseline.
 //!
 //! **Jacobian.** [`ProcessModel::process_jacobian`] is the exact derivative of the discrete map actually
-//! used (forward-mode differentiation through the RK4 stages), not of the continuous model; the tests
-//! check it against the `ekf` crate's central differences. The filter gets the prediction and the
-//! Jacobian from one call, [`ProcessModel::predict_with_jacobian`], which walks the stages once.
+//! used, not of the continuous model: in closed form for the exact map (`θ` turns both frames, `ω` the
+//! end frame, `M`, `k` and `e^{At}`), by forward-mode differentiation through the stages for RK4. The
+//! tests check it against the `ekf` crate's central differences. The filter gets the prediction and the
+//! Jacobian from one call, [`ProcessModel::predict_with_jacobian`], and reads them through the declared
+//! structure: the speed row `[0 0 1 0]`, the angle row `[0 0 dt 1]`, and `H = [I 0]`.
 //!
 //! [`MotorModel`] is what the drive's EKF needs of a model whatever its state dimension; [`PmsmModel`]
 //! is its 4-state instance, and [`EkfTuning`] the noise settings that give its `Q`, `R` and seed
 //! covariance.
 
-use ekf::{MeasurementModel, ProcessModel};
+use ekf::Entry::{Any, One, Zero};
+use ekf::{MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{RealField, SMatrix, SVector};
 use pmsm_model::frames::wrap_2pi;
 use pmsm_model::params::MotorParams;
@@ -33,6 +47,24 @@ pub trait Scalar: Real + RealField + Copy {}
 impl<T: Real + RealField + Copy> Scalar for T {}
 
 /// How the continuous model is turned into the one-sample map `x_{k+1} = f(x_k, u_k)`.
+///
+/// ```
+/// use ekf::ProcessModel;
+/// use nalgebra::{SVector, Vector2};
+/// use pmsm_model::params::MotorParams;
+/// use sensorless_drive::model::{Discretisation, PmsmModel};
+///
+/// let p = MotorParams::<f64>::chbeb2009();
+/// let model = |d| PmsmModel::new(&p, d).unwrap();
+/// // Rated current at 4000 rpm (60° electrical per 500 µs sample), 200 V applied.
+/// let (x, u) = (SVector::<f64, 4>::new(-7.0, 1.0, 2094.4, 0.3), Vector2::new(-50.0, 190.0));
+/// let exact = model(Discretisation::Exact).predict(&x, &u, 500e-6);
+/// let rk4 = model(Discretisation::Rk4 { substeps: 2 }).predict(&x, &u, 500e-6);
+/// let euler = model(Discretisation::ForwardEuler).predict(&x, &u, 500e-6);
+/// // RK4 with two sub-steps is within a few mA of the exact map, forward Euler amperes away.
+/// assert!((exact - rk4).amax() < 5e-3 && (exact - euler).amax() > 0.5);
+/// assert_eq!(Discretisation::default(), Discretisation::Exact);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Discretisation {
     /// `x + Ts·ẋ(x)`: the textbook EKF for PMSMs, biased at high speed (kept as the baseline).
@@ -42,6 +74,9 @@ pub enum Discretisation {
         /// Sub-steps per sample.
         substeps: u8,
     },
+    /// The exact solution of the model over the sample, in closed form in the rotor frame, where the
+    /// current dynamics are linear and time-invariant at constant speed (see the module documentation).
+    Exact,
 }
 
 /// The largest number of RK4 sub-steps accepted per sample.
@@ -51,9 +86,10 @@ pub const MAX_SUBSTEPS: u8 = 16;
 const SUBSTEPS_RANGE: &str = "1 to 16 (MAX_SUBSTEPS)";
 
 impl Default for Discretisation {
-    /// Two RK4 sub-steps: 30° electrical per sub-step at 4000 rpm (see `docs/results.md`).
+    /// [`Exact`](Discretisation::Exact): no discretisation error at any speed, and cheaper than RK4
+    /// with two sub-steps, the previous default (see `tests/exact.rs`).
     fn default() -> Self {
-        Discretisation::Rk4 { substeps: 2 }
+        Discretisation::Exact
     }
 }
 
@@ -109,7 +145,233 @@ pub struct PmsmModel<T: Copy> {
     sigma: T,
     delta: T,
     inv_det: T,
+    rotor: RotorFrame<T>,
     discretisation: Discretisation,
+}
+
+/// The motor's constants in the rotor-frame current dynamics that [`Discretisation::Exact`] solves,
+/// `di/dt = A(ω) i + L⁻¹ v_dq(t) + c(ω)` with `A = μ I + N`, `N = [[h, ω b], [−ω d, −h]]`, `L = diag(Ld, Lq)`
+/// and `c = (0, −ω ψf / Lq)`; below, `a = Rs/Ld`, `e = Rs/Lq`, `b = Lq/Ld = 1/d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RotorFrame<T> {
+    /// `a e = Rs² / (Ld Lq)`, `det A` at standstill.
+    ae: T,
+    /// `a + e = −tr A`.
+    a_plus_e: T,
+    /// `μ = −(a + e)/2`, the real part of both eigenvalues of `A` at every speed.
+    mu: T,
+    /// `h = (e − a)/2`, the saliency's share of the decay (`N² = (h² − ω²) I`).
+    h: T,
+    /// `h²`.
+    h2: T,
+    /// `b = Lq/Ld`.
+    b: T,
+    /// `d = Ld/Lq`.
+    d: T,
+    /// `e/Ld`, `2/Ld`, `a/Lq`, `2/Lq`: the entries of the steady-state admittance `M`.
+    e_ld: T,
+    two_ld: T,
+    a_lq: T,
+    two_lq: T,
+    /// `e (a − e)/Ld`, `a (a − e)/Lq`: of its speed derivative `dM/dω`.
+    kappa_d: T,
+    kappa_q: T,
+    /// `ψf/Ld`, `a ψf/Lq`: of the short-circuit current `k`.
+    psi_ld: T,
+    a_psi_lq: T,
+}
+
+impl<T: Real> RotorFrame<T> {
+    fn new(rs: T, ld: T, lq: T, psi_f: T) -> Self {
+        let (a, e) = (rs / ld, rs / lq);
+        let half = T::of(0.5);
+        let h = (e - a) * half;
+        let two = T::of(2.0);
+        Self {
+            ae: a * e,
+            a_plus_e: a + e,
+            mu: -(a + e) * half,
+            h,
+            h2: h * h,
+            b: lq / ld,
+            d: ld / lq,
+            e_ld: e / ld,
+            two_ld: two / ld,
+            a_lq: a / lq,
+            two_lq: two / lq,
+            kappa_d: e * (a - e) / ld,
+            kappa_q: a * (a - e) / lq,
+            psi_ld: psi_f / ld,
+            a_psi_lq: a * psi_f / lq,
+        }
+    }
+}
+
+/// Terms of the Taylor series in `y` of `cos √y`, `sin √y / √y` and the latter's derivative that
+/// [`Series`] sums: enough for full `f64` precision up to [`SERIES_LIMIT`].
+const SERIES_TERMS: usize = 11;
+
+/// The largest `|y|` the series are summed for; beyond, the library functions are called. At
+/// `y = 2.5` the first term left out is below `2·10⁻¹⁷`. It covers `|ν Ts| ≤ 1.58` (6000 rpm at
+/// 500 µs for the built-in motor) and `|μ Ts| ≤ 1.58`.
+const SERIES_LIMIT: f64 = 2.5;
+
+/// `cos √y = Σ (−y)^k / (2k)!`, `sin √y / √y = Σ (−y)^k / (2k + 1)!` and the latter's derivative.
+const SERIES: [[f64; SERIES_TERMS]; 3] = {
+    let mut s = [[0.0; SERIES_TERMS]; 3];
+    let (mut cos, mut sinc) = (1.0, 1.0);
+    let mut k = 0;
+    while k < SERIES_TERMS {
+        s[0][k] = cos;
+        s[1][k] = sinc;
+        if k > 0 {
+            s[2][k - 1] = k as f64 * sinc;
+        }
+        let n = (2 * k + 1) as f64;
+        cos = -cos / (n * (n + 1.0));
+        sinc = -sinc / ((n + 1.0) * (n + 2.0));
+        k += 1;
+    }
+    s[2][SERIES_TERMS - 1] = SERIES_TERMS as f64 * sinc;
+    s
+};
+
+/// The entire functions `cos √y`, `sin √y / √y` and `d/dy (sin √y / √y)` of a real `y` (for `y < 0`,
+/// `cosh √−y` and `sinh √−y / √−y`), by their series for `|y| ≤` [`SERIES_LIMIT`]. They give every
+/// transcendental value of the exact map: the sines of an angle (reduced to `|r| ≤ π/4`, `y = r²`), the
+/// oscillation of the rotor-frame currents (`y = ν² Ts²`, negative for an overdamped `ν² < 0`) and
+/// their decay (`e^x = cosh x + x sinh x / x`, `y = −x²`). The series are summed by Estrin's scheme on
+/// shared powers of `y`, in a few dependent multiply-adds instead of Horner's ten.
+#[derive(Clone, Copy)]
+struct Series<T> {
+    y: T,
+    y2: T,
+    y4: T,
+    y8: T,
+}
+
+impl<T: Real> Series<T> {
+    #[inline(always)]
+    fn at(y: T) -> Self {
+        let y2 = y * y;
+        let y4 = y2 * y2;
+        Self { y, y2, y4, y8: y4 * y4 }
+    }
+
+    /// `Σ c[k] y^k` over the first `N` (7, 9 or [`SERIES_TERMS`] = 11) coefficients, never more than 7
+    /// in a type of at most `f32` precision, where the first term left out is below `8·10⁻⁹` for
+    /// `|y| ≤` [`SERIES_LIMIT`] (the branches are on constants: each use compiles to one sum).
+    #[inline(always)]
+    fn sum<const N: usize>(&self, c: &[f64; SERIES_TERMS]) -> T {
+        let pair = |k: usize| T::of(c[k]) + T::of(c[k + 1]) * self.y;
+        let low = pair(0) + pair(2) * self.y2;
+        if N <= 7 || T::epsilon() > T::of(1e-10) {
+            return low + (pair(4) + T::of(c[6]) * self.y2) * self.y4;
+        }
+        let mid = pair(4) + pair(6) * self.y2;
+        let high = if N <= 9 { T::of(c[8]) } else { pair(8) + T::of(c[10]) * self.y2 };
+        (low + mid * self.y4) + high * self.y8
+    }
+
+    /// `cos √y` to full precision for `|y| ≤` [`SERIES_LIMIT`].
+    #[inline(always)]
+    fn cos(&self) -> T {
+        self.sum::<SERIES_TERMS>(&SERIES[0])
+    }
+
+    /// `sin √y / √y` to full precision for `|y| ≤` [`SERIES_LIMIT`].
+    #[inline(always)]
+    fn sinc(&self) -> T {
+        self.sum::<SERIES_TERMS>(&SERIES[1])
+    }
+
+    /// `d/dy (sin √y / √y)` to full precision for `|y| ≤` [`SERIES_LIMIT`].
+    #[inline(always)]
+    fn sinc_slope(&self) -> T {
+        self.sum::<SERIES_TERMS>(&SERIES[2])
+    }
+}
+
+/// The largest `|θ|` (rad) whose sine and cosine [`sin_cos`] computes itself: a few turns either side
+/// of the filter's `[0, 2π)`, where the reduction below is exact.
+const SIN_COS_RANGE: f64 = 64.0;
+
+/// `π/2` in three parts of at most 17 significant bits, so that `k·part` is exact in `f32` and `f64`
+/// for `|k| ≤ 64` (Cody–Waite reduction).
+const HALF_PI: [f64; 3] = [1.570_785_522_460_937_5, 1.080_427_318_811_416_6e-5, 6.077_100_506_506_192e-11];
+
+/// `(sin θ, cos θ)`: `θ` reduced by the nearest multiple `k` of `π/2` to `|r| ≤ π/4`, the series at
+/// `y = r²`, the quadrant from `k`. The library's `sin_cos` beyond [`SIN_COS_RANGE`] (and for NaN).
+#[inline(always)]
+fn sin_cos<T: Real>(theta: T) -> (T, T) {
+    if !(theta.abs() <= T::of(SIN_COS_RANGE)) {
+        return theta.sin_cos();
+    }
+    // Adding and removing 1.5/ε rounds to the nearest integer: no rounding instruction needed (SSE2
+    // has none, `round` would be a library call).
+    let magic = T::of(1.5) / T::epsilon();
+    let k = (theta * T::FRAC_2_PI() + magic) - magic;
+    let r = ((theta - k * T::of(HALF_PI[0])) - k * T::of(HALF_PI[1])) - k * T::of(HALF_PI[2]);
+    // |r| ≤ π/4: nine terms reach full precision (the first left out is below 2·10⁻¹⁸).
+    let p = Series::at(r * r);
+    let (s, c) = (r * p.sum::<9>(&SERIES[1]), p.sum::<9>(&SERIES[0]));
+    match k.to_i32().unwrap_or(0) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// The largest `|y|` for which the first 7 terms of the series reach full `f64` precision (the first
+/// term left out is below `10⁻¹⁹`); as `y = −x²` it covers the decay `x = μ Ts` of every motor with
+/// `(Rs/Ld + Rs/Lq) Ts ≤ 0.5` (0.22 for the built-in one at 500 µs).
+const SHORT_LIMIT: f64 = 0.0625;
+
+/// `e^x = cosh x + x sinh x / x` from the series at `y = −x²`: its first 7 terms for `x² ≤`
+/// [`SHORT_LIMIT`], where the sum loses at most a factor `e^{2|x|} ≤ 1.7` to cancellation; all of them
+/// up to [`SERIES_LIMIT`], as `1 / (cosh |x| + sinh |x|)` for a negative `x` to avoid the
+/// cancellation; the library's `exp` beyond.
+#[inline(always)]
+fn exp<T: Real>(x: T) -> T {
+    let y = -x * x;
+    let p = Series::at(y);
+    if y.abs() <= T::of(SHORT_LIMIT) {
+        p.sum::<7>(&SERIES[0]) + x * p.sum::<7>(&SERIES[1])
+    } else if y.abs() <= T::of(SERIES_LIMIT) {
+        let e = p.cos() + x.abs() * p.sinc();
+        if x < T::zero() { T::one() / e } else { e }
+    } else {
+        x.exp()
+    }
+}
+
+/// `(cos √y, sin √y / √y, d/dy (sin √y / √y))` for any real `y`: `y = ν² Ts²` of the oscillation of the
+/// rotor-frame currents, whose square `ν² = ω² − h²` is negative (the `cosh`, `sinh` of an overdamped
+/// decay) below `|h|`.
+#[inline(always)]
+fn oscillation<T: Real>(y: T) -> (T, T, T) {
+    if y.abs() <= T::of(SERIES_LIMIT) {
+        let p = Series::at(y);
+        (p.cos(), p.sinc(), p.sinc_slope())
+    } else {
+        oscillation_far(y)
+    }
+}
+
+/// [`oscillation`] beyond [`SERIES_LIMIT`], from the library functions; the derivative is
+/// `(cos √y − sin √y / √y) / 2y`, well conditioned there.
+#[cold]
+#[inline(never)]
+fn oscillation_far<T: Real>(y: T) -> (T, T, T) {
+    let r = y.abs().sqrt();
+    let (c, s) = if y > T::zero() {
+        let (sin, cos) = r.sin_cos();
+        (cos, sin / r)
+    } else {
+        (r.cosh(), r.sinh() / r)
+    };
+    (c, s, (c - s) / (y + y))
 }
 
 impl<T: Real> PmsmModel<T> {
@@ -128,6 +390,7 @@ impl<T: Real> PmsmModel<T> {
             sigma: (p.ld() + p.lq()) * half,
             delta: (p.ld() - p.lq()) * half,
             inv_det: T::one() / (p.ld() * p.lq()),
+            rotor: RotorFrame::new(p.rs(), p.ld(), p.lq(), p.psi_f()),
             discretisation,
         })
     }
@@ -199,9 +462,115 @@ impl<T: Real> PmsmModel<T> {
         f
     }
 
+    /// [`Discretisation::Exact`]: the map and, with `jac`, its Jacobian (see the module documentation).
+    #[inline(always)]
+    fn exact(&self, x: [T; 4], v: [T; 2], dt: T, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
+        let k = &self.rotor;
+        let (w, theta) = (x[2], x[3]);
+        let two = T::of(2.0);
+        // The frame at the start, and the turn over the sample that gives the frame at the end.
+        let (s0, c0) = sin_cos(theta);
+        let (sw, cw) = sin_cos(w * dt);
+        let (c1, s1) = (c0 * cw - s0 * sw, s0 * cw + c0 * sw);
+        let park = |c: T, s: T, v: [T; 2]| [c * v[0] + s * v[1], c * v[1] - s * v[0]];
+        let i0 = park(c0, s0, [x[0], x[1]]);
+        let v0 = park(c0, s0, v);
+        let v1 = park(cw, sw, v0);
+
+        // The particular solution M v_dq(t) + k_sc: the steady state under the αβ voltage (a vector
+        // turning backwards at ω in this frame), M = [Re m, Im m] with m = −(A − jω)⁻¹ (1/Ld, j/Lq),
+        // whose determinant is D = ae + jω(a + e); and the short-circuit current k_sc = −A⁻¹ c.
+        let q = w * k.a_plus_e;
+        let inv_d2 = T::one() / (k.ae * k.ae + q * q);
+        // rd + j ri = 1/D.
+        let (rd, ri) = (k.ae * inv_d2, -q * inv_d2);
+        let m = [
+            [k.e_ld * rd - k.two_ld * w * ri, k.e_ld * ri + k.two_ld * w * rd],
+            [-k.two_lq * w * rd - k.a_lq * ri, k.a_lq * rd - k.two_lq * w * ri],
+        ];
+        let inv_g = T::one() / (k.ae + w * w);
+        let ksc = [-k.psi_ld * w * w * inv_g, -k.a_psi_lq * w * inv_g];
+
+        // The homogeneous solution e^{A t} = e^{μ t} (cos νt I + sin νt / ν N), N² = −ν² I.
+        let y = (w * w - k.h2) * dt * dt;
+        let (cy, sy, dsy) = oscillation(y);
+        let decay = exp(k.mu * dt);
+        let sn = dt * sy;
+        let phi = [
+            [decay * (cy + sn * k.h), decay * sn * w * k.b],
+            [-decay * sn * w * k.d, decay * (cy - sn * k.h)],
+        ];
+        let mv = |v: [T; 2]| [m[0][0] * v[0] + m[0][1] * v[1], m[1][0] * v[0] + m[1][1] * v[1]];
+        let fv = |v: [T; 2]| [phi[0][0] * v[0] + phi[0][1] * v[1], phi[1][0] * v[0] + phi[1][1] * v[1]];
+        let (mv0, mv1) = (mv(v0), mv(v1));
+        let u0 = [i0[0] - mv0[0] - ksc[0], i0[1] - mv0[1] - ksc[1]];
+        let fu0 = fv(u0);
+        let z1 = [mv1[0] + ksc[0] + fu0[0], mv1[1] + ksc[1] + fu0[1]];
+        let out = |z: [T; 2]| [c1 * z[0] - s1 * z[1], s1 * z[0] + c1 * z[1]];
+        let i1 = out(z1);
+
+        if let Some(j) = jac {
+            // d/dθ of a rotor-frame vector P(θ) v is G P(θ) v, G v = (v_q, −v_d).
+            let g = |v: [T; 2]| [v[1], -v[0]];
+            // Currents: P(θ₁)ᵀ Φ P(θ₀).
+            let fp = [
+                [phi[0][0] * c0 - phi[0][1] * s0, phi[0][0] * s0 + phi[0][1] * c0],
+                [phi[1][0] * c0 - phi[1][1] * s0, phi[1][0] * s0 + phi[1][1] * c0],
+            ];
+            let di = [out([fp[0][0], fp[1][0]]), out([fp[0][1], fp[1][1]])];
+            // θ₀ turns both frames: P(θ₁)ᵀ (M G v₁ − G z₁ + Φ (G i₀ − M G v₀)).
+            let (mg1, gz1) = (mv(g(v1)), g(z1));
+            let turned = [mg1[0] - gz1[0], mg1[1] - gz1[1]];
+            let mg0 = mv(g(v0));
+            let fg = fv([i0[1] - mg0[0], -i0[0] - mg0[1]]);
+            let dtheta = out([turned[0] + fg[0], turned[1] + fg[1]]);
+            // ω turns the end frame by dt and changes M, k_sc and Φ:
+            // dM/dω = [Re m', Im m'] with m' = (a − e)/D² (j e/Ld, a/Lq),
+            let (sd, si) = (rd * rd - ri * ri, two * rd * ri);
+            let dm = [[-k.kappa_d * si, k.kappa_d * sd], [k.kappa_q * sd, k.kappa_q * si]];
+            let dmv = |v: [T; 2]| [dm[0][0] * v[0] + dm[0][1] * v[1], dm[1][0] * v[0] + dm[1][1] * v[1]];
+            // dk/dω = −(ψf/Ld · 2ω ae, a ψf/Lq · (ae − ω²)) / (ae + ω²)²,
+            let inv_g2 = inv_g * inv_g;
+            let dk = [-k.psi_ld * two * w * k.ae * inv_g2, -k.a_psi_lq * (k.ae - w * w) * inv_g2];
+            // dΦ/dω = e^{μ dt} (C' I + S' N + S dN/dω), y' = 2ω dt².
+            let dy = two * w * dt * dt;
+            let (dc, ds) = (-sy * dy / two, dt * dsy * dy);
+            let dphi = [
+                [decay * (dc + ds * k.h), decay * (ds * w + sn) * k.b],
+                [-decay * (ds * w + sn) * k.d, decay * (dc - ds * k.h)],
+            ];
+            let (dmv0, dmv1) = (dmv(v0), dmv(v1));
+            let fd = fv([dmv0[0] + dk[0], dmv0[1] + dk[1]]);
+            let dfu0 = [dphi[0][0] * u0[0] + dphi[0][1] * u0[1], dphi[1][0] * u0[0] + dphi[1][1] * u0[1]];
+            let domega = out([
+                dt * turned[0] + dmv1[0] + dk[0] + dfu0[0] - fd[0],
+                dt * turned[1] + dmv1[1] + dk[1] + dfu0[1] - fd[1],
+            ]);
+            let (o, z) = (T::one(), T::zero());
+            *j = [
+                [di[0][0], di[1][0], domega[0], dtheta[0]],
+                [di[0][1], di[1][1], domega[1], dtheta[1]],
+                [z, z, o, z],
+                [z, z, dt, o],
+            ];
+        }
+        [i1[0], i1[1], w, theta + w * dt]
+    }
+
     /// The one-sample map from `x = [iα, iβ, ω, θ]` with voltage `v` held for `dt`; with `jac`, also its
     /// Jacobian `∂f/∂x`. The returned angle is not wrapped.
     pub fn propagate(&self, x: [T; 4], v: [T; 2], dt: T, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
+        match self.discretisation {
+            Discretisation::Exact => self.exact(x, v, dt, jac),
+            Discretisation::ForwardEuler => self.stepped(x, v, dt, 0, jac),
+            Discretisation::Rk4 { substeps } => self.stepped(x, v, dt, substeps.max(1), jac),
+        }
+    }
+
+    /// The map of a time-stepping discretisation: forward Euler for `substeps == 0`, else RK4 with
+    /// that many sub-steps; the Jacobian by forward-mode differentiation through the stages.
+    #[inline(always)]
+    fn stepped(&self, x: [T; 4], v: [T; 2], dt: T, substeps: u8, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
         let omega = x[2];
         let mut i = [x[0], x[1]];
         let mut theta = x[3];
@@ -211,81 +580,75 @@ impl<T: Real> PmsmModel<T> {
             [[T::one(), T::zero(), T::zero(), T::zero()], [T::zero(), T::one(), T::zero(), T::zero()]];
         let mut tt = [T::zero(), T::zero(), T::zero(), T::one()];
         let want = jac.is_some();
-        match self.discretisation {
-            Discretisation::ForwardEuler => {
-                let mut d = [[T::zero(); 4]; 2];
-                let f = self.current_rate(i, omega, &t, v, want.then_some(&mut d));
-                i = [i[0] + dt * f[0], i[1] + dt * f[1]];
-                theta = theta + dt * omega;
-                for r in 0..2 {
-                    for c in 0..4 {
-                        ti[r][c] = ti[r][c] + dt * d[r][c];
-                    }
+        if substeps == 0 {
+            let mut d = [[T::zero(); 4]; 2];
+            let f = self.current_rate(i, omega, &t, v, want.then_some(&mut d));
+            i = [i[0] + dt * f[0], i[1] + dt * f[1]];
+            theta = theta + dt * omega;
+            for r in 0..2 {
+                for c in 0..4 {
+                    ti[r][c] = ti[r][c] + dt * d[r][c];
                 }
-                tt[2] = dt;
             }
-            Discretisation::Rk4 { substeps } => {
-                let n = T::of(f64::from(substeps.max(1)));
-                let h = dt / n;
-                let half = h * T::of(0.5);
-                let d1 = (omega * half).sin_cos();
-                let d2 = (d1.0 * d1.1 * T::of(2.0), d1.1 * d1.1 - d1.0 * d1.0);
-                let sixth = h / T::of(6.0);
-                for _ in 0..substeps.max(1) {
-                    let mid = t.rotated(d1, d2);
-                    let end = mid.rotated(d1, d2);
-                    // Stage k: state i + a_k h K_{k−1} at angle θ + a_k h ω, tangent S_k = T + a_k h dK_{k−1}.
-                    let mut ks = [[T::zero(); 2]; 4];
-                    let mut dks = [[[T::zero(); 4]; 2]; 4];
-                    for stage in 0..4 {
-                        let (a, trig) = match stage {
-                            0 => (T::zero(), &t),
-                            1 | 2 => (half, &mid),
-                            _ => (h, &end),
-                        };
-                        let prev = if stage == 0 { [T::zero(); 2] } else { ks[stage - 1] };
-                        let xi = [i[0] + a * prev[0], i[1] + a * prev[1]];
-                        let mut d = [[T::zero(); 4]; 2];
-                        ks[stage] = self.current_rate(xi, omega, trig, v, want.then_some(&mut d));
-                        if want {
-                            let dprev = if stage == 0 { [[T::zero(); 4]; 2] } else { dks[stage - 1] };
-                            // S rows: currents ti + a dprev, ω row e_ω, θ row tt + a e_ω.
-                            let mut s = [[T::zero(); 4]; 4];
+            tt[2] = dt;
+        } else {
+            let n = T::of(f64::from(substeps));
+            let h = dt / n;
+            let half = h * T::of(0.5);
+            let d1 = (omega * half).sin_cos();
+            let d2 = (d1.0 * d1.1 * T::of(2.0), d1.1 * d1.1 - d1.0 * d1.0);
+            let sixth = h / T::of(6.0);
+            for _ in 0..substeps {
+                let mid = t.rotated(d1, d2);
+                let end = mid.rotated(d1, d2);
+                // Stage k: state i + a_k h K_{k−1} at angle θ + a_k h ω, tangent S_k = T + a_k h dK_{k−1}.
+                let mut ks = [[T::zero(); 2]; 4];
+                let mut dks = [[[T::zero(); 4]; 2]; 4];
+                for stage in 0..4 {
+                    let (a, trig) = match stage {
+                        0 => (T::zero(), &t),
+                        1 | 2 => (half, &mid),
+                        _ => (h, &end),
+                    };
+                    let prev = if stage == 0 { [T::zero(); 2] } else { ks[stage - 1] };
+                    let xi = [i[0] + a * prev[0], i[1] + a * prev[1]];
+                    let mut d = [[T::zero(); 4]; 2];
+                    ks[stage] = self.current_rate(xi, omega, trig, v, want.then_some(&mut d));
+                    if want {
+                        let dprev = if stage == 0 { [[T::zero(); 4]; 2] } else { dks[stage - 1] };
+                        // S rows: currents ti + a dprev, ω row e_ω, θ row tt + a e_ω.
+                        let mut s = [[T::zero(); 4]; 4];
+                        for c in 0..4 {
+                            s[0][c] = ti[0][c] + a * dprev[0][c];
+                            s[1][c] = ti[1][c] + a * dprev[1][c];
+                            s[3][c] = tt[c];
+                        }
+                        s[2][2] = T::one();
+                        s[3][2] = s[3][2] + a;
+                        for r in 0..2 {
                             for c in 0..4 {
-                                s[0][c] = ti[0][c] + a * dprev[0][c];
-                                s[1][c] = ti[1][c] + a * dprev[1][c];
-                                s[3][c] = tt[c];
-                            }
-                            s[2][2] = T::one();
-                            s[3][2] = s[3][2] + a;
-                            for r in 0..2 {
-                                for c in 0..4 {
-                                    dks[stage][r][c] = d[r][0] * s[0][c]
-                                        + d[r][1] * s[1][c]
-                                        + d[r][2] * s[2][c]
-                                        + d[r][3] * s[3][c];
-                                }
+                                dks[stage][r][c] = d[r][0] * s[0][c]
+                                    + d[r][1] * s[1][c]
+                                    + d[r][2] * s[2][c]
+                                    + d[r][3] * s[3][c];
                             }
                         }
                     }
-                    let two = T::of(2.0);
-                    for r in 0..2 {
-                        i[r] = i[r] + sixth * (ks[0][r] + two * ks[1][r] + two * ks[2][r] + ks[3][r]);
-                        if want {
-                            for c in 0..4 {
-                                ti[r][c] = ti[r][c]
-                                    + sixth
-                                        * (dks[0][r][c]
-                                            + two * dks[1][r][c]
-                                            + two * dks[2][r][c]
-                                            + dks[3][r][c]);
-                            }
-                        }
-                    }
-                    tt[2] = tt[2] + h;
-                    theta = theta + h * omega;
-                    t = end;
                 }
+                let two = T::of(2.0);
+                for r in 0..2 {
+                    i[r] = i[r] + sixth * (ks[0][r] + two * ks[1][r] + two * ks[2][r] + ks[3][r]);
+                    if want {
+                        for c in 0..4 {
+                            ti[r][c] = ti[r][c]
+                                + sixth
+                                    * (dks[0][r][c] + two * dks[1][r][c] + two * dks[2][r][c] + dks[3][r][c]);
+                        }
+                    }
+                }
+                tt[2] = tt[2] + h;
+                theta = theta + h * omega;
+                t = end;
             }
         }
         if let Some(j) = jac {
@@ -295,11 +658,30 @@ impl<T: Real> PmsmModel<T> {
     }
 }
 
+/// [`wrap_2pi`] of the angle at the end of a sample, which is at most a turn past `[0, 2π)` unless the
+/// update moved it out: one comparison and a subtraction (the same one `wrap_2pi` makes) instead of
+/// its `floor`, a library call on x86-64 without SSE4.1.
+#[inline(always)]
+fn advanced<T: Real>(theta: T) -> T {
+    let tau = T::TAU();
+    let r = if theta >= tau { theta - tau } else { theta };
+    if r >= T::zero() && r < tau { r } else { wrap_2pi(theta) }
+}
+
 impl<T: Scalar> ProcessModel<T, 4, 2> for PmsmModel<T> {
+    /// The speed is constant over the sample and the angle advances by `ω dt`, whatever the
+    /// discretisation: rows `[0 0 1 0]` and `[0 0 dt 1]`.
+    const PROCESS_PATTERN: Pattern<4, 4> = Pattern::from_rows([
+        [Any, Any, Any, Any],
+        [Any, Any, Any, Any],
+        [Zero, Zero, One, Zero],
+        [Zero, Zero, Any, One],
+    ]);
+
     #[inline]
     fn predict(&self, x: &SVector<T, 4>, u: &SVector<T, 2>, dt: T) -> SVector<T, 4> {
         let y = self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, None);
-        SVector::<T, 4>::new(y[0], y[1], y[2], wrap_2pi(y[3]))
+        SVector::<T, 4>::new(y[0], y[1], y[2], advanced(y[3]))
     }
 
     #[inline]
@@ -307,7 +689,7 @@ impl<T: Scalar> ProcessModel<T, 4, 2> for PmsmModel<T> {
         self.predict_with_jacobian(x, u, dt).1
     }
 
-    /// The prediction and the exact Jacobian of the discrete map from one pass through the RK4 stages.
+    /// The prediction and the exact Jacobian of the discrete map, from one pass through its computation.
     #[inline]
     fn predict_with_jacobian(
         &self,
@@ -317,11 +699,14 @@ impl<T: Scalar> ProcessModel<T, 4, 2> for PmsmModel<T> {
     ) -> (SVector<T, 4>, SMatrix<T, 4, 4>) {
         let mut j = [[T::zero(); 4]; 4];
         let y = self.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, Some(&mut j));
-        (SVector::<T, 4>::new(y[0], y[1], y[2], wrap_2pi(y[3])), SMatrix::<T, 4, 4>::from_fn(|r, c| j[r][c]))
+        (SVector::<T, 4>::new(y[0], y[1], y[2], advanced(y[3])), SMatrix::<T, 4, 4>::from_fn(|r, c| j[r][c]))
     }
 }
 
 impl<T: Scalar> MeasurementModel<T, 4, 2> for PmsmModel<T> {
+    /// `H = [I 0]`: the filter never evaluates it and copies `P Hᵀ`, `H P Hᵀ` out of `P`.
+    const MEASUREMENT_PATTERN: Pattern<2, 4> = Pattern::selection(0);
+
     #[inline]
     fn measure(&self, x: &SVector<T, 4>) -> SVector<T, 2> {
         SVector::<T, 2>::new(x[0], x[1])
@@ -502,6 +887,43 @@ mod tests {
                     && (ours[1] - theirs.beta).abs() < 1e-12 * scale
             );
         }
+    }
+
+    #[test]
+    fn series_functions_match_the_library() {
+        // The reduction keeps sin and cos to a few ulp of the angle over every turn it handles, and the
+        // library takes over beyond.
+        for k in -1400..=1400 {
+            let th = f64::from(k) * 0.0503;
+            let ((s, c), (ls, lc)) = (sin_cos(th), th.sin_cos());
+            let tol = 4.0 * f64::EPSILON * th.abs().max(1.0);
+            assert!((s - ls).abs() <= tol && (c - lc).abs() <= tol, "θ = {th}: {s} {c} / {ls} {lc}");
+            let ((s, c), (ls, lc)) = (sin_cos(th as f32), (th as f32).sin_cos());
+            let tol = 4.0 * f32::EPSILON * (th as f32).abs().max(1.0);
+            assert!((s - ls).abs() <= tol && (c - lc).abs() <= tol, "θ = {th} (f32)");
+        }
+        for k in -200..=200 {
+            let x = f64::from(k) * 0.01;
+            assert!((exp(x) - x.exp()).abs() <= 4.0 * f64::EPSILON * x.exp(), "e^{x}");
+            assert!((exp(x as f32) - (x as f32).exp()).abs() <= 4.0 * f32::EPSILON * (x as f32).exp());
+        }
+        for k in -300..=300 {
+            let y = f64::from(k) * 0.01;
+            let (c, s, ds) = oscillation(y);
+            let r = y.abs().sqrt();
+            let (lc, ls) = if y >= 0.0 {
+                (r.cos(), if r > 0.0 { r.sin() / r } else { 1.0 })
+            } else {
+                (r.cosh(), r.sinh() / r)
+            };
+            assert!((c - lc).abs() <= 4.0 * f64::EPSILON * lc.abs().max(1.0), "cos √{y}");
+            assert!((s - ls).abs() <= 4.0 * f64::EPSILON, "sinc √{y}");
+            // The slope against its closed form where that is well conditioned, and its value at 0.
+            if y.abs() > 0.5 {
+                assert!((ds - (lc - ls) / (2.0 * y)).abs() <= 1e-14, "slope at {y}");
+            }
+        }
+        assert_eq!(oscillation(0.0), (1.0, 1.0, -1.0 / 6.0));
     }
 
     #[test]
