@@ -35,7 +35,14 @@ fn inputs_at<T: Real>(omega: T, speed_ref: T) -> Vec<FocInput<T>> {
             let theta = T::of(f64::from(k) * core::f64::consts::TAU / 1024.0);
             let (s, c) = theta.sin_cos();
             let i_ab = AlphaBeta::new(-T::of(5.0) * s, T::of(5.0) * c);
-            FocInput { i_ab, theta, omega, speed_ref, dc_voltage: T::of(316.0) }
+            FocInput {
+                i_ab,
+                theta,
+                omega,
+                speed_ref,
+                dc_voltage: T::of(316.0),
+                v_injection: Default::default(),
+            }
         })
         .collect()
 }
@@ -68,6 +75,7 @@ fn hysteresis_tick<T: Real>(c: &mut Criterion, name: &str) {
             omega: T::of(523.6),
             i_dq_ref: Dq::new(T::zero(), T::of(5.0)),
             dc_voltage: T::of(316.0),
+            v_injection: Default::default(),
         };
         h.sample(&s).expect("valid sample")
     };

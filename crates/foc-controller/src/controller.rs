@@ -40,6 +40,9 @@ pub struct FocInput<T> {
     /// DC-link voltage measured at the sampling instant (V, > 0): the modulator and the voltage limit
     /// use it.
     pub dc_voltage: T,
+    /// A voltage added to the command outside the loops (V, rotor frame of `theta`; see
+    /// [`CurrentSample::v_injection`]). Zero for none.
+    pub v_injection: Dq<T>,
 }
 
 /// Inputs of one current-controlled sample (speed loop bypassed): exactly what the current controller
@@ -130,6 +133,7 @@ impl<T: Copy> FocOutput<T> {
 ///         omega: 0.0,
 ///         speed_ref: 100.0,
 ///         dc_voltage: 316.0,
+///         ..Default::default()
 ///     })
 ///     .unwrap();
 /// assert!(out.i_dq_ref.q > 0.0 && out.i_dq_ref.d == 0.0); // accelerate with id = 0
@@ -296,6 +300,7 @@ where
             omega: input.omega,
             i_dq_ref: s.i_dq_ref,
             dc_voltage: input.dc_voltage,
+            v_injection: input.v_injection,
         };
         match self.current.sample(&sample) {
             Ok(c) => {
@@ -353,7 +358,9 @@ where
         pwm: &mut P,
     ) -> Result<FocOutput<T>, C::Error> {
         let r = angle.rotor();
-        let out = self.step(FocInput { i_ab, theta: r.theta, omega: r.omega, speed_ref, dc_voltage })?;
+        let input =
+            FocInput { i_ab, theta: r.theta, omega: r.omega, speed_ref, dc_voltage, ..FocInput::default() };
+        let out = self.step(input)?;
         if let Some(d) = out.duties() {
             pwm.set_duties(d);
         }

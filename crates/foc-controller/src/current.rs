@@ -86,6 +86,7 @@ impl<T: Real> Decoupling<T> {
 ///     omega: 0.0,
 ///     i_dq_ref: Dq::new(0.0, 100.0), // far more than the DC link can drive in one sample
 ///     dc_voltage: 300.0,
+///     ..Default::default()
 /// };
 /// let cmd = pi.sample(&s).unwrap();
 /// assert!(cmd.voltage_limited);
@@ -151,7 +152,7 @@ impl<T: Real> CurrentController<T> {
     /// [`CurrentControl::sample`] for inputs already known to be valid.
     #[inline]
     fn sample_valid(&mut self, s: &CurrentSample<T>) -> CurrentCommand<T> {
-        let CurrentSample { i_ab, theta, omega, i_dq_ref: i_ref, dc_voltage } = *s;
+        let CurrentSample { i_ab, theta, omega, i_dq_ref: i_ref, dc_voltage, v_injection } = *s;
         let m = &self.model;
         let i = Rotation::new(theta).park(i_ab);
         let e = i_ref - i;
@@ -166,13 +167,17 @@ impl<T: Real> CurrentController<T> {
         let (cmd, circle_limited) = limit_d_first(wanted, v_max);
 
         let advanced = Rotation::new(theta + self.advance * omega);
-        let Modulation { duties, v_ab, scale } = modulator.modulate(advanced.inverse_park(cmd));
-        // The correction is for the current during the hold: the measured one, turned with the rotor.
+        // The injection rides on the command; the loops never see it (their tracking below uses `cmd`).
+        let total = cmd + v_injection;
+        let Modulation { duties, v_ab, scale } = modulator.modulate(advanced.inverse_park(total));
+        // The correction is for the current during the hold: the measured one, turned with the rotor, and
+        // ramped by the injection (which alone, through the inductances, moves it in a straight line).
         let duties = match &self.dead_time {
             Some(c) => {
                 let mid = advanced.inverse_park(i);
-                let swing = AlphaBeta::new(-mid.beta, mid.alpha) * (omega * self.half_ts);
-                c.compensate_over_hold(duties, mid, swing)
+                let turning = AlphaBeta::new(-mid.beta, mid.alpha) * (omega * self.half_ts);
+                let ramp = Dq::new(v_injection.d / m.ld, v_injection.q / m.lq) * self.half_ts;
+                c.compensate_over_hold(duties, mid, turning + advanced.inverse_park(ramp))
             }
             None => duties,
         };
@@ -188,7 +193,7 @@ impl<T: Real> CurrentController<T> {
         CurrentCommand {
             actuation: Actuation::Duties(duties),
             v_ab: Some(v_ab),
-            v_dq: Some(applied),
+            v_dq: Some(total * (scale * g)),
             i_dq: i,
             voltage_limited: circle_limited || scale < T::one(),
         }
@@ -244,6 +249,10 @@ impl<T: Real> CurrentControl<T> for CurrentController<T> {
     fn reset(&mut self) {
         self.pi_d.reset();
         self.pi_q.reset();
+    }
+
+    fn injects(&self) -> bool {
+        true
     }
 }
 

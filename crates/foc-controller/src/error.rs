@@ -22,6 +22,7 @@ use pmsm_model::frames::{Abc, AlphaBeta};
 ///     omega: 0.0,
 ///     i_dq_ref: Dq::new(0.0, 1.0),
 ///     dc_voltage: -5.0,
+///     ..Default::default()
 /// };
 /// let e = c.sample(&s).unwrap_err();
 /// assert_eq!((e.field, e.value, e.expected), ("dc_voltage", -5.0, "finite and > 0"));

@@ -95,6 +95,7 @@ struct Sampled<T> {
 ///     omega: 0.0,
 ///     i_dq_ref: Dq::new(5.0, 0.0), // along phase a: 5 A in a, −2.5 A in b and c
 ///     dc_voltage: 316.0_f64,
+///     ..Default::default()
 /// };
 /// let cmd = c.sample(&s).unwrap();
 /// assert_eq!((cmd.actuation, cmd.v_ab), (Actuation::Switching, None));
@@ -225,6 +226,14 @@ impl<T: Real> CurrentControl<T> for HysteresisController<T> {
     /// full voltage to catch it.
     fn sample(&mut self, s: &CurrentSample<T>) -> Result<CurrentCommand<T>, InputError> {
         s.check()?;
+        if s.v_injection != Dq::default() {
+            let v = if s.v_injection.d != T::zero() { s.v_injection.d } else { s.v_injection.q };
+            return Err(InputError {
+                field: "v_injection",
+                value: v.to_f64(),
+                expected: "zero: a hysteresis controller injects nothing",
+            });
+        }
         let reference = limit_current(s.i_dq_ref, self.max_current).dq;
         let rotor = Rotation::new(s.theta);
         let i_dq = rotor.park(s.i_ab);

@@ -81,6 +81,7 @@ impl<T> PwmSink<T> for Abc<T> {
 ///     omega: 0.0,
 ///     i_dq_ref: Dq::new(0.0, 5.0),
 ///     dc_voltage: 316.0_f64,
+///     v_injection: Dq::new(0.0, 0.0),
 /// };
 /// assert!(s.check().is_ok());
 /// assert_eq!(CurrentSample { theta: f64::NAN, ..s }.check().unwrap_err().field, "theta");
@@ -97,6 +98,10 @@ pub struct CurrentSample<T> {
     pub i_dq_ref: Dq<T>,
     /// DC-link voltage measured at the sampling instant (V).
     pub dc_voltage: T,
+    /// A voltage (V, rotor frame of `theta`) added to the command outside the loops: a high-frequency
+    /// injection for saliency tracking. Zero for none; a controller that cannot add one refuses any
+    /// other value.
+    pub v_injection: Dq<T>,
 }
 
 impl<T: Real> CurrentSample<T> {
@@ -114,6 +119,8 @@ impl<T: Real> CurrentSample<T> {
         check_common(self.i_ab, self.theta, self.omega, self.dc_voltage)?;
         finite_input("i_d_ref", self.i_dq_ref.d)?;
         finite_input("i_q_ref", self.i_dq_ref.q)?;
+        finite_input("v_injection_d", self.v_injection.d)?;
+        finite_input("v_injection_q", self.v_injection.q)?;
         Ok(())
     }
 }
@@ -164,6 +171,7 @@ impl<T: Copy> Actuation<T> {
 ///         omega: 0.0,
 ///         i_dq_ref: Dq::new(0.0, 2.0),
 ///         dc_voltage: 316.0,
+///         ..Default::default()
 ///     })
 ///     .unwrap();
 /// assert!(matches!(cmd.actuation, Actuation::Duties(_)));
@@ -302,6 +310,12 @@ pub trait CurrentControl<T> {
 
     /// Back to the state after construction (integrators, comparator states, means).
     fn reset(&mut self);
+
+    /// Whether [`sample`](Self::sample) adds [`CurrentSample::v_injection`] to its command; `false` (the
+    /// default) for a controller that refuses any injection.
+    fn injects(&self) -> bool {
+        false
+    }
 }
 
 impl<T, C: CurrentControl<T> + ?Sized> CurrentControl<T> for &mut C {
@@ -324,5 +338,9 @@ impl<T, C: CurrentControl<T> + ?Sized> CurrentControl<T> for &mut C {
 
     fn reset(&mut self) {
         C::reset(self);
+    }
+
+    fn injects(&self) -> bool {
+        C::injects(self)
     }
 }

@@ -49,6 +49,7 @@ impl Rig {
             omega: s.speed(),
             speed_ref,
             dc_voltage: VDC,
+            v_injection: Default::default(),
         };
         let out = self.foc.step(input).unwrap();
         self.sim.step_pwm(out.duties().unwrap(), &self.inverter, self.mode, TS);
@@ -63,6 +64,7 @@ impl Rig {
             omega: s.speed(),
             i_dq_ref,
             dc_voltage: VDC,
+            v_injection: Default::default(),
         };
         let out = self.foc.step_current(input).unwrap();
         self.sim.step_pwm(out.duties().unwrap(), &self.inverter, self.mode, TS);
@@ -179,6 +181,7 @@ fn at_4000_rpm_rated_torque(strategy: CurrentStrategy) -> (FocOutput<f64>, f64, 
         omega: s.speed(),
         speed_ref: rpm(4000.0),
         dc_voltage: VDC,
+        v_injection: Default::default(),
     };
     let out = rig.foc.step(input).unwrap();
     let (mut torque, mut mean) = (0.0, Dq::new(0.0, 0.0));
@@ -277,6 +280,7 @@ fn f32_controller_tracks_like_f64() {
             omega: 0.0,
             i_dq_ref: Dq::new(0.0, iq as f32),
             dc_voltage: VDC as f32,
+            v_injection: Default::default(),
         };
         let d = foc.step_current(input).unwrap().duties().unwrap();
         let d = pmsm_model::frames::Abc::new(f64::from(d.a), f64::from(d.b), f64::from(d.c));

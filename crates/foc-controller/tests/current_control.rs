@@ -22,9 +22,23 @@ where
     let (theta, omega) = (x * 0.37, (x * 0.05).sin() * 2500.0);
     if k.is_multiple_of(3) {
         let i_dq_ref = Dq::new(-3.0, x * 0.1 - 20.0);
-        foc.step_current(CurrentInput { i_ab, theta, omega, i_dq_ref, dc_voltage: VDC })
+        foc.step_current(CurrentInput {
+            i_ab,
+            theta,
+            omega,
+            i_dq_ref,
+            dc_voltage: VDC,
+            v_injection: Default::default(),
+        })
     } else {
-        foc.step(FocInput { i_ab, theta, omega, speed_ref: x * 3.0 - 400.0, dc_voltage: VDC })
+        foc.step(FocInput {
+            i_ab,
+            theta,
+            omega,
+            speed_ref: x * 3.0 - 400.0,
+            dc_voltage: VDC,
+            v_injection: Default::default(),
+        })
     }
     .unwrap_or_else(|_| panic!("sample {k} is valid"))
 }
@@ -60,7 +74,14 @@ fn configured_dc_voltage_gives_the_fixed_link_numbers() {
 }
 
 fn sample(i_dq_ref: Dq<f64>, dc_voltage: f64) -> CurrentSample<f64> {
-    CurrentSample { i_ab: AlphaBeta::new(1.0, -0.5), theta: 0.8, omega: 400.0, i_dq_ref, dc_voltage }
+    CurrentSample {
+        i_ab: AlphaBeta::new(1.0, -0.5),
+        theta: 0.8,
+        omega: 400.0,
+        i_dq_ref,
+        dc_voltage,
+        v_injection: Default::default(),
+    }
 }
 
 /// The same command from another DC link: the voltage is the same, the duties scale with `1/Vdc`
@@ -178,6 +199,7 @@ fn a_failing_current_controller_leaves_the_controller_untouched() {
         omega: 50.0,
         speed_ref: 300.0,
         dc_voltage: VDC,
+        v_injection: Default::default(),
     };
     foc.step(input).unwrap();
     let before = foc;
@@ -193,6 +215,7 @@ fn a_failing_current_controller_leaves_the_controller_untouched() {
         omega: 50.0,
         i_dq_ref: Dq::new(0.0, 3.0),
         dc_voltage: VDC,
+        v_injection: Default::default(),
     };
     assert_eq!(foc.step_current(current).unwrap_err().kind(), ErrorKind::Other);
     assert_eq!(foc, before_trip, "neither the speed loop nor the current controller moved");

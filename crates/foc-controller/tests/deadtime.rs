@@ -81,6 +81,7 @@ fn controller_output_voltage_is_what_the_plant_produces() {
             omega: 0.0,
             i_dq_ref: Dq::new(-1.0, 6.0),
             dc_voltage: VDC,
+            v_injection: Default::default(),
         };
         let (a, b): (FocOutput<f64>, FocOutput<f64>) =
             (comp.step_current(input).unwrap(), plain.step_current(input).unwrap());
@@ -190,8 +191,14 @@ fn switching_plant_needs_only_the_resistive_drop_when_compensated() {
         let mut vd = 0.0;
         for k in 0..200 {
             let i_ab = sim.currents().to_alpha_beta();
-            let input =
-                CurrentInput { i_ab, theta: 0.0, omega: 0.0, i_dq_ref: Dq::new(5.0, 0.0), dc_voltage: VDC };
+            let input = CurrentInput {
+                i_ab,
+                theta: 0.0,
+                omega: 0.0,
+                i_dq_ref: Dq::new(5.0, 0.0),
+                dc_voltage: VDC,
+                v_injection: Default::default(),
+            };
             let out = foc.step_current(input).unwrap();
             if k >= 150 {
                 vd += out.v_dq.unwrap().d / 50.0;

@@ -68,6 +68,7 @@ fn measured(sim: &Simulator<f64, Linear<f64>>, i_dq_ref: Dq<f64>, dc_voltage: f6
         omega: sim.speed(),
         i_dq_ref,
         dc_voltage,
+        v_injection: Default::default(),
     }
 }
 
@@ -362,6 +363,7 @@ fn speed_loop_runs_on_the_hysteresis_controller() {
             omega: sim.speed(),
             speed_ref: target,
             dc_voltage: VDC,
+            v_injection: Default::default(),
         };
         let out = foc.step(input).unwrap();
         assert!(out.v_ab.is_none() && out.i_dq_ref.q.abs() <= IM);
@@ -428,6 +430,7 @@ fn invalid_inputs_are_typed_errors_and_leave_the_state_untouched() {
         omega: 300.0,
         i_dq_ref: Dq::new(0.0, IQ),
         dc_voltage: VDC,
+        v_injection: Default::default(),
     };
     c.sample(&good).unwrap();
     c.tick(Abc::new(1.0, 0.5, -1.5), DT).unwrap();
@@ -464,7 +467,14 @@ fn invalid_inputs_are_typed_errors_and_leave_the_state_untouched() {
     }
     // Through the controller: the speed loop is not touched either.
     let mut foc = FocController::with_current_controller(FocConfig::chbeb2009(), hysteresis()).unwrap();
-    let input = FocInput { i_ab: good.i_ab, theta: 0.4, omega: 300.0, speed_ref: 400.0, dc_voltage: VDC };
+    let input = FocInput {
+        i_ab: good.i_ab,
+        theta: 0.4,
+        omega: 300.0,
+        speed_ref: 400.0,
+        dc_voltage: VDC,
+        v_injection: Default::default(),
+    };
     foc.step(input).unwrap();
     let before = foc;
     assert_eq!(foc.step(FocInput { dc_voltage: -1.0, ..input }).unwrap_err().field, "dc_voltage");

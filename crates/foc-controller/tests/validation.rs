@@ -45,6 +45,7 @@ fn non_finite_inputs_leave_the_state_untouched() {
         omega: 100.0,
         speed_ref: 200.0,
         dc_voltage: 316.0,
+        v_injection: Default::default(),
     };
     foc.step(good).unwrap();
     let before = foc;
