@@ -488,7 +488,7 @@ impl<T: Scalar> MotionCheck<T> {
 fn clarke<T: Scalar>(i: PhaseCurrents<T>) -> (T, T) {
     let third: T = of(1.0 / 3.0);
     let alpha = (i.a + i.a - i.b - i.c) * third;
-    let beta = (i.b - i.c) * of(1.0 / 3f64.sqrt());
+    let beta = (i.b - i.c) * of(0.577_350_269_189_625_8);
     (alpha, beta)
 }
 

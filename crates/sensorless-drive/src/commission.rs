@@ -234,6 +234,7 @@ impl<T: Scalar> ResistanceMeasurement<T> {
             omega: T::zero(),
             i_dq_ref: Dq::new(i_d_ref, T::zero()),
             dc_voltage,
+            v_injection: Default::default(),
         };
         let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
         if level < 2 && self.k % level_len >= self.settle {

@@ -56,6 +56,7 @@ use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
 use crate::error::DriveError;
 use crate::estimator::{EkfEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
 use crate::fault::{FaultReason, PhaseKind};
+use crate::injection::{InjectionSettings, SaliencyTracker};
 use crate::model::{PmsmModel, Scalar};
 use crate::protection::{
     Divergence, MotionMonitor, SensorMonitor, StandstillWait, current_fault, sample_fault,
@@ -279,6 +280,13 @@ pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     driving: bool,
     restarts: u32,
     detection: Option<Detection<T>>,
+    /// The saliency tracker while it, not the estimator, gives the angle (at low speed).
+    tracker: Option<SaliencyTracker<T>>,
+    /// The current reference of the last sample (A): the tracker's mechanical model and axis shift
+    /// follow it.
+    last_i_ref: Dq<T>,
+    /// How long the estimate has been below the injection's hand-back speed (s).
+    slow_for: T,
 }
 
 impl<T: Scalar> Drive<T> {
@@ -309,6 +317,13 @@ where
         foc: FocController<T, C>,
     ) -> Result<Self, DriveError> {
         settings.validate()?;
+        if settings.injection.is_some() && !foc.current_controller().injects() {
+            return Err(DriveError::Config(pmsm_model::FieldError::new(
+                "injection",
+                f64::NAN,
+                "None with a current controller that cannot inject (the hysteresis controller)",
+            )));
+        }
         let detector = Detector::new(settings.detector).map_err(|e| e.within("detector"))?;
         let divergence = Divergence::new(settings.monitor.nis_limit)?;
         let catch = match (settings.catch, settings.motion_check()?) {
@@ -332,6 +347,9 @@ where
             driving: false,
             restarts: 0,
             detection: None,
+            tracker: None,
+            last_i_ref: Dq::default(),
+            slow_for: T::zero(),
         };
         drive.begin_start();
         Ok(drive)
@@ -402,7 +420,7 @@ where
             Phase::Detect { issued: false, .. } | Phase::Catch { elapsed: None, .. } => {}
             _ => return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() }),
         }
-        self.start(Seed { angle, sigma, omega, speed_sigma: None }).map_err(|_| {
+        self.start(Seed { angle, sigma, omega, ..Seed::default() }).map_err(|_| {
             DriveError::Config(pmsm_model::FieldError::new("seed.angle", angle.to_f64(), "finite"))
         })
     }
@@ -537,7 +555,8 @@ where
             }
             Motion::Turning { angle, speed, at, angle_sigma, speed_sigma } => {
                 let sigma = Float::max(angle_sigma, self.settings.ekf.min_seed_sigma);
-                let seed = Seed { angle, sigma, omega: speed, speed_sigma: Some(speed_sigma) };
+                let seed =
+                    Seed { angle, sigma, omega: speed, speed_sigma: Some(speed_sigma), currents: None };
                 self.phase = Phase::Seed(seed, now - at);
                 self.output(Command::Resync, event, Telemetry::default())
             }
@@ -616,7 +635,7 @@ where
         };
         let floor = self.settings.ekf.min_seed_sigma;
         let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor.noise_rms), floor);
-        let seed = Seed { angle, sigma, omega: T::zero(), speed_sigma: None };
+        let seed = Seed { angle, sigma, omega: T::zero(), ..Seed::default() };
         match self.settings.commission {
             None => Phase::Seed(seed, T::zero()),
             Some(c) => {
@@ -666,13 +685,20 @@ where
             return self.fault_now(reason, i_ab);
         };
         self.settings.motor = motor;
-        self.phase = Phase::Seed(Seed { angle, sigma, omega: T::zero(), speed_sigma: None }, T::zero());
+        self.phase = Phase::Seed(Seed { angle, sigma, omega: T::zero(), ..Seed::default() }, T::zero());
         self.output(command, Some(Event::Commissioned(done)), telemetry)
     }
 
     /// Seeds the estimator, clears the loops and enters the run phase.
     fn start(&mut self, seed: Seed<T>) -> Result<(), crate::estimator::EstimatorErrorKind> {
         self.estimator.seed(seed).map_err(|e| e.kind())?;
+        self.tracker = self
+            .settings
+            .injection
+            .filter(|i| Float::abs(seed.omega) < i.off_above)
+            .map(|i| self.new_tracker(i, seed.angle, seed.omega));
+        self.last_i_ref = Dq::default();
+        self.slow_for = T::zero();
         self.foc.reset();
         self.divergence.clear();
         self.sensors = SensorMonitor::new();
@@ -693,25 +719,17 @@ where
         {
             return self.fault_now(reason, i_ab);
         }
-        // The voltage of the period that just ended: the command's, or what the ticks applied.
-        let v_ab = if self.driving {
-            self.commanded.or_else(|| self.foc.current_controller().applied_voltage())
-        } else {
-            None
-        };
-        let estimate = match self.estimator.update(&EstimatorInput { i_ab, v_ab, dt: s.dt }) {
+        let (estimate, i_loop, v_injection) = match self.estimate_step(s, i_ab) {
             Ok(e) => e,
-            Err(e) => return self.fault_now(FaultReason::Estimator(e.kind()), i_ab),
+            Err(reason) => return self.fault_now(reason, i_ab),
         };
-        if let Some(reason) = estimate.nis.and_then(|nis| self.divergence.push(nis)) {
-            return self.fault_now(reason, i_ab);
-        }
         let input = FocInput {
-            i_ab,
+            i_ab: i_loop,
             theta: estimate.theta,
             omega: estimate.omega,
             speed_ref: self.speed_ref,
             dc_voltage: s.dc_voltage,
+            v_injection,
         };
         let out = match self.foc.step(input) {
             Ok(out) => out,
@@ -730,7 +748,73 @@ where
         }
         self.commanded = out.v_ab;
         self.driving = true;
+        self.last_i_ref = out.i_dq_ref;
+        if let (Some(tracker), Some(v_dq)) = (&mut self.tracker, out.v_dq) {
+            tracker.applied(v_dq - v_injection);
+        }
         self.output(command_of(&out), event, telemetry_of(&out, estimate, i_ab))
+    }
+
+    /// The angle and speed for this sample, the current the loops should see and the voltage to inject
+    /// over the coming period: from the saliency tracker at low speed, from the estimator otherwise, with
+    /// the hand-over both ways (the estimator is seeded with the tracker's angle and speed on the way up;
+    /// the tracker starts at the estimator's on the way down).
+    fn estimate_step(
+        &mut self,
+        s: &Sample<T>,
+        i_ab: AlphaBeta<T>,
+    ) -> Result<EstimateStep<T>, FaultReason<T>> {
+        let estimator_fault = |e: E::Error| FaultReason::Estimator(e.kind());
+        if let (Some(tracker), Some(i)) = (&mut self.tracker, self.settings.injection) {
+            let (theta, omega) = tracker.update(i_ab, s.dt, self.last_i_ref);
+            let i_loop = tracker.fundamental(i_ab);
+            let estimate = Estimate { theta, omega, nis: None };
+            if Float::abs(omega) < i.off_above {
+                return Ok((estimate, i_loop, tracker.injection()));
+            }
+            // Up through the band: the estimator takes over at the tracker's angle and speed, and the
+            // current of this sample.
+            self.tracker = None;
+            let seed = Seed {
+                angle: theta,
+                sigma: self.settings.ekf.min_seed_sigma,
+                omega,
+                speed_sigma: Some(T::of(0.05) * Float::abs(omega)),
+                currents: Some(i_ab),
+            };
+            self.estimator.seed(seed).map_err(estimator_fault)?;
+            self.divergence.clear();
+            return Ok((estimate, i_loop, Dq::default()));
+        }
+        // The voltage of the period that just ended: the command's, or what the ticks applied.
+        let v_ab = if self.driving {
+            self.commanded.or_else(|| self.foc.current_controller().applied_voltage())
+        } else {
+            None
+        };
+        let estimate =
+            self.estimator.update(&EstimatorInput { i_ab, v_ab, dt: s.dt }).map_err(estimator_fault)?;
+        if let Some(reason) = estimate.nis.and_then(|nis| self.divergence.push(nis)) {
+            return Err(reason);
+        }
+        // Down through the band, and slow for a while (a reversal at full torque crosses zero too fast
+        // for the estimator to drift, and too fast for the tracker to learn the load): the tracker takes
+        // over, injecting from the coming period on.
+        let slow = self.settings.injection.is_some_and(|i| Float::abs(estimate.omega) < i.on_below);
+        self.slow_for = if slow { self.slow_for + s.dt } else { T::zero() };
+        let injection = match self.settings.injection {
+            Some(i) if slow && self.slow_for >= i.dwell => {
+                let tracker = self.new_tracker(i, estimate.theta, estimate.omega);
+                self.tracker = Some(tracker);
+                tracker.injection()
+            }
+            _ => Dq::default(),
+        };
+        Ok((estimate, i_ab, injection))
+    }
+
+    fn new_tracker(&self, settings: InjectionSettings<T>, theta: T, omega: T) -> SaliencyTracker<T> {
+        SaliencyTracker::new(settings, &self.settings.motor, self.settings.foc.angle_advance, theta, omega)
     }
 
     fn fault_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
@@ -827,3 +911,7 @@ pub fn detection_sigma<T: Scalar>(d: &Detection<T>, detector: &Detector<T>, nois
     let m = Float::max(Float::abs(d.short.modulation), T::of(1e-9));
     noise_rms / (m * Float::sqrt(T::of(6.0) * n))
 }
+
+/// What [`Drive::estimate_step`] gives one sample: the angle and speed, the current the loops see, and
+/// the voltage to inject over the coming period.
+type EstimateStep<T> = (Estimate<T>, AlphaBeta<T>, Dq<T>);

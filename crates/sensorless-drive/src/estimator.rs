@@ -53,6 +53,9 @@ pub struct Seed<T> {
     /// Its standard deviation (rad/s); `None` for a start from standstill, where the estimator's own
     /// initial uncertainty applies.
     pub speed_sigma: Option<T>,
+    /// The stator current measured at the seed's instant (A, αβ), for a seed while current flows (a
+    /// hand-over in the run): the estimator starts from it. `None` for a start from zero current.
+    pub currents: Option<AlphaBeta<T>>,
 }
 
 /// The generic category of an estimator failure.
@@ -128,7 +131,7 @@ impl EstimatorError for FieldError {
 ///     }
 /// }
 /// let mut e = Constant { theta: 0.0, omega: 100.0 };
-/// e.seed(Seed { angle: 1.0, sigma: 0.1, omega: 100.0, speed_sigma: None }).unwrap();
+/// e.seed(Seed { angle: 1.0, sigma: 0.1, omega: 100.0, ..Seed::default() }).unwrap();
 /// let input = EstimatorInput { i_ab: AlphaBeta::default(), v_ab: Some(AlphaBeta::default()), dt: 1e-3 };
 /// assert!((e.update(&input).unwrap().theta - 1.1).abs() < 1e-12);
 /// ```
@@ -224,7 +227,7 @@ impl From<ekf::Error> for EkfEstimatorError {
 ///
 /// let tuning = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
 /// let mut ekf = EkfEstimator::pmsm(&MotorParams::<f64>::chbeb2009(), tuning)?;
-/// ekf.seed(Seed { angle: 0.5, sigma: 0.1, omega: 0.0, speed_sigma: None }).unwrap();
+/// ekf.seed(Seed { angle: 0.5, sigma: 0.1, omega: 0.0, ..Seed::default() }).unwrap();
 /// let input = EstimatorInput { i_ab: AlphaBeta::new(0.0, 0.0), v_ab: None, dt: 500e-6 };
 /// let e = ekf.update(&input).unwrap();
 /// assert!((e.theta - 0.5).abs() < 1e-9 && e.nis.is_some());
@@ -298,7 +301,21 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
         let floor = self.tuning.min_seed_sigma;
         let sigma = if Float::is_finite(seed.sigma) { Float::max(seed.sigma, floor) } else { floor };
         let x0 = self.model.seed_state(seed.angle, seed.omega);
-        self.filter.reset(x0, self.model.seed_covariance(&self.tuning, sigma, seed.speed_sigma))?;
+        let Some(i) = seed.currents else {
+            self.filter.reset(x0, self.model.seed_covariance(&self.tuning, sigma, seed.speed_sigma))?;
+            self.nis = None;
+            return Ok(());
+        };
+        // The currents of the state start unknown and the measurement sets them: nothing but the
+        // currents moves, since the seed's covariance couples nothing.
+        let unknown = EkfTuning { p0_current: T::of(1e6), ..self.tuning };
+        let before = self.filter;
+        self.filter.reset(x0, self.model.seed_covariance(&unknown, sigma, seed.speed_sigma))?;
+        let z = SVector::<T, 2>::new(i.alpha, i.beta);
+        if let Err(e) = self.filter.update(&self.model, &z) {
+            self.filter = before;
+            return Err(e.into());
+        }
         self.nis = None;
         Ok(())
     }

@@ -10,6 +10,8 @@
 //!
 //! - [`drive`]: the state machine and the step (`Drive`, `Sample`, `Command`, `Output`).
 //! - [`estimator`]: the estimator seam (`Estimator`) and the EKF behind it (`EkfEstimator`).
+//! - [`injection`]: saliency tracking by high-frequency injection at zero and low speed
+//!   (`SaliencyTracker`), handing over to the estimator with speed.
 //! - [`model`]: the EKF's motor models, generic over the state dimension (`MotorModel`; the 4-state
 //!   `PmsmModel`), and the filter's noise settings.
 //! - [`board`]: the board seam (`PowerStage`) and [`Drive::service`], what a PWM interrupt calls.
@@ -47,6 +49,7 @@ pub mod drive;
 mod error;
 pub mod estimator;
 pub mod fault;
+pub mod injection;
 pub mod model;
 pub mod protection;
 pub mod settings;
@@ -62,9 +65,10 @@ pub use estimator::{
     Seed,
 };
 pub use fault::{DetectionFailure, FaultReason, PhaseKind, SensorCheck};
+pub use injection::{InjectionSettings, SaliencyTracker};
 pub use model::{Discretisation, EkfTuning, MotorModel, PmsmModel, Scalar};
 pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy, SensorSettings};
-pub use settings::{CatchSettings, DriveSettings};
+pub use settings::{CatchSettings, DriveSettings, MotionCheck};
 
 // The README's examples run as doctests.
 #[cfg(doctest)]

@@ -10,8 +10,13 @@ use pulse_position::motion::{MotionConfig, ShortCircuit};
 use pulse_position::{Detector, DetectorConfig, Saliency};
 
 use crate::commission::CommissionSettings;
+use crate::injection::InjectionSettings;
 use crate::model::{EkfTuning, Scalar};
 use crate::protection::{MonitorConfig, RestartPolicy, SensorSettings};
+
+/// The motion check as the drive runs it: its settings fitted to the motor and the sensor, and the
+/// short-circuit model of the motor they were fitted on (see [`DriveSettings::motion_check`]).
+pub type MotionCheck<T> = (MotionConfig<T>, ShortCircuit<T>);
 
 /// The drive core's settings. Fields are public: start from [`DriveSettings::chbeb2009`] and change
 /// what your motor and board need; [`Drive::new`](crate::Drive::new) validates them.
@@ -37,6 +42,9 @@ pub struct DriveSettings<T> {
     /// The check for a turning rotor before any pulse test, and its catch; `None` assumes the rotor
     /// stands still at every start and waits for standstill after a fault.
     pub catch: Option<CatchSettings<T>>,
+    /// Saliency tracking by high-frequency injection at zero and low speed ([`crate::injection`]);
+    /// `None` leaves the EKF alone at every speed. Needs a current controller that injects (the dq PI).
+    pub injection: Option<InjectionSettings<T>>,
 }
 
 /// How the drive finds out whether the rotor turns, and what it does about it.
@@ -140,8 +148,9 @@ impl<T: Scalar> DriveSettings<T> {
 
     /// The built-in motor (Table III) with the project's tuning, a 20 mA rms, 12-bit ±20 A current
     /// sensor, the motion check and catch before any pulse test, the paper's pulse test with the robust
-    /// polarity rule, MTPA current references, no resistance measurement, and two restarts 20 ms after a
-    /// fault, through the catch.
+    /// polarity rule, saliency tracking by injection below 153 rpm, MTPA current references with the
+    /// low-speed d current, no resistance measurement, and two restarts 20 ms after a fault, through the
+    /// catch.
     ///
     /// ```
     /// let s = sensorless_drive::DriveSettings::<f32>::chbeb2009();
@@ -157,13 +166,15 @@ impl<T: Scalar> DriveSettings<T> {
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, lsb),
             foc: FocConfig::chbeb2009()
                 .with_strategy(foc_controller::CurrentStrategy::Mtpa)
-                .with_low_speed_current(Some(foc_controller::LowSpeedCurrent::chbeb2009())),
+                .with_low_speed_current(Some(foc_controller::LowSpeedCurrent::chbeb2009()))
+                .with_field_weakening(Some(foc_controller::FieldWeakening::recommended())),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
             sensor,
             commission: None,
             restart: RestartPolicy::chbeb2009(),
             catch: Some(CatchSettings::chbeb2009()),
+            injection: Some(InjectionSettings::chbeb2009()),
         }
     }
 
@@ -197,6 +208,9 @@ impl<T: Scalar> DriveSettings<T> {
             c.validate().map_err(|e| e.within("catch"))?;
             self.motion_check()?;
         }
+        if let Some(i) = &self.injection {
+            i.validate(self.sample_time()).map_err(|e| e.within("injection"))?;
+        }
         self.restart.validate().map_err(|e| e.within("restart"))
     }
 
@@ -214,15 +228,13 @@ impl<T: Scalar> DriveSettings<T> {
     /// ```
     ///
     /// # Errors
-    /// The catch's settings, or a sensor too noisy for the check on this motor (`sensor.noise_rms`).
-    pub fn motion_check(&self) -> Result<Option<(MotionConfig<T>, ShortCircuit<T>)>, FieldError> {
+    /// The catch's settings, or a sensor too noisy for the check on this motor
+    /// (`catch.motion.noise_rms`: the check's noise is the sensor's).
+    pub fn motion_check(&self) -> Result<Option<MotionCheck<T>>, FieldError> {
         let Some(c) = &self.catch else { return Ok(None) };
         let model = ShortCircuit::new(&self.motor);
         let motion = MotionConfig { noise_rms: self.sensor.noise_rms, ..c.motion };
-        let fitted = motion.fitted(&model).map_err(|e| {
-            // The check's noise is the sensor's.
-            if e.field == "noise_rms" { e.within("sensor") } else { e.within("motion").within("catch") }
-        })?;
+        let fitted = motion.fitted(&model).map_err(|e| e.within("motion").within("catch"))?;
         Ok(Some((fitted, model)))
     }
 }

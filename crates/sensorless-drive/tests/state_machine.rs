@@ -227,7 +227,9 @@ fn invalid_settings_name_their_field() {
 
 #[test]
 fn f32_drive_runs_the_same_step() {
-    let mut d = Drive::new(DriveSettings::<f32> { catch: None, ..DriveSettings::chbeb2009() }).unwrap();
+    let mut d =
+        Drive::new(DriveSettings::<f32> { catch: None, injection: None, ..DriveSettings::chbeb2009() })
+            .unwrap();
     d.seed(0.3, 0.05).unwrap();
     d.set_speed_reference(100.0);
     let out = d.step(&Sample {

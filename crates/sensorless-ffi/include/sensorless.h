@@ -270,6 +270,17 @@ typedef struct {
     float low_speed_current;
     /* Electrical speed (rad/s) at which that current has faded to zero. */
     float low_speed_limit;
+    /* Saliency tracking at low speed: the square wave's amplitude on the estimated d axis (V; 0: none,
+     * the EKF at every speed). */
+    float injection_voltage;
+    /* Electrical speed (rad/s) below which the estimate hands back to the injection. */
+    float injection_on_below;
+    /* Electrical speed (rad/s, above injection_on_below) above which the injection hands over to the
+     * EKF. */
+    float injection_off_above;
+    /* 1: field weakening and MTPV above base speed, on the DC link measured every sample; 0: the MTPA
+     * or id = 0 reference at every speed. */
+    uint32_t field_weakening;
 } sl_settings_t;
 
 /* ---- Step input and output -------------------------------------------------------------------- */

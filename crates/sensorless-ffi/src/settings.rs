@@ -11,14 +11,15 @@
 
 use core::ffi::CStr;
 
-use foc_controller::{CurrentStrategy, FocConfig, LowSpeedCurrent, Machine, Tuning};
+use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, LowSpeedCurrent, Machine, Tuning};
 use pmsm_model::error::non_negative;
 use pmsm_model::params::{MotorParams, MotorSpec};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pmsm_model::{FieldError, FieldPath};
 use pulse_position::{DetectorConfig, Saliency};
 use sensorless_drive::{
-    CatchSettings, DriveError, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
+    CatchSettings, DriveError, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig, RestartPolicy,
+    SensorSettings,
 };
 
 use crate::codes::{SL_STRATEGY_MTPA, SL_STRATEGY_ZERO_D};
@@ -100,6 +101,17 @@ c_struct! {
         pub low_speed_current: f32,
         /// Electrical speed (rad/s) at which that current has faded to zero.
         pub low_speed_limit: f32,
+        /// Saliency tracking at low speed: the square wave's amplitude on the estimated d axis (V; 0:
+        /// none, the EKF at every speed).
+        pub injection_voltage: f32,
+        /// Electrical speed (rad/s) below which the estimate hands back to the injection.
+        pub injection_on_below: f32,
+        /// Electrical speed (rad/s, above `injection_on_below`) above which the injection hands over to
+        /// the EKF.
+        pub injection_off_above: f32,
+        /// 1: field weakening and MTPV above base speed (`FieldWeakening::recommended`), on the DC link
+        /// measured every sample; 0: the MTPA or `id = 0` reference at every speed.
+        pub field_weakening: u32,
     }
 }
 
@@ -154,6 +166,10 @@ impl SlSettings {
             catch_enabled: u32::from(d.catch.is_some()),
             low_speed_current: foc.low_speed_current.map_or(0.0, |l| l.current),
             low_speed_limit: foc.low_speed_current.map_or(1.0, |l| l.speed),
+            injection_voltage: d.injection.map_or(0.0, |i| i.voltage),
+            injection_on_below: d.injection.map_or(0.0, |i| i.on_below),
+            injection_off_above: d.injection.map_or(1.0, |i| i.off_above),
+            field_weakening: u32::from(foc.field_weakening.is_some()),
         }
     }
 
@@ -188,6 +204,11 @@ impl SlSettings {
         let foc = FocConfig::tuned(machine, self.dc_voltage, self.sample_time, self.max_current, tuning)
             .map_err(|e| e.within("foc"))?
             .with_strategy(strategy)
+            .with_field_weakening(match self.field_weakening {
+                0 => None,
+                1 => Some(FieldWeakening::recommended()),
+                n => return Err(FieldError::new("field_weakening", f64::from(n), "0 or 1")),
+            })
             .with_low_speed_current((self.low_speed_current != 0.0).then_some(LowSpeedCurrent {
                 current: self.low_speed_current,
                 speed: self.low_speed_limit,
@@ -234,6 +255,12 @@ impl SlSettings {
                 1 => Some(CatchSettings::chbeb2009()),
                 n => return Err(FieldError::new("catch_enabled", f64::from(n), "0 or 1")),
             },
+            injection: (self.injection_voltage != 0.0).then_some(InjectionSettings {
+                voltage: self.injection_voltage,
+                on_below: self.injection_on_below,
+                off_above: self.injection_off_above,
+                ..InjectionSettings::chbeb2009()
+            }),
         })
     }
 }
@@ -275,6 +302,12 @@ const C_FIELDS: &[(&str, &CStr)] = &[
     ("catch", c"catch_enabled"),
     ("foc.low_speed_current.current", c"low_speed_current"),
     ("foc.low_speed_current.speed", c"low_speed_limit"),
+    ("injection.voltage", c"injection_voltage"),
+    ("injection.on_below", c"injection_on_below"),
+    ("injection.off_above", c"injection_off_above"),
+    ("injection", c"injection_voltage"),
+    ("field_weakening", c"field_weakening"),
+    ("foc.field_weakening", c"field_weakening"),
 ];
 
 /// The name of the `sl_settings_t` field whose value the core rejected, or `"settings"` for a

@@ -1,7 +1,8 @@
 //! Runs named scenario presets on the built-in drive and prints their summaries.
 //!
-//! `cargo run -p sensorless-drive --example scenario -- paper fig6 steps` (no argument: every preset).
+//! `cargo run -p sensorless-sim --example scenario -- paper fig6 steps` (no argument: every preset).
 
+use sensorless_sim::trace::polarity_name;
 use sensorless_sim::{Scenario, SimConfig, run};
 
 fn opt(x: Option<f64>) -> String {
@@ -20,12 +21,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{name}:");
         for d in &s.detections {
             println!(
-                "  detection at {:.3} s: true {:.2}°, detected {:?}, error {}°, polarity {:?} (margin {:.3})",
+                "  detection at {:.3} s: true {:.2}°, detected {}°, error {}°, polarity {} (margin {:.3})",
                 d.t,
                 d.true_angle.to_degrees(),
-                d.angle.map(f64::to_degrees),
+                opt(d.angle.map(f64::to_degrees)),
                 opt(d.error_deg),
-                d.polarity,
+                polarity_name(d.polarity),
                 d.margin
             );
         }
@@ -39,9 +40,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.max_backward_mech_deg
         );
         for f in &s.faults {
-            println!("  fault at {:.4} s: {}", f.t, f.reason);
+            println!("  fault `{}` at {:.4} s: {}", f.reason.name(), f.t, f.reason);
         }
-        println!("  final phase {:?}, speed {:.1} rpm", s.final_phase, s.final_speed_rpm);
+        for c in &s.catches {
+            println!("  motion check at {:.4} s: {} ({:.0} rpm true)", c.t, c.verdict, c.speed_rpm);
+        }
+        println!("  final phase {}, speed {:.1} rpm", s.final_phase.name(), s.final_speed_rpm);
     }
     Ok(())
 }

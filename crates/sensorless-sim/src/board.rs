@@ -11,6 +11,10 @@
 //! Between sampling instants the runner advances the plant with [`SimBoard::hold`] (duties over `Ts`,
 //! through the averaged or switching inverter) or [`SimBoard::hold_state`] (one switch state over a
 //! sub-step).
+//!
+//! The board keeps a log of every pulse and short it applied ([`PulseRecord`]), since a whole test
+//! happens inside one service call and no control period sees it; the runner takes it with
+//! [`SimBoard::take_pulses`] after each period.
 
 use std::convert::Infallible;
 
@@ -25,6 +29,7 @@ use pulse_position::{PhaseCurrents, Probe, SwitchVector};
 use sensorless_drive::{Measurement, PowerStage};
 
 use crate::scenario::Injection;
+use crate::trace::{PulseKind, PulseRecord};
 
 /// The series resistance that stands for an open phase (Ω): its current is a few tenths of an ampere
 /// at most while the others carry amperes.
@@ -61,6 +66,8 @@ pub struct SimBoard<M> {
     faults: SensorFaults,
     /// Plant time of the last measurement: the drive's last sampling instant.
     measured_at: Option<f64>,
+    /// The pulses and shorts applied since the last [`SimBoard::take_pulses`].
+    pulses: Vec<PulseRecord>,
 }
 
 /// Faults of the current sensing, applied to each conversion of the run sensor.
@@ -130,6 +137,7 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
             gates: Gates::Duties(Abc::new(0.5, 0.5, 0.5)),
             faults: SensorFaults::default(),
             measured_at: None,
+            pulses: Vec::new(),
         })
     }
 
@@ -202,6 +210,11 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
         self.simulator_mut().step_switch_state(state, vdc, dt);
     }
 
+    /// The pulses and shorts applied since the previous call, in order; the board forgets them.
+    pub fn take_pulses(&mut self) -> Vec<PulseRecord> {
+        std::mem::take(&mut self.pulses)
+    }
+
     /// The phase currents through a sensor stream of the run's specification seeded with `seed` (a
     /// fast-loop ADC, for instance).
     ///
@@ -265,22 +278,46 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
         }
         self.carrier_running = false;
     }
+
+    /// Applies a pulse or short through `apply` and logs it (a failed one is not logged: it has no
+    /// currents, and the drive faults with its kind).
+    fn logged(
+        &mut self,
+        kind: PulseKind,
+        duration: f64,
+        apply: impl FnOnce(&mut SimProbe<f64, M>) -> Result<PhaseCurrents<f64>, SimProbeError>,
+    ) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        self.begin_test();
+        let t = self.simulator().time();
+        let measured = apply(&mut self.probe)?;
+        self.pulses.push(PulseRecord {
+            t,
+            kind,
+            duration,
+            measured: Abc::new(measured.a, measured.b, measured.c),
+            currents: self.simulator().currents(),
+            decay_time: None,
+        });
+        Ok(measured)
+    }
 }
 
 impl<M: MagneticModel<f64>> Probe<f64> for SimBoard<M> {
     type Error = SimProbeError;
 
     fn pulse(&mut self, vector: SwitchVector, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
-        self.begin_test();
-        self.probe.pulse(vector, duration)
+        self.logged(PulseKind::Pulse(vector), duration, |p| p.pulse(vector, duration))
     }
 
     fn decay(&mut self, timeout: f64) -> Result<f64, SimProbeError> {
-        self.probe.decay(timeout)
+        let decay_time = self.probe.decay(timeout)?;
+        if let Some(last) = self.pulses.last_mut() {
+            last.decay_time = Some(decay_time);
+        }
+        Ok(decay_time)
     }
 
     fn short(&mut self, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
-        self.begin_test();
-        self.probe.short(duration)
+        self.logged(PulseKind::Short, duration, |p| p.short(duration))
     }
 }

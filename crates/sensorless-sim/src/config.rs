@@ -7,14 +7,16 @@
 //! has a dead time (it has none by default). The standstill resistance measurement is available but off.
 
 use foc_controller::{
-    CurrentStrategy, DeadTimeCompensation, FocConfig, FocController, HysteresisConfig, LowSpeedCurrent,
+    CurrentStrategy, DeadTimeCompensation, FieldWeakening, FocConfig, FocController, HysteresisConfig,
+    LowSpeedCurrent, Machine, Tuning,
 };
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, Saliency};
 use sensorless_drive::{
-    CatchSettings, CommissionSettings, DriveSettings, EkfTuning, MonitorConfig, RestartPolicy, SensorSettings,
+    CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig,
+    RestartPolicy, SensorSettings,
 };
 
 use crate::error::ConfigError;
@@ -120,6 +122,8 @@ pub struct SimConfig {
     /// The motion check and catch before every start (`None`: the rotor is assumed at rest, and a fault
     /// waits for standstill).
     pub catch: Option<CatchSettings<f64>>,
+    /// Saliency tracking by injection at low speed (`None`: the EKF at every speed).
+    pub injection: Option<InjectionSettings<f64>>,
     /// How many times a fault may restart the detection (0: a fault ends the run's control).
     pub max_restarts: u32,
     /// Time spent in the fault state, at zero voltage, before a restart (s).
@@ -143,7 +147,8 @@ impl SimConfig {
             inverter: InverterParams::chbeb2009(),
             foc: FocConfig::chbeb2009()
                 .with_strategy(CurrentStrategy::Mtpa)
-                .with_low_speed_current(Some(LowSpeedCurrent::chbeb2009())),
+                .with_low_speed_current(Some(LowSpeedCurrent::chbeb2009()))
+                .with_field_weakening(Some(FieldWeakening::recommended())),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
             monitor: MonitorConfig::chbeb2009(),
             detector: DetectorConfig::default(),
@@ -154,9 +159,22 @@ impl SimConfig {
             commission_resistance: None,
             seed: 1,
             catch: Some(CatchSettings::chbeb2009()),
+            injection: Some(InjectionSettings::chbeb2009()),
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
         }
+    }
+
+    /// [`chbeb2009`](Self::chbeb2009) without the saliency tracker: the paper's drive, the EKF at every
+    /// speed. The studies of the paper's figures and of the EKF's own limits run on it.
+    ///
+    /// ```
+    /// use sensorless_sim::SimConfig;
+    /// assert!(SimConfig::chbeb2009().injection.is_some());
+    /// assert!(SimConfig::ekf_alone().injection.is_none());
+    /// ```
+    pub fn ekf_alone() -> Self {
+        Self { injection: None, ..Self::chbeb2009() }
     }
 
     /// The control period `Ts` (s).
@@ -190,6 +208,45 @@ impl SimConfig {
             }
             _ => self.foc,
         }
+    }
+
+    /// The same drive sampled every `sample_time` seconds on a carrier of `pwm_frequency` hertz: the
+    /// loops retuned by the rules of `foc_controller::tuning` for the new period (current bandwidth and
+    /// symmetric-optimum spacing kept, so the speed loop gets faster with the sample), the EKF's
+    /// per-sample process noise scaled with the period (white noise in continuous time); every setting
+    /// given in seconds (pulses, restart delay, ramps) unchanged. At high speed the electrical frequency
+    /// wants a short period: at 8000 rpm and 500 µs the rotor turns 2.1 rad per sample.
+    ///
+    /// ```
+    /// let fast = sensorless_sim::SimConfig::chbeb2009().with_sample_time(100e-6, 10e3)?;
+    /// assert_eq!((fast.sample_time(), fast.inverter.pwm_frequency()), (100e-6, 10e3));
+    /// assert!((fast.ekf.q_speed - sensorless_sim::SimConfig::chbeb2009().ekf.q_speed / 5.0).abs() < 1e-12);
+    /// assert!(fast.validate().is_ok());
+    /// # Ok::<(), sensorless_sim::ConfigError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// A period or frequency the controller or the inverter refuses (`foc.sample_time`,
+    /// `inverter.pwm_frequency`).
+    pub fn with_sample_time(mut self, sample_time: f64, pwm_frequency: f64) -> Result<Self, ConfigError> {
+        let i = self.inverter;
+        self.inverter = InverterParams::new(i.dc_voltage(), pwm_frequency, i.dead_time())
+            .map_err(|e| ConfigError::from(e).within("inverter"))?;
+        let old = self.foc;
+        let machine = Machine::from_params(&self.motor);
+        self.foc =
+            FocConfig::tuned(machine, i.dc_voltage(), sample_time, old.max_current, Tuning::chbeb2009())
+                .map_err(|e| ConfigError::from(e).within("foc"))?
+                .with_strategy(old.strategy)
+                .with_low_speed_current(old.low_speed_current)
+                .with_field_weakening(old.field_weakening);
+        self.foc.angle_advance = old.angle_advance;
+        self.foc.modulation_limit = old.modulation_limit;
+        let r = sample_time / old.sample_time;
+        self.ekf.q_current *= r;
+        self.ekf.q_speed *= r;
+        self.ekf.q_angle *= r;
+        Ok(self)
     }
 
     /// The same drive with a plant dead time of `dead_time` seconds.
@@ -256,6 +313,8 @@ impl SimConfig {
                 ..RestartPolicy::chbeb2009()
             },
             catch: self.catch,
+            // The hysteresis controller cannot inject.
+            injection: self.injection.filter(|_| matches!(self.current_loop, CurrentLoop::DqPi)),
         };
         settings.validate().map_err(|e| {
             let e = ConfigError::from(e);

@@ -6,7 +6,8 @@
 //!   named presets.
 //! - [`board`]: [`SimBoard`], the plant, inverter and current sensor as a `PowerStage` and a `Probe`.
 //! - [`runner`]: [`Runner`], the co-simulation loop, and [`run()`] for the default drive.
-//! - [`trace`]: per-period [`Record`]s, events and the [`Summary`].
+//! - [`trace`]: per-period [`Record`]s, every pulse and short ([`PulseRecord`]), events and the
+//!   [`Summary`].
 //! - [`sweep`]: Monte Carlo runs on all cores and their statistics.
 //!
 //! Every figure that compares against the truth reads it here, from the plant; the core only ever sees
@@ -36,4 +37,7 @@ pub use config::{CurrentLoop, DEAD_TIME_BAND, Magnetics, PlantOptions, SimConfig
 pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};
 pub use scenario::{Injection, Mismatch, Scenario, Start};
-pub use trace::{CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace};
+pub use trace::{
+    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, PulseKind, PulseRecord, Record,
+    Summary, Trace,
+};

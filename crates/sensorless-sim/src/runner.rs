@@ -5,8 +5,8 @@
 //! [`Drive::service`] of the board (which runs a whole pulse test at once when the drive asks for one),
 //! the record of the period, and the plant held for `Ts` with what the drive commanded — duties through
 //! the inverter, or, for a current controller that switches itself, switch states decided by
-//! [`Drive::tick`] at every plant sub-step. [`Runner::finish`] turns the records and events into a
-//! [`Trace`].
+//! [`Drive::tick`] at every plant sub-step. [`Runner::finish`] turns the records, the board's log of
+//! pulses and shorts, and the events into a [`Trace`].
 //!
 //! The core sees only the board's measurements; the truth (angle, speed, currents, torque) is read from
 //! the plant for the records alone.
@@ -26,7 +26,8 @@ use crate::config::{CurrentLoop, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
 use crate::scenario::{Scenario, Start};
 use crate::trace::{
-    CatchSummary, CommissioningSummary, DetectionSummary, Events, FaultRecord, Record, Trace, summarise,
+    CatchSummary, CommissioningSummary, DetectionSummary, Events, FaultRecord, PulseRecord, Record, Trace,
+    summarise,
 };
 
 /// Runs `scenario` on the simulated drive `config`.
@@ -46,7 +47,10 @@ use crate::trace::{
 pub fn run(config: &SimConfig, scenario: &Scenario) -> Result<Trace, SimError> {
     config.validate()?;
     scenario.validate()?;
-    let settings = config.drive_settings(&scenario.mismatch)?;
+    let mut settings = config.drive_settings(&scenario.mismatch)?;
+    if scenario.ekf_alone {
+        settings.injection = None;
+    }
     let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
     match config.current_loop {
         CurrentLoop::DqPi => {
@@ -111,6 +115,8 @@ pub struct Runner<'a, M, E = DefaultEstimator<f64>, C = CurrentController<f64>> 
 #[derive(Debug, Default)]
 struct Recorder {
     records: Vec<Record>,
+    /// Every pulse and short the board applied.
+    pulses: Vec<PulseRecord>,
     events: Events,
     run_start: Option<f64>,
     seed_time: Option<f64>,
@@ -236,6 +242,7 @@ where
         let before = (sim.time(), sim.angle(), sim.speed());
         let moved_from = self.board.simulator().angle_unwrapped();
         let out = self.control_step(speed_ref);
+        self.recorder.pulses.append(&mut self.board.take_pulses());
         self.note_events(&out, before, moved_from);
         if out.command != Command::Resync {
             self.record(&out, speed_ref, load);
@@ -466,6 +473,6 @@ where
             r.events,
             self.drive.phase(),
         );
-        Trace { sample_time: self.ts, records: r.records, summary }
+        Trace { sample_time: self.ts, records: r.records, pulses: r.pulses, summary }
     }
 }

@@ -134,6 +134,9 @@ pub struct Scenario {
     pub steady_window: Option<(f64, f64)>,
     /// Faults injected at `(time s, fault)`; times count from the start of the closed loop.
     pub injections: Vec<(f64, Injection)>,
+    /// Run on the paper's drive, the EKF at every speed (no saliency tracker at low speed), whatever the
+    /// drive's settings: the studies of the paper's EKF (its seeded starts).
+    pub ekf_alone: bool,
 }
 
 /// Rated torque of the built-in motor (N m).
@@ -165,6 +168,8 @@ impl Scenario {
         "flying_start",
         "windmill",
         "trip_restart",
+        "zero_speed",
+        "creep",
     ];
 
     fn base(name: &str, duration: f64, rpm: f64) -> Self {
@@ -179,6 +184,7 @@ impl Scenario {
             mismatch: Mismatch::NONE,
             steady_window: None,
             injections: Vec::new(),
+            ekf_alone: false,
         }
     }
 
@@ -197,6 +203,7 @@ impl Scenario {
         let mut s = Self::base("fig5", 0.3, 1000.0);
         s.start = Start::Seeded { offset: 0.0, sigma: 2f64.to_radians() };
         s.steady_window = Some((0.2, 0.3));
+        s.ekf_alone = true;
         s
     }
 
@@ -232,6 +239,7 @@ impl Scenario {
         s.steady_window = Some((0.7, 0.8));
         s.initial_angle = 30f64.to_radians();
         s.start = Start::Seeded { offset: core::f64::consts::PI, sigma: 2f64.to_radians() };
+        s.ekf_alone = true;
         s
     }
 
@@ -317,6 +325,40 @@ impl Scenario {
         s
     }
 
+    /// Zero speed under load, with the estimator's `Rs` 30 % high and `ψf` 10 % low: 0 rpm held for
+    /// 10 s while the rated torque (an active load, as on a hoist) comes on at 1 s, goes at 4 s and comes
+    /// back at 6 s. At standstill the back-EMF is gone: the angle comes from the saliency tracker.
+    pub fn zero_speed() -> Self {
+        let mut s = Self::base("zero_speed", 10.0, 0.0);
+        let rated = Load::constant(RATED_TORQUE);
+        s.load_profile = vec![(1.0, rated), (4.0, Load::none()), (6.0, rated)];
+        s.mismatch = Mismatch { rs: 1.3, psi_f: 0.9, ..Mismatch::NONE };
+        s.steady_window = Some((7.0, 10.0));
+        s
+    }
+
+    /// Creeping under rated load (an active load), the estimator's `Rs` 30 % high and `ψf` 10 % low:
+    /// +30 rpm, −30 rpm and +30 rpm for a second each, through zero under the load.
+    pub fn creep() -> Self {
+        let mut s = Self::base("creep", 4.0, 30.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.5, 30.0), (1.5, 30.0), (1.6, -30.0), (2.6, -30.0), (2.7, 30.0)];
+        s.load_profile = vec![(0.2, Load::constant(RATED_TORQUE))];
+        s.mismatch = Mismatch { rs: 1.3, psi_f: 0.9, ..Mismatch::NONE };
+        s.steady_window = Some((0.7, 3.9));
+        s
+    }
+
+    /// A DC-link sag at speed: 4000 rpm at rated torque, the link steps from 316 V to 250 V at 0.6 s
+    /// of closed loop. Above base speed at 250 V, the drive must weaken the field to keep the current.
+    pub fn dc_sag() -> Self {
+        let mut s = Self::base("dc_sag", 0.9, 4000.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.3, 4000.0)];
+        s.load_profile = vec![(0.35, load_for_torque(RATED_TORQUE, 4000.0))];
+        s.injections = vec![(0.6, Injection::DcLink { voltage: 250.0 })];
+        s.steady_window = Some((0.7, 0.88));
+        s
+    }
+
     /// A preset by name (see [`Scenario::PRESETS`]).
     ///
     /// ```
@@ -343,6 +385,8 @@ impl Scenario {
             "flying_start" => Self::flying_start(-1000.0, 1.0),
             "windmill" => Self::windmill(),
             "trip_restart" => Self::trip_restart(),
+            "zero_speed" => Self::zero_speed(),
+            "creep" => Self::creep(),
             _ => {
                 return Err(ConfigError::new(
                     "scenario.preset",

@@ -1,8 +1,9 @@
 //! What a run leaves behind: one [`Record`] per control period (the plant's truth beside the drive's
-//! telemetry), the pulse tests, resistance measurements and faults, and the [`Summary`] of the figures
-//! the docs report.
+//! telemetry), every pulse and short the board applied ([`PulseRecord`]), the pulse tests, resistance
+//! measurements and faults, and the [`Summary`] of the figures the docs report.
 
-use pulse_position::Polarity;
+use pmsm_model::frames::Abc;
+use pulse_position::{Polarity, SwitchVector};
 use sensorless_drive::{FaultReason, PhaseKind};
 
 use crate::scenario::Scenario;
@@ -70,6 +71,92 @@ pub struct Record {
     pub load_torque: f64,
 }
 
+/// A polarity verdict as every output of the project spells it (kebab-case, like
+/// [`PhaseKind::name`] and [`FaultReason::name`]).
+///
+/// ```
+/// use pulse_position::Polarity;
+/// assert_eq!(sensorless_sim::trace::polarity_name(Polarity::AsEstimated), "as-estimated");
+/// ```
+pub const fn polarity_name(p: Polarity) -> &'static str {
+    match p {
+        Polarity::AsEstimated => "as-estimated",
+        Polarity::Flipped => "flipped",
+        Polarity::Ambiguous => "ambiguous",
+    }
+}
+
+/// What the board applied for one [`PulseRecord`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PulseKind {
+    /// A voltage pulse of the pulse test on this switch state (the drive's `Command::Pulse`).
+    Pulse(SwitchVector),
+    /// A short of the motion check: all lower switches on, the winding shorted from zero current (the
+    /// drive's `Command::Short`).
+    Short,
+}
+
+impl PulseKind {
+    /// `pulse` or `short`, as every output writes it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            PulseKind::Pulse(_) => "pulse",
+            PulseKind::Short => "short",
+        }
+    }
+
+    /// The switch state applied: the pulse's vector, (000) for a short.
+    ///
+    /// ```
+    /// use pulse_position::SwitchVector;
+    /// use sensorless_sim::trace::PulseKind;
+    /// assert_eq!(PulseKind::Pulse(SwitchVector::V100).switches(), "100");
+    /// assert_eq!(PulseKind::Short.switches(), "000");
+    /// ```
+    pub fn switches(self) -> String {
+        match self {
+            PulseKind::Pulse(v) => v.to_string(),
+            PulseKind::Short => "000".to_string(),
+        }
+    }
+}
+
+/// One pulse of a pulse test or one short of a motion check, as the board applied it: the runs of the
+/// drive that no [`Record`] shows, since a whole test happens within one control period's service call.
+///
+/// ```
+/// use sensorless_sim::{PulseKind, Scenario, SimConfig, run};
+/// let mut s = Scenario::paper();
+/// s.duration = 0.03;
+/// let trace = run(&SimConfig::chbeb2009(), &s)?;
+/// let detection = &trace.summary.detections[0];
+/// let pulses: Vec<_> = trace.pulses.iter().filter(|p| matches!(p.kind, PulseKind::Pulse(_))).collect();
+/// // Every pulse of the test is there, inside its time, after the motion check's shorts.
+/// assert_eq!(pulses.len(), usize::from(detection.pulses));
+/// assert!(pulses.iter().all(|p| p.t >= detection.t && p.t < detection.t + detection.test_time));
+/// assert!(trace.pulses.iter().take_while(|p| p.kind == PulseKind::Short).count() > 0);
+/// // The long (300 µs) pulses drive several times the current of the short (30 µs) ones.
+/// let peak = |p: &&sensorless_sim::PulseRecord| p.currents.to_array().iter().fold(0.0f64, |m, i| m.max(i.abs()));
+/// let (short, long): (Vec<_>, Vec<_>) = pulses.iter().partition(|p| p.duration < 1e-4);
+/// assert!(long.iter().map(peak).fold(f64::MAX, f64::min) > 3.0 * short.iter().map(peak).fold(0.0, f64::max));
+/// # Ok::<(), sensorless_sim::SimError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PulseRecord {
+    /// When it started (s, plant time).
+    pub t: f64,
+    /// A pulse on a vector, or a short.
+    pub kind: PulseKind,
+    /// How long it was applied (s).
+    pub duration: f64,
+    /// The phase currents the drive was handed at its end (A): read through the test's sensor stream.
+    pub measured: Abc<f64>,
+    /// The true phase currents at its end (A).
+    pub currents: Abc<f64>,
+    /// How long the current then took to decay (s); `None` when the decay failed.
+    pub decay_time: Option<f64>,
+}
+
 /// The outcome of one pulse test.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectionSummary {
@@ -99,7 +186,7 @@ pub struct DetectionSummary {
     pub rotor_movement_mech_deg: f64,
 }
 
-/// The outcome of one standstill resistance measurement ([`crate::commission`]).
+/// The outcome of one standstill resistance measurement ([`sensorless_drive::commission`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommissioningSummary {
     /// When it started (s).
@@ -181,7 +268,7 @@ pub struct Summary {
     pub catches: Vec<CatchSummary>,
     /// Every pulse test.
     pub detections: Vec<DetectionSummary>,
-    /// Every resistance measurement (none unless [`DriveConfig::commission_resistance`] is set).
+    /// Every resistance measurement (none unless [`SimConfig::commission_resistance`](crate::SimConfig::commission_resistance) is set).
     pub commissionings: Vec<CommissioningSummary>,
     /// Every fault.
     pub faults: Vec<FaultRecord>,
@@ -196,6 +283,8 @@ pub struct Trace {
     pub sample_time: f64,
     /// One record per control period.
     pub records: Vec<Record>,
+    /// Every pulse and short the board applied, in order (motion checks and pulse tests).
+    pub pulses: Vec<PulseRecord>,
     /// The figures.
     pub summary: Summary,
 }

@@ -139,6 +139,15 @@ fn a_rotor_too_slow_to_read_is_braked_then_tested() {
     }
 }
 
+/// The current limit of the speed loop with what rides on it: the saliency tracker's square wave at low
+/// speed (`V Ts / (2 Ld)` on the linear model, with 30 % for the saturated d axis) and the PWM ripple.
+/// A spike is a current above it.
+fn current_bound() -> f64 {
+    let cfg = drive();
+    let square = cfg.injection.map_or(0.0, |i| i.voltage * cfg.sample_time() / (2.0 * cfg.motor.ld()));
+    cfg.foc.max_current + 1.3 * square + 0.5
+}
+
 fn trace_of(sc: &Scenario) -> Trace {
     run(&drive(), sc).unwrap()
 }
@@ -162,8 +171,7 @@ fn a_rotor_coasting_backwards_is_brought_through_zero() {
     assert!(s.faults.is_empty(), "{:?}", s.faults);
     assert!(worst <= 5.0);
     assert!((s.final_speed_rpm - 1000.0).abs() < 10.0);
-    // The current limit of the speed loop, and the PWM ripple about it: no spike.
-    assert!(s.peak_current < 1.05 * drive().foc.max_current, "{} A", s.peak_current);
+    assert!(s.peak_current < current_bound(), "{} A", s.peak_current);
 }
 
 /// A windmilling fan: the load holds the rotor at −1500 rpm; the drive catches it and brings it through
@@ -190,7 +198,7 @@ fn a_windmilling_rotor_is_brought_to_speed_against_its_load() {
     assert!(s.detections.is_empty());
     assert!(worst <= 5.0);
     assert!((s.speed_mean_rpm.unwrap() - 1000.0).abs() < 5.0);
-    assert!(s.peak_current < 1.05 * drive().foc.max_current, "{} A", s.peak_current);
+    assert!(s.peak_current < current_bound(), "{} A", s.peak_current);
 }
 
 /// A trip at 2000 rpm (a sensor glitch reads 25 A): the drive waits out its restart delay with the gates

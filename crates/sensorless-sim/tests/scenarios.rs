@@ -1,5 +1,7 @@
-//! The issue's scenarios on the simulated drive (switching inverter, saturating motor, 20 mA rms noise,
-//! 12-bit ADC over ±20 A, seeded). Each test prints the figures that `docs/results.md` reports; run with
+//! The paper's scenarios and the EKF's own limits on the simulated drive (switching inverter, saturating
+//! motor, 20 mA rms noise, 12-bit ADC over ±20 A, seeded), with the EKF at every speed
+//! (`SimConfig::ekf_alone`: what the saliency tracker changes at low speed is in `full_speed_range.rs`).
+//! Each test prints the figures that `docs/results.md` reports; run with
 //! `cargo test -p sensorless-sim --test scenarios -- --nocapture` to see them.
 
 mod common;
@@ -72,7 +74,7 @@ fn fig6_seeded_90_degrees_off() {
     assert!(angle_bound(&s) < 1.0);
 
     // Without it the drive runs away backwards until the overcurrent trip.
-    let mut cfg = SimConfig::chbeb2009();
+    let mut cfg = SimConfig::ekf_alone();
     unmonitored(&mut cfg);
     cfg.max_restarts = 0;
     let s = run(&cfg, &Scenario::fig6()).unwrap().summary;
@@ -83,7 +85,7 @@ fn fig6_seeded_90_degrees_off() {
 
 #[test]
 fn wrong_polarity_seed_turns_the_rotor_backwards() {
-    let mut cfg = SimConfig::chbeb2009();
+    let mut cfg = SimConfig::ekf_alone();
     unmonitored(&mut cfg);
     let unmonitored = run(&cfg, &Scenario::wrong_polarity()).unwrap().summary;
     print(&unmonitored);
@@ -105,7 +107,7 @@ fn wrong_polarity_seed_turns_the_rotor_backwards() {
 fn standstill_starts_at_every_angle_with_and_without_load() {
     let cases: Vec<(u32, bool)> = (0..72).flat_map(|k| [(k, false), (k, true)]).collect();
     let results = parallel_map(&cases, |&(k, loaded)| {
-        let mut cfg = SimConfig::chbeb2009();
+        let mut cfg = SimConfig::ekf_alone();
         cfg.seed = u64::from(k) * 2 + u64::from(loaded);
         let sc = Scenario::standstill(f64::from(k * 5).to_radians(), loaded);
         run(&cfg, &sc).unwrap().summary
@@ -145,13 +147,14 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         mismatch: Mismatch::NONE,
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
         injections: Vec::new(),
+        ekf_alone: false,
     };
     run(cfg, &sc).unwrap().summary
 }
 
 /// [`rated_load_on`] the default drive with the EKF discretised by `discretisation`.
 fn rated_load_at(rpm: f64, discretisation: Discretisation) -> Summary {
-    let mut cfg = SimConfig::chbeb2009();
+    let mut cfg = SimConfig::ekf_alone();
     cfg.ekf.discretisation = discretisation;
     rated_load_on(&cfg, rpm, format!("{rpm} rpm rated torque ({discretisation:?})"))
 }
@@ -225,13 +228,13 @@ fn parameter_mismatch_biases_the_angle_but_the_drive_runs() {
         ("none", m, false),
     ];
     let results = parallel_map(&cases, |(_, mm, commissioned)| {
-        let mut cfg = SimConfig::chbeb2009();
+        let mut cfg = SimConfig::ekf_alone();
         if *commissioned {
             cfg.commission_resistance = Some(CommissionSettings::chbeb2009());
         }
         run(&cfg, &Scenario::mismatch(*mm)).unwrap().summary
     });
-    let true_rs = SimConfig::chbeb2009().motor.rs();
+    let true_rs = SimConfig::ekf_alone().motor.rs();
     for ((name, mm, commissioned), s) in cases.iter().zip(&results) {
         println!(
             "mismatch {name}: angle bias {:?}°, σ {:?}°, speed {:?} rpm, estimate bias {:?} rpm, NIS {:?}, \
@@ -291,7 +294,7 @@ fn rs_plus_30_percent_runs_with_a_slower_speed_loop() {
     let default = run_default(&rs30).summary;
     assert!(lost_the_rotor(&default.faults[0].reason) && default.faults[0].t < 0.05, "{:?}", default.faults);
 
-    let mut cfg = SimConfig::chbeb2009();
+    let mut cfg = SimConfig::ekf_alone();
     let tuning = Tuning { speed_spacing: 8.0, ..Tuning::chbeb2009() };
     cfg.foc = FocConfig::tuned(Machine::from_params(&cfg.motor), 316.0, 500e-6, 15.0, tuning)
         .unwrap()
@@ -323,9 +326,9 @@ fn holds(n: f64, s: &Summary) -> bool {
 #[test]
 fn lowest_speed_held_under_rated_load() {
     let speeds = [1000.0, 700.0, 500.0, 300.0, 200.0, 150.0, 100.0, 70.0, 50.0, 30.0, 20.0, 10.0, 5.0, 2.0];
-    let nominal = SimConfig::chbeb2009();
+    let nominal = SimConfig::ekf_alone();
     // 1 µs is 0.5 % of the carrier period: a 1.6 V error of the mean phase voltage, uncompensated.
-    let compensated = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let compensated = SimConfig::ekf_alone().with_dead_time(1e-6).unwrap();
     let mut uncompensated = compensated.clone();
     uncompensated.dead_time_compensation = None;
     let cases =
@@ -362,7 +365,7 @@ fn lowest_speed_held_under_rated_load() {
 #[test]
 fn dead_time_compensation_removes_the_angle_bias() {
     let speeds = [250.0, 1000.0, 4000.0];
-    let compensated = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    let compensated = SimConfig::ekf_alone().with_dead_time(1e-6).unwrap();
     let mut uncompensated = compensated.clone();
     uncompensated.dead_time_compensation = None;
     let cases: Vec<(bool, f64)> = speeds.iter().flat_map(|&n| [(false, n), (true, n)]).collect();

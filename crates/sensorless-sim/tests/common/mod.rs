@@ -5,9 +5,9 @@ use sensorless_sim::{Scenario, SimConfig, Summary, Trace, run};
 
 pub(crate) use sensorless_sim::sweep::parallel_map;
 
-/// Runs a scenario on the default drive.
+/// Runs a scenario on the paper's drive: the default one, the EKF at every speed (no saliency tracker).
 pub(crate) fn run_default(s: &Scenario) -> Trace {
-    run(&SimConfig::chbeb2009(), s).expect("valid scenario")
+    run(&SimConfig::ekf_alone(), s).expect("valid scenario")
 }
 
 /// `|mean| + 2σ` of the steady angle error (degrees electrical).
