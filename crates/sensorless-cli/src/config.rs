@@ -10,14 +10,14 @@ use crate::keys::{self, KEYS, MAX_PROFILE_ENTRIES, Rule};
 use crate::source::{ConfigError, Origins};
 use crate::work::{self, Work};
 use clap::ValueEnum;
-use foc_controller::{CurrentStrategy, FocConfig, LowSpeedCurrent, Machine, Tuning};
+use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, LowSpeedCurrent, Machine, Tuning};
 use pmsm_model::inverter::PwmMode;
 use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
 use sensorless_drive::model::Discretisation;
-use sensorless_drive::{CommissionSettings, EkfTuning, MonitorConfig};
+use sensorless_drive::{CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
 use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
 use serde::{Deserialize, Serialize};
 
@@ -236,6 +236,30 @@ pub(crate) enum StrategyName {
     Id0,
 }
 
+/// The electrical speed (rad/s) of a key in mechanical rpm on `np` pole pairs, `built_in` when it is left
+/// out or is what the built-in value prints as (so that a printed configuration reads back to the same
+/// drive, whatever the rounding of the two conversions).
+fn speed_key(rpm: Option<f64>, built_in: f64, np: f64) -> f64 {
+    let per_rpm = std::f64::consts::PI / 30.0 * np;
+    match rpm {
+        Some(rpm) if rpm != built_in / per_rpm => rpm * per_rpm,
+        _ => built_in,
+    }
+}
+
+/// How the EKF's model is discretised over a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum DiscretisationName {
+    /// The closed-form solution over the sample.
+    #[default]
+    Exact,
+    /// RK4 with `ekf.rk4_substeps` sub-steps.
+    Rk4,
+    /// Forward Euler, the textbook baseline.
+    Euler,
+}
+
 /// `[controller]`: tuning of the field-oriented controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -250,6 +274,11 @@ pub(crate) struct ControllerSection {
     pub(crate) low_speed_current: f64,
     /// `None`: the library's speed (300 rad/s electrical).
     pub(crate) low_speed_rpm: Option<f64>,
+    pub(crate) field_weakening: bool,
+    /// 0 turns the saliency tracker off.
+    pub(crate) injection_voltage: f64,
+    /// `None`: the library's hand-over speed (80 rad/s electrical); the hand-back is at half of it.
+    pub(crate) injection_handover_rpm: Option<f64>,
 }
 
 impl Default for ControllerSection {
@@ -266,6 +295,9 @@ impl Default for ControllerSection {
             dead_time_band: sensorless_sim::DEAD_TIME_BAND,
             low_speed_current: LowSpeedCurrent::<f64>::chbeb2009().current,
             low_speed_rpm: None,
+            field_weakening: true,
+            injection_voltage: InjectionSettings::<f64>::chbeb2009().voltage,
+            injection_handover_rpm: None,
         }
     }
 }
@@ -274,6 +306,7 @@ impl Default for ControllerSection {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct EkfSection {
+    pub(crate) discretisation: Option<DiscretisationName>,
     pub(crate) rk4_substeps: Option<u8>,
     pub(crate) q_current: Option<f64>,
     pub(crate) q_speed: Option<f64>,
@@ -315,27 +348,52 @@ impl Default for ProtectionSection {
 /// The scenario presets (the harness's, spelled in kebab-case like every name of the program).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "kebab-case")]
+///
+/// Each variant's first doc line is its description: `run --help` lists it, and the gallery prints it
+/// under the scenario's figure.
 pub(crate) enum Preset {
+    /// The paper's experiment: motion check and pulse test at standstill (rotor at 40°), start to 1000 rpm, rated load step (3.3 N m) at 0.3 s
     #[default]
     Paper,
+    /// The paper's Fig. 5: no pulse test, the EKF seeded at the true angle, start to 1000 rpm
     Fig5,
+    /// The paper's Fig. 6: the EKF seeded 90° off (rotor at 90°): divergence fault, then a restart through the motion check to 1000 rpm
     Fig6,
+    /// Start from standstill at 57° through the pulse test, against a load proportional to speed (3.3 N m at 1000 rpm)
     Standstill,
+    /// The EKF seeded 180° off (the wrong magnet polarity), start to 1000 rpm: the counter-case of the polarity test
     WrongPolarity,
+    /// Speed steps: 1000 rpm, 4000 rpm at 0.3 s, rated torque at 4000 rpm from 0.6 s
     Steps,
+    /// Rated load step (3.3 N m) at 0.3 s while holding 1000 rpm
     LoadStep,
+    /// Reversal through zero: +1000 rpm, then a 0.2 s ramp to −1000 rpm from 0.3 s, against a load proportional to speed
     Reversal,
+    /// The EKF's magnet flux 10 % high: a 0.3 s ramp to 1000 rpm against a load proportional to speed
     Mismatch,
+    /// 100 rpm under rated torque: start to 300 rpm, then a ramp down to 100 rpm with the rated load applied
     LowSpeed,
+    /// A rotor coasting at −1000 rpm when the drive starts: caught by the motion check (no pulse test), driven to +1000 rpm
     FlyingStart,
+    /// A windmilling fan: an active load holds the rotor at −1500 rpm; caught and driven to +1000 rpm against 3.9 N m
     Windmill,
+    /// A 25 A current-sensor glitch at 2000 rpm trips the overcurrent protection at 0.3 s; the still-turning rotor is caught again
     TripRestart,
+    /// 0 rpm held for 10 s by the saliency tracker, rated torque (an active load) on at 1 s, off at 4 s, on at 6 s; the EKF's Rs 30 % high and ψf 10 % low
+    ZeroSpeed,
+    /// ±30 rpm reversals under rated torque (an active load) by the saliency tracker; the EKF's Rs 30 % high and ψf 10 % low
+    Creep,
 }
 
 impl Preset {
     /// The name as files, flags and outputs spell it.
     pub(crate) fn name(self) -> String {
         self.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default()
+    }
+
+    /// The one-line description (the variant's documentation, as `run --help` shows it).
+    pub(crate) fn description(self) -> String {
+        self.to_possible_value().and_then(|v| v.get_help().map(|h| h.to_string())).unwrap_or_default()
     }
 
     /// The harness's scenario of this name.
@@ -598,11 +656,25 @@ impl Config {
         });
         foc.angle_advance = c.angle_advance;
         foc.modulation_limit = c.modulation_limit;
-        let rpm_to_electrical = |rpm: f64| rpm * std::f64::consts::PI / 30.0 * f64::from(m.pole_pairs);
-        foc.low_speed_current = (c.low_speed_current > 0.0).then(|| LowSpeedCurrent {
-            current: c.low_speed_current,
-            speed: c.low_speed_rpm.map_or(LowSpeedCurrent::chbeb2009().speed, rpm_to_electrical),
-            ..LowSpeedCurrent::chbeb2009()
+        let np = f64::from(m.pole_pairs);
+        foc.low_speed_current = (c.low_speed_current > 0.0).then(|| {
+            let built_in = LowSpeedCurrent::chbeb2009();
+            LowSpeedCurrent {
+                current: c.low_speed_current,
+                speed: speed_key(c.low_speed_rpm, built_in.speed, np),
+                ..built_in
+            }
+        });
+        foc.field_weakening = c.field_weakening.then(FieldWeakening::recommended);
+        let injection = (c.injection_voltage > 0.0).then(|| {
+            let built_in = InjectionSettings::chbeb2009();
+            let off_above = speed_key(c.injection_handover_rpm, built_in.off_above, np);
+            InjectionSettings {
+                voltage: c.injection_voltage,
+                off_above,
+                on_below: 0.5 * off_above,
+                ..built_in
+            }
         });
         let p = &self.pulse_test;
         let detector = DetectorConfig {
@@ -653,6 +725,7 @@ impl Config {
         drive.plant.max_substep = self.plant.max_substep;
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
         drive.dead_time_compensation = (c.dead_time_band > 0.0).then_some(c.dead_time_band);
+        drive.injection = injection;
         let built_in = MonitorConfig::<f64>::chbeb2009();
         let link =
             |stated: Option<f64>, built: f64| stated.unwrap_or(built / TABLE_III.dc_voltage * inv.dc_voltage);
@@ -672,11 +745,14 @@ impl Config {
     fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> EkfTuning<f64> {
         let e = &self.ekf;
         let mut t = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
-        match e.rk4_substeps {
-            None => {}
-            Some(0) => t.discretisation = Discretisation::ForwardEuler,
-            Some(n) => t.discretisation = Discretisation::Rk4 { substeps: n },
-        }
+        // `rk4_substeps` alone chooses RK4 (0: forward Euler), as before there was a choice.
+        t.discretisation = match (e.discretisation, e.rk4_substeps) {
+            (None, None) => t.discretisation,
+            (Some(DiscretisationName::Exact), _) => Discretisation::Exact,
+            (Some(DiscretisationName::Euler), _) | (None, Some(0)) => Discretisation::ForwardEuler,
+            (Some(DiscretisationName::Rk4), n) => Discretisation::Rk4 { substeps: n.unwrap_or(2) },
+            (None, Some(n)) => Discretisation::Rk4 { substeps: n },
+        };
         for (value, slot) in [
             (e.q_current, &mut t.q_current),
             (e.q_speed, &mut t.q_speed),
@@ -741,9 +817,15 @@ impl Config {
                 ..self.protection.clone()
             },
             ekf: EkfSection {
+                discretisation: Some(match t.discretisation {
+                    Discretisation::Exact => DiscretisationName::Exact,
+                    Discretisation::Rk4 { .. } => DiscretisationName::Rk4,
+                    Discretisation::ForwardEuler => DiscretisationName::Euler,
+                }),
+                // Printed whatever the discretisation: the number RK4 would use.
                 rk4_substeps: Some(match t.discretisation {
-                    Discretisation::ForwardEuler => 0,
                     Discretisation::Rk4 { substeps } => substeps,
+                    _ => e.rk4_substeps.unwrap_or(2),
                 }),
                 q_current: Some(t.q_current),
                 q_speed: Some(t.q_speed),
@@ -781,7 +863,10 @@ impl Config {
                 // The file's rpm as written, so that reading the output back gives the same rad/s.
                 low_speed_rpm: self.controller.low_speed_rpm.or(foc
                     .low_speed_current
-                    .map(|l| l.speed * 30.0 / std::f64::consts::PI / drive.motor.np())),
+                    .map(|l| l.speed / (std::f64::consts::PI / 30.0 * drive.motor.np()))),
+                injection_handover_rpm: self.controller.injection_handover_rpm.or(drive
+                    .injection
+                    .map(|i| i.off_above / (std::f64::consts::PI / 30.0 * drive.motor.np()))),
                 ..self.controller.clone()
             },
             ..self.clone()

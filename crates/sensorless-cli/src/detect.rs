@@ -1,24 +1,28 @@
 //! `detect`: the initial-position detector swept over rotor angle, current noise and magnetic model on
 //! the simulated motor, and `tables`: the verified detection table.
 //!
-//! Each detection runs on a fresh locked-rotor simulator behind the detector's probe trait, with the
-//! configured current sensor (noise seeded per trial, so a sweep is reproducible).
+//! Each detection runs on a locked-rotor simulator behind the detector's probe trait, with the
+//! configured current sensor (noise seeded per trial, so a sweep is reproducible); the tests at one
+//! angle share one simulation of the plant, which their sensors read differently (see `Plant`).
 
 use crate::config::{Config, Magnetics, Validated};
+use crate::figures::detect::{DetectionFigure, Group};
+use crate::figures::{png, svg};
 use crate::output::{Progress, Staging, polarity_name};
-use crate::plot::{Series, line_chart};
 use crate::source::ConfigError;
 use crate::work::{self, Work};
+use pmsm_model::frames::Abc;
 use pmsm_model::magnetics::{CHBEB2009_B, Linear, MagneticModel, SATURATION_EXPONENT, SaturatingD};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pmsm_model::sim::{RotorMode, Simulator};
-use pulse_position::sim::SimProbe;
-use pulse_position::{Detector, Polarity};
+use pulse_position::sim::{SimProbe, SimProbeError};
+use pulse_position::{Detection, Detector, PhaseCurrents, Polarity, Probe, SwitchVector};
+use sensorless_sim::sweep::parallel_map_on;
 use serde::Serialize;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The files `detect` writes into its output directory.
-pub(crate) const FILES: &[&str] = &["detection.csv", "detection_error.svg", "detection_summary.json"];
+pub(crate) const FILES: &[&str] =
+    &["detection.csv", "detection_error.png", "detection_error.svg", "detection_summary.json"];
 
 /// Sweep settings from the command line.
 #[derive(Debug, Clone, Serialize)]
@@ -66,31 +70,142 @@ fn angle_count(step_deg: f64) -> f64 {
     (360.0 / step_deg - 1e-9).ceil()
 }
 
-/// The work of the sweep, checked against the limits before anything is allocated.
+/// The work of the sweep, checked against the limits before anything is allocated: one plant
+/// simulated per model and angle (see [`Plant`]), every noise level and trial there a test.
 pub(crate) fn plan(cfg: &Validated, args: &SweepArgs) -> Result<Work, String> {
-    let tests = args.models.len() as f64
-        * args.noise_ma.len() as f64
-        * angle_count(args.step_deg)
-        * f64::from(args.trials);
-    work::sweep(tests, &cfg.drive.detector, cfg.drive.plant.max_substep)
+    let plants = args.models.len() as f64 * angle_count(args.step_deg);
+    let tests = plants * args.noise_ma.len() as f64 * f64::from(args.trials);
+    work::sweep(tests, plants, &cfg.drive.detector, cfg.drive.plant.max_substep)
 }
 
-fn detect_once<M: MagneticModel<f64>>(
-    cfg: &Validated,
-    detector: &Detector<f64>,
-    mag: M,
-    theta: f64,
-    sensor: CurrentSensorSpec<f64>,
-    seed: u64,
-) -> Option<(f64, Polarity, f64, f64)> {
-    let d = &cfg.drive;
-    let mut sim = Simulator::new(d.motor, mag, RotorMode::Locked);
-    sim.set_max_substep(d.plant.max_substep);
-    sim.set_angle(theta);
-    let sensor = CurrentSensor::new(sensor, seed).ok()?;
-    let mut probe = SimProbe::new(sim, d.inverter.dc_voltage()).with_sensor(sensor);
-    let r = detector.detect(&mut probe).ok()?;
-    Some((r.angle_mod_pi, r.polarity.polarity, r.polarity.margin, r.test_time))
+/// A request of a pulse test, as the probe received it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Request {
+    Pulse(SwitchVector, f64),
+    Short(f64),
+    Decay(f64),
+}
+
+/// The plant's answer to a [`Request`]: the exact phase currents after a pulse or short, the time a
+/// decay took.
+#[derive(Debug, Clone, Copy)]
+enum Answer {
+    Currents(PhaseCurrents<f64>),
+    Waited(f64),
+}
+
+fn apply<M: MagneticModel<f64>>(
+    probe: &mut SimProbe<f64, M>,
+    request: Request,
+) -> Result<Answer, SimProbeError> {
+    match request {
+        Request::Pulse(vector, duration) => probe.pulse(vector, duration).map(Answer::Currents),
+        Request::Short(duration) => probe.short(duration).map(Answer::Currents),
+        Request::Decay(timeout) => probe.decay(timeout).map(Answer::Waited),
+    }
+}
+
+/// The locked motor at one angle, simulated once for all the tests there.
+///
+/// The simulated probe brings its currents back to zero on the true currents, never on the sensor's
+/// readings, and every test asks for the same pulses in the same order (one that fails stops early; none
+/// branches), so the plant answers every trial and noise level alike: only the readings differ. The
+/// plant keeps its answers in order; a test replays them through its own sensor, which draws its noise
+/// in the same order as on a live probe, so each row is bit for bit that of a fresh simulation
+/// (`tests::replayed_rows_are_those_of_fresh_simulations`). A test that asks for more than the log
+/// holds extends it on the simulator, which has applied exactly the logged requests; one that asks for
+/// something else at some place gets a simulation of its own.
+struct Plant<M> {
+    /// The simulator as every test starts it.
+    fresh: SimProbe<f64, M>,
+    /// The simulator after the logged requests.
+    probe: SimProbe<f64, M>,
+    log: Vec<(Request, Result<Answer, SimProbeError>)>,
+}
+
+impl<M: MagneticModel<f64> + Clone> Plant<M> {
+    fn new(cfg: &Validated, mag: M, theta: f64) -> Self {
+        let d = &cfg.drive;
+        let mut sim = Simulator::new(d.motor, mag, RotorMode::Locked);
+        sim.set_max_substep(d.plant.max_substep);
+        sim.set_angle(theta);
+        let fresh = SimProbe::new(sim, d.inverter.dc_voltage());
+        Self { probe: fresh.clone(), fresh, log: Vec::new() }
+    }
+
+    /// One test on this plant, read through `sensor`.
+    fn trial(&mut self, sensor: CurrentSensor<f64>) -> Trial<'_, M> {
+        Trial { plant: self, next: 0, sensor, own: None }
+    }
+}
+
+/// One test's view of a [`Plant`].
+struct Trial<'a, M> {
+    plant: &'a mut Plant<M>,
+    /// This test's requests so far, all of them the log's first ones (while `own` is `None`).
+    next: usize,
+    sensor: CurrentSensor<f64>,
+    /// The simulation of a test that left the log.
+    own: Option<SimProbe<f64, M>>,
+}
+
+impl<M: MagneticModel<f64> + Clone> Trial<'_, M> {
+    fn answer(&mut self, request: Request) -> Result<Answer, SimProbeError> {
+        if let Some(own) = &mut self.own {
+            return apply(own, request);
+        }
+        let plant = &mut *self.plant;
+        match plant.log.get(self.next) {
+            Some(&(logged, answer)) if logged == request => {
+                self.next += 1;
+                answer
+            }
+            Some(_) => {
+                let mut own = plant.fresh.clone();
+                for &(logged, _) in &plant.log[..self.next] {
+                    // The same answers as logged: the same simulator, the same requests.
+                    let _ = apply(&mut own, logged);
+                }
+                apply(self.own.insert(own), request)
+            }
+            None => {
+                let answer = apply(&mut plant.probe, request);
+                plant.log.push((request, answer));
+                self.next += 1;
+                answer
+            }
+        }
+    }
+
+    /// The currents answered to `request` as this test's sensor reads them.
+    fn read(&mut self, request: Request) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        match self.answer(request)? {
+            Answer::Currents(i) => {
+                let m = self.sensor.measure(Abc::new(i.a, i.b, i.c));
+                Ok(PhaseCurrents::new(m.a, m.b, m.c))
+            }
+            Answer::Waited(_) => unreachable!("pulses and shorts are answered with currents"),
+        }
+    }
+}
+
+impl<M: MagneticModel<f64> + Clone> Probe<f64> for Trial<'_, M> {
+    type Error = SimProbeError;
+
+    fn pulse(&mut self, vector: SwitchVector, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        self.read(Request::Pulse(vector, duration))
+    }
+
+    fn short(&mut self, duration: f64) -> Result<PhaseCurrents<f64>, SimProbeError> {
+        self.read(Request::Short(duration))
+    }
+
+    fn decay(&mut self, timeout: f64) -> Result<f64, SimProbeError> {
+        match self.answer(Request::Decay(timeout))? {
+            Answer::Waited(t) => Ok(t),
+            Answer::Currents(_) => unreachable!("decays are answered with the time they took"),
+        }
+    }
 }
 
 /// The saturating plant of the configured motor, as the run's plant builds it.
@@ -100,8 +215,45 @@ fn saturating_plant(cfg: &Validated) -> Result<SaturatingD<f64>, ConfigError> {
     })
 }
 
+/// Where one test of a sweep sits, and the seed of its sensor noise.
+#[derive(Debug, Clone, Copy)]
+struct Test {
+    /// Its row's index among all of the sweep's rows.
+    row: usize,
+    noise_ma: f64,
+    trial: u32,
+    seed: u64,
+}
+
+/// The tests at angle `deg` of magnetic model `model` (plant `mag`), on one simulated plant.
+fn tests_at<M: MagneticModel<f64> + Clone>(
+    cfg: &Validated,
+    detector: &Detector<f64>,
+    (model, mag): (Magnetics, M),
+    deg: f64,
+    tests: &[Test],
+    progress: &Progress,
+) -> Vec<(usize, Option<Row>)> {
+    let mut plant = Plant::new(cfg, mag, deg.to_radians());
+    let mut rows = Vec::with_capacity(tests.len());
+    for t in tests {
+        let spec = CurrentSensorSpec { noise_rms: t.noise_ma * 1e-3, ..cfg.drive.sensor };
+        let r = CurrentSensor::new(spec, t.seed).ok().and_then(|sensor| {
+            let r = detector.detect(&mut plant.trial(sensor)).ok()?;
+            Some(row(deg, model, t, &r))
+        });
+        rows.push((t.row, r));
+        progress.tick();
+    }
+    rows
+}
+
 /// Runs the sweep (planned by [`plan`]) on `threads` threads and returns the rows in a deterministic
 /// order; `None` for a detection that failed.
+///
+/// The rows are ordered by model, noise level, angle and trial. The work is one item per model and
+/// angle (every noise level and trial there share one simulated plant, see [`Plant`]), handed out one
+/// at a time so that both cores stay busy to the end.
 pub(crate) fn sweep(cfg: &Validated, args: &SweepArgs) -> Result<Vec<Option<Row>>, String> {
     let detector = Detector::new(cfg.drive.detector).map_err(|e| e.to_string())?;
     let saturating = if args.models.contains(&Magnetics::Saturating) {
@@ -109,79 +261,49 @@ pub(crate) fn sweep(cfg: &Validated, args: &SweepArgs) -> Result<Vec<Option<Row>
     } else {
         None
     };
-    let angles: Vec<f64> =
-        (0..angle_count(args.step_deg) as usize).map(|k| k as f64 * args.step_deg).collect();
-    let mut jobs = Vec::new();
-    for &model in &args.models {
-        for &noise in &args.noise_ma {
-            for &a in &angles {
-                for trial in 0..args.trials {
-                    jobs.push((model, noise, a, trial));
-                }
-            }
-        }
-    }
-    let next = AtomicUsize::new(0);
-    let progress = Progress::new("detect", jobs.len());
-    let mut results: Vec<Option<Row>> = vec![None; jobs.len()];
-    let chunks: Vec<Vec<(usize, Option<Row>)>> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..args.threads.max(1))
-            .map(|_| {
-                s.spawn(|| {
-                    let mut out = Vec::new();
-                    loop {
-                        let k = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&(model, noise, deg, trial)) = jobs.get(k) else { break };
-                        let theta = deg.to_radians();
-                        let sensor = CurrentSensorSpec { noise_rms: noise * 1e-3, ..cfg.drive.sensor };
-                        // The same noise for a test whichever models the sweep compares.
-                        let same_test = k % (jobs.len() / args.models.len()).max(1);
-                        let seed = cfg.drive.seed ^ (same_test as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                        let r = match (model, saturating) {
-                            (Magnetics::Saturating, Some(m)) => {
-                                detect_once(cfg, &detector, m, theta, sensor, seed)
-                            }
-                            _ => detect_once(
-                                cfg,
-                                &detector,
-                                Linear::new(&cfg.drive.motor),
-                                theta,
-                                sensor,
-                                seed,
-                            ),
-                        };
-                        out.push((
-                            k,
-                            r.map(|(est, pol, margin, time)| {
-                                row(deg, noise, model, trial, est, pol, margin, time)
-                            }),
-                        ));
-                        progress.tick();
-                    }
-                    out
-                })
-            })
-            .collect();
-        workers.into_iter().map(|w| w.join().unwrap_or_default()).collect()
+    let (items, total) = tests_by_plant(cfg, args);
+    let progress = Progress::new("detect", total);
+    let done = parallel_map_on(args.threads, &items, |(model, deg, tests)| match (model, saturating) {
+        (Magnetics::Saturating, Some(m)) => tests_at(cfg, &detector, (*model, m), *deg, tests, &progress),
+        _ => tests_at(cfg, &detector, (*model, Linear::new(&cfg.drive.motor)), *deg, tests, &progress),
     });
     progress.finish();
-    for (k, r) in chunks.into_iter().flatten() {
+    let mut results: Vec<Option<Row>> = vec![None; total];
+    for (k, r) in done.into_iter().flatten() {
         results[k] = r;
     }
     Ok(results)
 }
 
+/// The sweep's tests grouped by plant (model and angle, in degrees), and their number.
+fn tests_by_plant(cfg: &Validated, args: &SweepArgs) -> (Vec<(Magnetics, f64, Vec<Test>)>, usize) {
+    let angles: Vec<f64> =
+        (0..angle_count(args.step_deg) as usize).map(|k| k as f64 * args.step_deg).collect();
+    let trials = args.trials as usize;
+    let per_model = args.noise_ma.len() * angles.len() * trials;
+    let mut items = Vec::with_capacity(args.models.len() * angles.len());
+    for (m, &model) in args.models.iter().enumerate() {
+        for (a, &deg) in angles.iter().enumerate() {
+            let mut tests = Vec::with_capacity(args.noise_ma.len() * trials);
+            for (n, &noise_ma) in args.noise_ma.iter().enumerate() {
+                for trial in 0..args.trials {
+                    // The same noise for a test whichever models the sweep compares.
+                    let same_test = (n * angles.len() + a) * trials + trial as usize;
+                    let seed = cfg.drive.seed ^ (same_test as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    tests.push(Test { row: m * per_model + same_test, noise_ma, trial, seed });
+                }
+            }
+            items.push((model, deg, tests));
+        }
+    }
+    (items, args.models.len() * per_model)
+}
+
 #[allow(clippy::too_many_arguments)]
-fn row(
-    deg: f64,
-    noise: f64,
-    model: Magnetics,
-    trial: u32,
-    est: f64,
-    pol: Polarity,
-    margin: f64,
-    time: f64,
-) -> Row {
+/// The row of test `t` at angle `deg` (model `model`) that gave detection `r`.
+fn row(deg: f64, model: Magnetics, t: &Test, r: &Detection<f64>) -> Row {
+    let (noise, trial, est, pol, margin, time) =
+        (t.noise_ma, t.trial, r.angle_mod_pi, r.polarity.polarity, r.polarity.margin, r.test_time);
     let est_deg = est.to_degrees();
     // Error modulo 180°, in (−90°, 90°].
     let err = (est_deg - deg + 90.0).rem_euclid(180.0) - 90.0;
@@ -298,32 +420,36 @@ pub(crate) fn write_outputs(
         ));
     }
     staging.write("detection.csv", &csv)?;
-    let mut series = Vec::new();
-    let names: Vec<String> = args
-        .models
-        .iter()
-        .flat_map(|m| args.noise_ma.iter().map(move |n| format!("{} {n} mA", m.name())))
-        .collect();
-    for (g, name) in names.iter().enumerate() {
-        let model = args.models[g / args.noise_ma.len()].name();
-        let noise = args.noise_ma[g % args.noise_ma.len()];
-        // Worst error over the trials at each angle.
-        let mut worst: std::collections::BTreeMap<i64, f64> = std::collections::BTreeMap::new();
-        for r in rows.iter().flatten().filter(|r| r.model == model && r.noise_ma == noise) {
-            let e = worst.entry((r.theta_deg * 1000.0).round() as i64).or_insert(0.0);
-            *e = e.max(r.error_mod180_deg.abs());
-        }
-        series
-            .push(Series { name, points: worst.into_iter().map(|(k, v)| (k as f64 / 1000.0, v)).collect() });
-    }
-    let svg = line_chart(
-        "Initial position: worst error (mod 180°) over the trials",
-        "rotor angle θ (electrical degrees)",
-        "|error| (electrical degrees)",
-        &series,
-    );
-    staging.write("detection_error.svg", &svg)?;
+    let fig = figure(args, rows);
+    staging.write_bytes("detection_error.png", &png(&fig)?)?;
+    staging.write("detection_error.svg", &svg(&fig)?)?;
     staging.write("detection_summary.json", json)
+}
+
+/// The sweep's figure: per model and noise level, the worst error over the trials at each angle.
+pub(crate) fn figure(args: &SweepArgs, rows: &[Option<Row>]) -> DetectionFigure {
+    let mut groups = Vec::new();
+    for &model in &args.models {
+        for &noise in &args.noise_ma {
+            let mut worst: std::collections::BTreeMap<i64, f64> = std::collections::BTreeMap::new();
+            for r in rows.iter().flatten().filter(|r| r.model == model.name() && r.noise_ma == noise) {
+                let e = worst.entry((r.theta_deg * 1000.0).round() as i64).or_insert(0.0);
+                *e = e.max(r.error_mod180_deg.abs());
+            }
+            groups.push(Group {
+                name: format!("{} {noise} mA", model.name()),
+                points: worst.into_iter().map(|(k, v)| (k as f64 / 1000.0, v)).collect(),
+            });
+        }
+    }
+    let step = args.step_deg;
+    DetectionFigure {
+        title: format!(
+            "Initial position: worst error (mod 180°) over {} trials per angle, every {step}°",
+            args.trials
+        ),
+        groups,
+    }
 }
 
 /// The verified table as Markdown.
@@ -356,4 +482,88 @@ pub(crate) fn table_markdown() -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> Validated {
+        crate::config::load(None, |_, _| {}).expect("the built-in configuration")
+    }
+
+    /// Every row of a sweep, each test replayed on its angle's shared plant, is bit for bit the row of a
+    /// fresh simulation of that test with its sensor on the probe.
+    #[test]
+    fn replayed_rows_are_those_of_fresh_simulations() {
+        let cfg = config();
+        let args = SweepArgs {
+            step_deg: 50.0,
+            noise_ma: vec![0.0, 20.0, 50.0],
+            trials: 3,
+            models: vec![Magnetics::Saturating, Magnetics::Linear],
+            threads: 2,
+        };
+        let rows = sweep(&cfg, &args).unwrap();
+        let detector = Detector::new(cfg.drive.detector).unwrap();
+        let (items, total) = tests_by_plant(&cfg, &args);
+        assert_eq!(total, rows.len());
+        let fresh = |model: Magnetics, deg: f64, t: &Test| {
+            let theta = deg.to_radians();
+            let sensor = CurrentSensor::new(
+                CurrentSensorSpec { noise_rms: t.noise_ma * 1e-3, ..cfg.drive.sensor },
+                t.seed,
+            )
+            .unwrap();
+            let r = match model {
+                Magnetics::Saturating => {
+                    let mut probe =
+                        Plant::new(&cfg, saturating_plant(&cfg).unwrap(), theta).fresh.with_sensor(sensor);
+                    detector.detect(&mut probe)
+                }
+                _ => {
+                    let mut probe =
+                        Plant::new(&cfg, Linear::new(&cfg.drive.motor), theta).fresh.with_sensor(sensor);
+                    detector.detect(&mut probe)
+                }
+            }
+            .unwrap();
+            row(deg, model, t, &r)
+        };
+        for (model, deg, tests) in &items {
+            for t in tests {
+                let replayed = rows[t.row].as_ref().expect("detected");
+                assert_eq!(format!("{replayed:?}"), format!("{:?}", fresh(*model, *deg, t)));
+            }
+        }
+    }
+
+    /// A test that asks for what the log holds gets the logged answers, one that asks for more extends
+    /// it, and one that asks for something else gets a simulation of its own: all three answer as a
+    /// fresh simulator would.
+    #[test]
+    fn a_trial_answers_as_a_fresh_simulator_whatever_it_asks() {
+        let cfg = config();
+        let mut plant = Plant::new(&cfg, saturating_plant(&cfg).unwrap(), 1.0);
+        let sequences = [
+            vec![Request::Pulse(SwitchVector::V100, 30e-6), Request::Decay(2e-3)],
+            vec![
+                Request::Pulse(SwitchVector::V100, 30e-6),
+                Request::Decay(2e-3),
+                Request::Pulse(SwitchVector::V010, 300e-6),
+                Request::Decay(2e-3),
+            ],
+            vec![Request::Pulse(SwitchVector::V100, 30e-6), Request::Short(50e-6), Request::Decay(2e-3)],
+            vec![Request::Pulse(SwitchVector::V100, 30e-6), Request::Decay(1e-6)],
+        ];
+        for requests in &sequences {
+            let sensor = CurrentSensor::new(CurrentSensorSpec::ideal(), 1).unwrap();
+            let mut fresh = plant.fresh.clone();
+            let mut trial = plant.trial(sensor);
+            for &r in requests {
+                let got = trial.answer(r).map(|a| format!("{a:?}"));
+                assert_eq!(got, apply(&mut fresh, r).map(|a| format!("{a:?}")), "{r:?} of {requests:?}");
+            }
+        }
+    }
 }

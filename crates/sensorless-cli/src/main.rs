@@ -1,6 +1,6 @@
 //! `sensorless`: runs the sensorless PMSM drive and its initial-position detector on the built-in motor
 //! (Table III of Chbeb et al. 2009) or on a motor described in a TOML file, and writes CSV time series,
-//! SVG plots and a JSON summary.
+//! figures (PNG and SVG) and a JSON summary; `gallery` renders every scenario's figure for the docs.
 //!
 //! The contract scripts rely on (see `README.md`): standard output carries only the command's result
 //! (the JSON summary of `run` and `detect`, the TOML of `config`, the table of `tables`); everything else
@@ -10,9 +10,10 @@
 
 mod config;
 mod detect;
+mod figures;
+mod gallery;
 mod keys;
 mod output;
-mod plot;
 #[cfg(test)]
 mod props;
 mod run;
@@ -83,6 +84,14 @@ enum Command {
         #[arg(long, value_enum, default_value = "saturating")]
         model: ModelArg,
     },
+    /// Run every scenario preset and the detector sweep, and write the gallery: a Markdown page with
+    /// each figure and what to see in it, the figures in `figures/` beside it (replaced whole). Prints
+    /// a JSON summary.
+    Gallery {
+        /// The page to write (its figures go into `figures/` in the same directory).
+        #[arg(long, default_value = "docs/gallery.md")]
+        out: PathBuf,
+    },
     /// Print the verified detection table (θ modulo 180° in 15° sectors).
     Tables,
     /// Print the effective configuration as TOML: every key with the value in force, the `[derived]`
@@ -134,7 +143,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             let staging = Staging::new(&out, run::FILES)?;
             let trace = sensorless_sim::run(&v.drive, &v.scenario).map_err(|e| e.to_string())?;
             let text = json(&run::summary(&v, &trace))?;
-            run::write_outputs(&staging, &trace, &text)?;
+            run::write_outputs(&staging, &v, &trace, &text)?;
             staging.commit()?;
             println!("{text}");
             eprintln!("wrote {} into {}", run::FILES.join(", "), out.display());
@@ -186,6 +195,11 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
                 rows.len()
             );
             Ok(ExitCode::from(2))
+        }
+        Command::Gallery { out } => {
+            let summary = gallery::gallery(path, &out)?;
+            println!("{}", json(&summary)?);
+            Ok(ExitCode::SUCCESS)
         }
         Command::Tables => {
             print!("{}", detect::table_markdown());

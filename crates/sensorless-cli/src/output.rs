@@ -1,21 +1,12 @@
 //! Output helpers: a staging directory that replaces the output directory only once every file is
-//! written, the names the outputs give to the libraries' enums, and a progress bar on standard error.
+//! written, and a progress bar on standard error.
 
-use pulse_position::Polarity;
+pub(crate) use sensorless_sim::trace::polarity_name;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-
-/// A polarity verdict as every output spells it.
-pub(crate) fn polarity_name(p: Polarity) -> &'static str {
-    match p {
-        Polarity::AsEstimated => "as-estimated",
-        Polarity::Flipped => "flipped",
-        Polarity::Ambiguous => "ambiguous",
-    }
-}
 
 /// The files of one run, written into a hidden sibling of the output directory and moved into place
 /// by [`Staging::commit`], so that the output directory holds either the previous run's files or this
@@ -78,8 +69,13 @@ impl Staging {
 
     /// Writes the staged file `name`.
     pub(crate) fn write(&self, name: &str, text: &str) -> Result<(), String> {
+        self.write_bytes(name, text.as_bytes())
+    }
+
+    /// Writes the staged file `name` (binary contents).
+    pub(crate) fn write_bytes(&self, name: &str, bytes: &[u8]) -> Result<(), String> {
         let mut w = self.create(name)?;
-        w.write(text)?;
+        w.write_bytes(bytes)?;
         w.finish()
     }
 
@@ -125,7 +121,11 @@ pub(crate) struct Writer {
 
 impl Writer {
     pub(crate) fn write(&mut self, text: &str) -> Result<(), String> {
-        self.inner.write_all(text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", self.name))
+        self.write_bytes(text.as_bytes())
+    }
+
+    pub(crate) fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.inner.write_all(bytes).map_err(|e| format!("cannot write {}: {e}", self.name))
     }
 
     pub(crate) fn finish(mut self) -> Result<(), String> {
@@ -150,7 +150,8 @@ impl Progress {
         let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         let pct = done * 100 / self.total;
         let Ok(mut shown) = self.shown.lock() else { return };
-        if *shown != pct {
+        // Threads reach the lock in any order: a count behind the one shown is not drawn.
+        if *shown == usize::MAX || pct > *shown {
             *shown = pct;
             let bar = "#".repeat(pct / 4) + &" ".repeat(25 - pct / 4);
             let mut err = std::io::stderr().lock();

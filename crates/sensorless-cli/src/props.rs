@@ -183,7 +183,10 @@ fn judge(text: &str) -> Result<Outcome, String> {
     let n = CASE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let out = std::env::temp_dir().join(format!("sensorless-props-{}-{n}", std::process::id()));
     let staging = crate::output::Staging::new(&out, crate::run::FILES)?;
-    crate::run::write_outputs(&staging, &trace, &json)?;
+    crate::run::write_data(&staging, &trace, &json)?;
+    // The figure's drawing as SVG only: the same code draws the PNG, whose encoding does not depend
+    // on the data and would cost a tenth of a second per case.
+    crate::figures::svg(&crate::run::figure(&v, &trace))?;
     let printed = toml::to_string(&v.effective).map_err(|e| format!("effective configuration: {e}"))?;
     let again =
         config::load(Some(&printed), |_, _| {}).map_err(|e| format!("`config` output rejected: {e}"))?;

@@ -1,30 +1,23 @@
-//! `run`: one scenario of the sensorless drive on the simulated motor, written out as a CSV time series,
-//! SVG plots (angle, speed, currents, angle error) and a JSON summary.
+//! `run`: one scenario of the sensorless drive on the simulated motor, written out as CSV time series
+//! (one row per control period, one per pulse or short of the motion checks and pulse tests), the run's
+//! figure (PNG and SVG) and a JSON summary.
 
 use crate::config::{Config, Validated};
+use crate::figures::run::{Limits, RunFigure};
+use crate::figures::{png, svg};
 use crate::output::{Staging, polarity_name};
-use crate::plot::{Series, line_chart};
 use crate::work::Work;
 use sensorless_drive::PhaseKind;
 use sensorless_sim::{
-    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, Record, Summary, Trace,
+    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, PulseRecord, Record, Summary, Trace,
 };
 use serde::Serialize;
 
 /// The files `run` writes into its output directory.
-pub(crate) const FILES: &[&str] = &[
-    "trace.csv",
-    "angle_startup.svg",
-    "angle.svg",
-    "angle_error.svg",
-    "speed.svg",
-    "currents.svg",
-    "summary.json",
-];
+pub(crate) const FILES: &[&str] = &["trace.csv", "pulses.csv", "figure.png", "figure.svg", "summary.json"];
 
 /// How a run ended, for scripts: the exit code follows from it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Outcome {
     /// The drive ends in closed-loop control (exit 0).
     Running,
@@ -37,6 +30,17 @@ pub(crate) enum Outcome {
 }
 
 impl Outcome {
+    /// The name as the summary writes it.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Fault => "fault",
+            Outcome::NotStarted => "not-started",
+            Outcome::Restarting => "restarting",
+        }
+    }
+
+    /// How the summary says how a run ended.
     pub(crate) fn of(s: &Summary) -> Self {
         match (s.final_phase, s.run_start) {
             (PhaseKind::Run, _) => Outcome::Running,
@@ -44,6 +48,12 @@ impl Outcome {
             (_, None) => Outcome::NotStarted,
             (_, Some(_)) => Outcome::Restarting,
         }
+    }
+}
+
+impl Serialize for Outcome {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
     }
 }
 
@@ -267,82 +277,66 @@ fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
     w.finish()
 }
 
-fn series<'a>(name: &'a str, records: &[Record], f: impl Fn(&Record) -> f64) -> Series<'a> {
-    Series { name, points: records.iter().map(|r| (r.t, f(r))).collect() }
+/// The CSV of every pulse and short, streamed to the staged `pulses.csv`.
+fn write_pulses(staging: &Staging, pulses: &[PulseRecord]) -> Result<(), String> {
+    let mut w = staging.create("pulses.csv")?;
+    w.write("t,kind,vector,duration,decay_time,i_a_meas,i_b_meas,i_c_meas,i_a,i_b,i_c\n")?;
+    for p in pulses {
+        let (m, i) = (p.measured, p.currents);
+        let decay = p.decay_time.map_or_else(|| "NaN".to_string(), |d| format!("{d:.7}"));
+        w.write(&format!(
+            "{:.7},{},{},{:.7},{decay},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}\n",
+            p.t,
+            p.kind.name(),
+            p.kind.switches(),
+            p.duration,
+            m.a,
+            m.b,
+            m.c,
+            i.a,
+            i.b,
+            i.c
+        ))?;
+    }
+    w.finish()
 }
 
-/// Stages the files of [`FILES`]: the trace, the plots and `json`, the summary.
-pub(crate) fn write_outputs(staging: &Staging, trace: &Trace, json: &str) -> Result<(), String> {
-    let r = &trace.records;
-    write_csv(staging, r)?;
-    let title = |what: &str| format!("{} — scenario {}", what, trace.summary.scenario);
-    // The start-up in close-up: detection, seeding and the first 60 ms of closed loop.
-    let start_end = trace.summary.run_start.unwrap_or(0.0) + 0.06;
-    let startup: Vec<Record> = r.iter().filter(|x| x.t <= start_end).copied().collect();
-    let charts = [
-        (
-            "angle_startup.svg",
-            line_chart(
-                &title("Start-up: true and estimated angle"),
-                "time (s)",
-                "electrical angle (degrees)",
-                &[
-                    series("true θ", &startup, |x| x.theta.to_degrees()),
-                    series("estimated θ̂", &startup, |x| x.theta_hat.to_degrees()),
-                ],
-            ),
+/// The figure of `trace`, a run of `v`.
+pub(crate) fn figure<'a>(v: &Validated, trace: &'a Trace) -> RunFigure<'a> {
+    let outcome = Outcome::of(&trace.summary);
+    RunFigure {
+        trace,
+        title: format!(
+            "Scenario {}: {} (seed {}, {} s)",
+            trace.summary.scenario,
+            outcome.name(),
+            v.drive.seed,
+            v.scenario.duration
         ),
-        (
-            "angle.svg",
-            line_chart(
-                &title("Rotor angle: true and estimated"),
-                "time (s)",
-                "electrical angle (degrees)",
-                &[
-                    series("true θ", r, |x| x.theta.to_degrees()),
-                    series("estimated θ̂", r, |x| x.theta_hat.to_degrees()),
-                ],
-            ),
-        ),
-        (
-            "angle_error.svg",
-            line_chart(
-                &title("Angle estimation error θ̂ − θ"),
-                "time (s)",
-                "electrical degrees",
-                &[series("θ̂ − θ", r, |x| x.angle_error.to_degrees())],
-            ),
-        ),
-        (
-            "speed.svg",
-            line_chart(
-                &title("Speed: reference, true and estimated"),
-                "time (s)",
-                "speed (rpm)",
-                &[
-                    series("reference", r, |x| x.speed_ref_rpm),
-                    series("true", r, |x| x.speed_rpm),
-                    series("estimated", r, |x| x.speed_hat_rpm),
-                ],
-            ),
-        ),
-        (
-            "currents.svg",
-            line_chart(
-                &title("Rotor-frame currents (true frame) and references"),
-                "time (s)",
-                "current (A)",
-                &[
-                    series("id", r, |x| x.i_d),
-                    series("iq", r, |x| x.i_q),
-                    series("id ref", r, |x| x.i_d_ref),
-                    series("iq ref", r, |x| x.i_q_ref),
-                ],
-            ),
-        ),
-    ];
-    for (name, svg) in &charts {
-        staging.write(name, svg)?;
+        limits: Limits {
+            dc_voltage: v.drive.inverter.dc_voltage(),
+            modulation_limit: v.drive.foc.modulation_limit,
+            nis_limit: v.drive.monitor.nis_limit,
+        },
     }
+}
+
+/// Stages the files of [`FILES`]: the time series, the figure and `json`, the summary.
+pub(crate) fn write_outputs(
+    staging: &Staging,
+    v: &Validated,
+    trace: &Trace,
+    json: &str,
+) -> Result<(), String> {
+    write_data(staging, trace, json)?;
+    let fig = figure(v, trace);
+    staging.write_bytes("figure.png", &png(&fig)?)?;
+    staging.write("figure.svg", &svg(&fig)?)
+}
+
+/// Stages the files of [`FILES`] but the figure: the time series and `json`, the summary.
+pub(crate) fn write_data(staging: &Staging, trace: &Trace, json: &str) -> Result<(), String> {
+    write_csv(staging, &trace.records)?;
+    write_pulses(staging, &trace.pulses)?;
     staging.write("summary.json", json)
 }

@@ -4,19 +4,12 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
-fn sensorless(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sensorless")).args(args).output().expect("the program runs")
-}
+mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sensorless-cli-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::{scratch, sensorless};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -74,9 +67,15 @@ fn run_prints_one_json_document_and_writes_the_outputs() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(file, s);
     assert!(stderr(&o).contains("wrote trace.csv"), "{}", stderr(&o));
-    for f in ["trace.csv", "angle_startup.svg", "angle.svg", "angle_error.svg", "speed.svg", "currents.svg"] {
+    for f in ["trace.csv", "pulses.csv", "figure.png", "figure.svg"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // Every short of the motion check and every pulse of the test, with its vector and currents.
+    let pulses = std::fs::read_to_string(out.join("pulses.csv")).unwrap();
+    let n = |kind: &str| pulses.lines().filter(|l| l.split(',').nth(1) == Some(kind)).count();
+    assert_eq!(n("pulse") as u64, d["pulses"].as_u64().unwrap(), "{pulses}");
+    assert!(n("short") >= 1, "{pulses}");
+    assert!(pulses.lines().any(|l| l.contains(",pulse,100,")), "{pulses}");
     let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
     // One row per control period once the motion check (≈ 10 ms of shorts at rest) and the ≈ 12 ms
     // pulse test are over: (80 − 22) ms / 500 µs ≈ 116.
@@ -202,7 +201,7 @@ fn a_failed_write_leaves_the_previous_outputs_untouched() {
     let o = sensorless(&["run", "--duration", "0.03", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let before = snapshot(&out);
-    assert_eq!(before.len(), 7);
+    assert_eq!(before.len(), 5);
     let summary = out.join("summary.json");
     for bad in [summary.join("new"), summary.clone(), dir.clone()] {
         let o = sensorless(&["run", "--duration", "0.03", "--seed", "9", "--out", bad.to_str().unwrap()]);
@@ -217,11 +216,11 @@ fn a_failed_write_leaves_the_previous_outputs_untouched() {
         .collect();
     assert_eq!(names, ["out"]);
     // A run that succeeds replaces the directory whole.
-    std::fs::remove_file(out.join("speed.svg")).unwrap();
+    std::fs::remove_file(out.join("figure.svg")).unwrap();
     let o = sensorless(&["run", "--duration", "0.03", "--seed", "9", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let after = snapshot(&out);
-    assert_eq!(after.len(), 7);
+    assert_eq!(after.len(), 5);
     assert!(
         String::from_utf8_lossy(&after.iter().find(|(p, _)| p.ends_with("summary.json")).unwrap().1)
             .contains("\"seed\": 9")
@@ -292,8 +291,22 @@ fn detect_sweeps_and_reports() {
     assert_eq!(csv.lines().count(), 1 + 4 * 2, "{csv}");
     assert!(csv.starts_with("theta_deg,noise_ma,model,trial,"));
     assert!(csv.contains(",as-estimated,") || csv.contains(",flipped,"), "{csv}");
-    assert!(out.join("detection_error.svg").is_file());
+    assert!(out.join("detection_error.svg").is_file() && out.join("detection_error.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn run_help_describes_every_scenario() {
+    let o = sensorless(&["run", "--help"]);
+    assert!(o.status.success());
+    let help = String::from_utf8(o.stdout).unwrap();
+    // One line per preset: its name, a colon and its description.
+    for (name, words) in [("paper", "rated load step"), ("fig6", "90° off"), ("trip-restart", "glitch")] {
+        let line = help.lines().find(|l| l.trim_start().starts_with(&format!("- {name}:")));
+        assert!(line.is_some_and(|l| l.contains(words)), "{name}: `{words}` not in\n{help}");
+    }
+    let described = help.lines().filter(|l| l.trim_start().starts_with("- ") && l.contains(": ")).count();
+    assert_eq!(described, 15, "{help}");
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! polarity rules.
 //!
 //! ```text
-//! cargo run --release --example detection_error
+//! cargo run --release -p pulse-position --features sim --example detection_error
 //! ```
 //!
 //! Prints, per noise level, the rms and worst error of θ modulo 180° over 360 angles × 10 trials, the

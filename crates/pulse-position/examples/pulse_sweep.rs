@@ -4,7 +4,7 @@
 //! Figs. 13–18.
 //!
 //! ```text
-//! cargo run --example pulse_sweep > pulses.csv
+//! cargo run --release -p pulse-position --features sim --example pulse_sweep > pulses.csv
 //! ```
 //!
 //! Columns: `theta_deg,pulse,vector,model,peak_a,peak_b,peak_c` (pulse: short|long; vector: the switch
