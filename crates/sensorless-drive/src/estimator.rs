@@ -254,6 +254,10 @@ impl<T: Scalar> EkfEstimator<T, PmsmModel<T>, 4> {
     pub fn pmsm(motor: &MotorParams<T>, tuning: EkfTuning<T>) -> Result<Self, DriveError> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
         let model = PmsmModel::new(motor, tuning.discretisation).map_err(|e| e.within("ekf"))?;
+        let model = match tuning.d_axis_flux {
+            Some(curve) => model.with_d_axis_flux(curve),
+            None => model,
+        };
         Self::new(model, tuning)
     }
 }
@@ -326,6 +330,7 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
         let innovation = match input.v_ab {
             Some(v) => {
                 let u = SVector::<T, 2>::new(v.alpha, v.beta);
+                self.model.schedule(self.filter.state());
                 self.filter.step(&self.model, &u, input.dt, &self.model, &z)?
             }
             None => self.filter.update(&self.model, &z)?,

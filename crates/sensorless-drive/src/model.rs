@@ -36,7 +36,8 @@
 use ekf::Entry::{Any, One, Zero};
 use ekf::{MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{RealField, SMatrix, SVector};
-use pmsm_model::frames::wrap_2pi;
+use pmsm_model::frames::{Dq, wrap_2pi};
+use pmsm_model::magnetics::{MagneticModel, SaturatingD};
 use pmsm_model::params::MotorParams;
 use pmsm_model::{FieldError, Real};
 
@@ -147,6 +148,21 @@ pub struct PmsmModel<T: Copy> {
     inv_det: T,
     rotor: RotorFrame<T>,
     discretisation: Discretisation,
+    /// The d-axis flux curve the constants follow, if one was given.
+    d_axis: Option<DAxisSchedule<T>>,
+}
+
+/// How far (A) the estimated d current may move from where the model last linearised the d-axis flux
+/// curve before it does so again: over ±0.2 A the tangent's error is of second order (below 1e-6 Wb on
+/// the built-in motor's curve), and a reschedule, which solves the curve, happens a few times per ampere.
+pub const D_AXIS_SCHEDULE_STEP: f64 = 0.2;
+
+/// The d-axis flux curve of [`PmsmModel::with_d_axis_flux`] and where it was last linearised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DAxisSchedule<T> {
+    curve: SaturatingD<T>,
+    /// The d current of the tangent in use (NaN before the first).
+    at: T,
 }
 
 /// The motor's constants in the rotor-frame current dynamics that [`Discretisation::Exact`] solves,
@@ -381,18 +397,83 @@ impl<T: Real> PmsmModel<T> {
     /// `discretisation.substeps` for RK4 with 0 or more than [`MAX_SUBSTEPS`] sub-steps.
     pub fn new(p: &MotorParams<T>, discretisation: Discretisation) -> Result<Self, FieldError> {
         discretisation.validate()?;
+        Ok(Self::of(p.rs(), p.ld(), p.lq(), p.psi_f(), discretisation, None))
+    }
+
+    fn of(
+        rs: T,
+        ld: T,
+        lq: T,
+        psi_f: T,
+        discretisation: Discretisation,
+        d_axis: Option<DAxisSchedule<T>>,
+    ) -> Self {
         let half = T::of(0.5);
-        Ok(Self {
-            rs: p.rs(),
-            ld: p.ld(),
-            lq: p.lq(),
-            psi_f: p.psi_f(),
-            sigma: (p.ld() + p.lq()) * half,
-            delta: (p.ld() - p.lq()) * half,
-            inv_det: T::one() / (p.ld() * p.lq()),
-            rotor: RotorFrame::new(p.rs(), p.ld(), p.lq(), p.psi_f()),
+        Self {
+            rs,
+            ld,
+            lq,
+            psi_f,
+            sigma: (ld + lq) * half,
+            delta: (ld - lq) * half,
+            inv_det: T::one() / (ld * lq),
+            rotor: RotorFrame::new(rs, ld, lq, psi_f),
             discretisation,
-        })
+            d_axis,
+        }
+    }
+
+    /// The model with the d-axis flux `ψd(id)` of `curve` in place of `Ld id + ψf`: before each
+    /// prediction ([`MotorModel::schedule`]) the model takes the curve's tangent at the estimated d
+    /// current, `Ld = ∂ψd/∂id` there and `ψf` the tangent's intercept, whenever that current has moved
+    /// by more than [`D_AXIS_SCHEDULE_STEP`]. Every discretisation then applies unchanged, since the
+    /// model stays linear over a sample.
+    ///
+    /// Deep in field weakening the d current demagnetises the rotor and the incremental inductance
+    /// rises (on the built-in motor's curve from 5.47 mH at `id = 0` to 5.8 mH at −8 A): with the constant
+    /// `Ld` the estimator reads the difference as a speed error, which the speed loop turns into a
+    /// deeper field weakening (`crates/sensorless-sim/tests/field_weakening.rs`).
+    ///
+    /// ```
+    /// use ekf::ProcessModel;
+    /// use nalgebra::{SVector, Vector2};
+    /// use pmsm_model::magnetics::{MagneticModel, SaturatingD};
+    /// use pmsm_model::frames::Dq;
+    /// use pmsm_model::params::MotorParams;
+    /// use sensorless_drive::model::{Discretisation, MotorModel, PmsmModel};
+    ///
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let curve = SaturatingD::chbeb2009();
+    /// let mut m = PmsmModel::new(&p, Discretisation::Exact)?.with_d_axis_flux(curve);
+    /// // At θ = 0 the d current is iα: −8 A.
+    /// let x = SVector::<f64, 4>::new(-8.0, 3.0, 2000.0, 0.0);
+    /// m.schedule(&x);
+    /// let slope = curve.incremental_inductance(curve.flux(Dq::new(-8.0, 0.0))).d;
+    /// assert!((m.parameters().1 - slope).abs() < 1e-12 && slope > 1.05 * p.ld());
+    /// // The tangent meets the curve there: the same flux at −8 A.
+    /// assert!((m.parameters().1 * -8.0 + m.parameters().3 - curve.flux(Dq::new(-8.0, 0.0)).d).abs() < 1e-12);
+    /// # Ok::<(), pmsm_model::FieldError>(())
+    /// ```
+    #[must_use]
+    pub fn with_d_axis_flux(mut self, curve: SaturatingD<T>) -> Self {
+        self.d_axis = Some(DAxisSchedule { curve, at: T::nan() });
+        self
+    }
+
+    /// The tangent of the d-axis curve at the d current of `x`, if it has moved far enough.
+    fn follow_d_axis(&mut self, x: &SVector<T, 4>) {
+        let Some(d) = self.d_axis else { return };
+        let (s, c) = sin_cos(x[3]);
+        let id = c * x[0] + s * x[1];
+        // Where the tangent already is, or on a state the filter will refuse anyway.
+        if (id - d.at).abs() <= T::of(D_AXIS_SCHEDULE_STEP) || !id.is_finite() {
+            return;
+        }
+        let psi_d = d.curve.flux(Dq::new(id, T::zero()));
+        let ld = d.curve.incremental_inductance(psi_d).d;
+        let psi_f = psi_d.d - ld * id;
+        let at = Some(DAxisSchedule { at: id, ..d });
+        *self = Self::of(self.rs, ld, self.lq, psi_f, self.discretisation, at);
     }
 
     /// The discretisation in use.
@@ -747,6 +828,14 @@ pub trait MotorModel<T: Scalar, const N: usize>: ProcessModel<T, N, 2> + Measure
     /// # Errors
     /// The [`FieldError`] of a parameter the model cannot use.
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), FieldError>;
+
+    /// Adapts the model to the operating point of state `x`, before the filter steps from it (a model
+    /// whose constants depend on where it runs, such as [`PmsmModel::with_d_axis_flux`]); the default
+    /// does nothing.
+    #[inline]
+    fn schedule(&mut self, x: &SVector<T, N>) {
+        let _ = x;
+    }
 }
 
 /// Noise and initial-uncertainty settings of the EKF (per sample; variances).
@@ -768,6 +857,9 @@ pub struct EkfTuning<T> {
     pub p0_speed: T,
     /// Smallest standard deviation given to a seeded angle, rad (covers the detector's systematic error).
     pub min_seed_sigma: T,
+    /// The motor's d-axis flux curve, for a model that follows it ([`PmsmModel::with_d_axis_flux`]);
+    /// `None`: the constant `Ld` (the default).
+    pub d_axis_flux: Option<SaturatingD<T>>,
 }
 
 impl<T: Scalar> EkfTuning<T> {
@@ -795,6 +887,7 @@ impl<T: Scalar> EkfTuning<T> {
             p0_current: T::of(1e-2),
             p0_speed: T::of(1.0),
             min_seed_sigma: T::of(5f64.to_radians()),
+            d_axis_flux: None,
         }
     }
 
@@ -856,8 +949,14 @@ impl<T: Scalar> MotorModel<T, 4> for PmsmModel<T> {
     }
 
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), FieldError> {
-        *self = Self::new(motor, self.discretisation)?;
+        let d_axis = self.d_axis.map(|d| DAxisSchedule { at: T::nan(), ..d });
+        *self = Self { d_axis, ..Self::new(motor, self.discretisation)? };
         Ok(())
+    }
+
+    #[inline]
+    fn schedule(&mut self, x: &SVector<T, 4>) {
+        self.follow_d_axis(x);
     }
 }
 

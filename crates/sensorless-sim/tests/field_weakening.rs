@@ -1,55 +1,144 @@
-//! Above base speed on the sensorless drive: a DC-link sag at 4000 rpm, measured (the currents'
-//! recovery is printed, not yet bounded: see the assertions' comment).
+//! Above base speed on the sensorless drive: 0 → 8000 rpm → 0 (twice base speed) and a DC-link sag at
+//! 4000 rpm, at `Ts` = 100 µs with a 10 kHz carrier, 20 mA rms noise, a 12-bit ADC and 1 µs dead time
+//! compensated, on the saturating plant. The EKF follows the motor's d-axis flux curve
+//! (`EkfTuning::d_axis_flux`); with the constant `Ld` it loses the rotor on the way to 8000 rpm, which
+//! the last test shows. Run with `-- --nocapture` for the figures `docs/control.md` reports.
 
+use pmsm_model::magnetics::SaturatingD;
+use pmsm_model::mechanics::Load;
 use sensorless_sim::{Record, Scenario, SimConfig, Trace, run};
 
-fn drive() -> SimConfig {
-    SimConfig::chbeb2009().with_dead_time(1e-6).unwrap()
+/// Rated power: 3.3 N m at 4000 rpm.
+const RATED_POWER: f64 = 3.3 * 4000.0 * core::f64::consts::PI / 30.0;
+
+fn drive(curve: bool) -> SimConfig {
+    let mut cfg =
+        SimConfig::chbeb2009().with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
+    cfg.ekf.d_axis_flux = curve.then(SaturatingD::chbeb2009);
+    cfg
 }
 
 fn between(records: &[Record], t0: f64, t1: f64) -> impl Iterator<Item = &Record> {
     records.iter().filter(move |r| r.t >= t0 && r.t < t1)
 }
 
-fn report(name: &str, t: &Trace) {
+/// 0 → 8000 rpm over 1.2 s, held, and back to 0 by 3 s, against a load proportional to speed that takes
+/// `share` of the rated power at 8000 rpm (plus the motor's own friction in the plant).
+fn to_twice_base_speed(share: f64) -> Scenario {
+    let mut s = Scenario::dc_sag();
+    s.name = "field_weakening".into();
+    s.injections.clear();
+    s.duration = 3.2;
+    s.speed_profile = vec![(0.0, 0.0), (0.1, 0.0), (1.3, 8000.0), (2.0, 8000.0), (3.0, 0.0)];
+    let torque = share * RATED_POWER / (8000.0 * core::f64::consts::PI / 30.0);
+    s.load_profile = vec![(0.0, Load::proportional(torque, 8000.0))];
+    s.steady_window = Some((1.6, 1.95));
+    s
+}
+
+#[test]
+fn reaches_twice_base_speed_at_rated_power_and_back() {
+    let cfg = drive(true);
+    let t = run(&cfg, &to_twice_base_speed(1.0)).unwrap();
     let s = &t.summary;
+    let t0 = s.run_start.unwrap();
+    let im = cfg.foc.max_current;
+    // The sampled current against the limit, and the plant's peak within the samples.
+    let sampled = t.records.iter().map(|r| r.i_d_meas.hypot(r.i_q_meas)).fold(0.0, f64::max);
+    let circle = cfg.inverter.dc_voltage() / 3f64.sqrt();
+    let voltage = t.records.iter().map(|r| r.v_alpha.hypot(r.v_beta)).fold(0.0, f64::max);
+    let (mean, sd) = (s.angle_error_mean_deg.unwrap(), s.angle_error_std_deg.unwrap());
+    let (worst, worst_at) = between(&t.records, t0 + 0.05, f64::INFINITY)
+        .map(|r| (r.angle_error.abs().to_degrees(), r.t - t0))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+    let end = t.records.last().unwrap();
     println!(
-        "{name}: steady {:?}±{:?}, faults {:?}",
-        s.angle_error_mean_deg, s.angle_error_std_deg, s.faults
+        "0 → 8000 → 0 rpm at rated power: {:.1} rpm held, angle {mean:.3}° ± {sd:.3}° (worst {worst:.2}° at {worst_at:.3} s of \
+         closed loop), sampled |i| ≤ {sampled:.2} A, plant peak {:.2} A, voltage ≤ {voltage:.1} V of {circle:.1} V, \
+         end {:.1} rpm, faults {:?}",
+        s.speed_mean_rpm.unwrap_or(f64::NAN),
+        s.peak_current,
+        end.speed_rpm,
+        s.faults
     );
+    assert!(s.faults.is_empty(), "{:?}", s.faults);
+    assert!((s.speed_mean_rpm.unwrap() - 8000.0).abs() < 5.0);
+    assert!(mean.abs() + 2.0 * sd <= 2.0, "{mean}° ± {sd}°");
+    assert!(sampled <= im + 0.1 && s.peak_current <= im + 0.5, "{sampled} A, {} A", s.peak_current);
+    assert!(voltage <= circle * (1.0 + 1e-9), "{voltage} V");
+    assert!(end.speed_rpm.abs() < 20.0, "{} rpm", end.speed_rpm);
+}
+
+/// The largest relative error of the currents against their references, each averaged over `window`
+/// seconds ending at record `k`: the references carry the speed estimate's noise (about ±0.4 A per
+/// sample on id in field weakening, which the current loop follows a sample late), so the 5 % is a
+/// statement about the currents, not about that noise.
+fn averaged_error(records: &[&Record], k: usize, n: usize) -> f64 {
+    let w = &records[k + 1 - n..=k];
+    let mean = |f: fn(&Record) -> f64| w.iter().map(|r| f(r)).sum::<f64>() / n as f64;
+    let (dr, qr) = (mean(|r| r.i_d_ref), mean(|r| r.i_q_ref));
+    let (d, q) = (mean(|r| r.i_d_meas), mean(|r| r.i_q_meas));
+    (d - dr).abs().max((q - qr).abs()) / dr.hypot(qr)
+}
+
+fn dc_sag(curve: bool) -> (Trace, f64) {
+    let t = run(&drive(curve), &Scenario::dc_sag()).unwrap();
+    let sag = t.summary.run_start.unwrap() + 0.6;
+    (t, sag)
 }
 
 #[test]
 fn dc_link_sag_at_4000_rpm_under_rated_load() {
-    // 4000 rpm is 2094 rad/s electrical: the loops and the estimator at 100 µs, the carrier at 10 kHz.
-    let cfg = drive().with_sample_time(100e-6, 10e3).unwrap();
-    let t = run(&cfg, &Scenario::dc_sag()).unwrap();
-    report("dc sag", &t);
+    let (t, sag) = dc_sag(true);
     let s = &t.summary;
     assert!(s.faults.is_empty(), "{:?}", s.faults);
-    let sag = s.run_start.unwrap() + 0.6;
-    // Within 5 % of the reference's size, in the frame the controller regulates.
-    let off = |r: &Record| {
+    let records: Vec<&Record> = between(&t.records, sag - 0.1, f64::INFINITY).collect();
+    // 5 ms means: a quarter of the 20 ms allowed for the recovery.
+    let n = 50;
+    let errors: Vec<(f64, f64)> =
+        (n - 1..records.len()).map(|k| (records[k].t - sag, averaged_error(&records, k, n))).collect();
+    let before = errors.iter().filter(|e| e.0 < 0.0).map(|e| e.1).fold(0.0, f64::max);
+    let last_out = errors.iter().filter(|e| e.0 >= 0.0 && e.1 > 0.05).map(|e| e.0).fold(0.0, f64::max);
+    let sampled = |r: &&Record| {
         let size = r.i_d_ref.hypot(r.i_q_ref);
         (r.i_d_meas - r.i_d_ref).abs().max((r.i_q_meas - r.i_q_ref).abs()) / size
     };
-    let after: Vec<&Record> = between(&t.records, sag, f64::INFINITY).collect();
-    let last_out = after.iter().rposition(|r| off(r) > 0.05).map_or(0.0, |k| after[k].t - sag);
-    let worst_before = between(&t.records, sag - 0.1, sag).map(off).fold(0.0, f64::max);
-    let speed = between(&t.records, sag + 0.05, f64::INFINITY).map(|r| r.speed_rpm).sum::<f64>()
-        / between(&t.records, sag + 0.05, f64::INFINITY).count() as f64;
-    let worst_angle = after.iter().map(|r| r.angle_error.abs()).fold(0.0, f64::max).to_degrees();
+    let sampled_after = records.iter().filter(|r| r.t >= sag + 0.02).map(sampled).fold(0.0, f64::max);
+    let after: Vec<&&Record> = records.iter().filter(|r| r.t >= sag + 0.05).collect();
+    let speed = after.iter().map(|r| r.speed_rpm).sum::<f64>() / after.len() as f64;
+    let angle =
+        records.iter().filter(|r| r.t >= sag).map(|r| r.angle_error.abs().to_degrees()).fold(0.0, f64::max);
     println!(
-        "dc sag: currents within 5 % again {:.1} ms after the sag (worst before it {:.1} %), speed after \
-         {speed:.0} rpm, worst angle error after {worst_angle:.2}°",
+        "dc sag: 5 ms means within 5 % again {:.1} ms after the sag (worst before it {:.1} %), single samples \
+         up to {:.0} % off from 20 ms on; speed after {speed:.1} rpm, worst angle error after {angle:.2}°",
         last_out * 1e3,
-        worst_before * 100.0
+        before * 100.0,
+        sampled_after * 100.0
     );
-    // What the sensorless drive does today (measured: no fault, the angle within 1.2°, 3946 rpm): it
-    // rides through the sag holding the rotor's angle and weakens the field enough to keep the speed
-    // within 2 %. Its currents are not yet those of the sensored controller (within 5 % again 1.2 ms after
-    // the same step, without dead time or sensor noise): here the field-weakening reference swings for
-    // about 280 ms (`docs/control.md`, field weakening's limits), although the angle it is given is right to a degree.
-    assert!(worst_angle < 3.0, "{worst_angle}°");
-    assert!((speed - 4000.0).abs() < 80.0, "{speed} rpm");
+    assert!(before < 0.05, "{before}");
+    assert!(last_out <= 0.02, "{} ms", last_out * 1e3);
+    assert!((speed - 4000.0).abs() < 5.0, "{speed} rpm");
+    assert!(angle < 1.0, "{angle}°");
+}
+
+/// The same runs with the constant `Ld` of the nameplate: the estimator reads the rise of the
+/// incremental inductance under the demagnetising current as a speed error, the speed loop answers with
+/// more field weakening, and the drive never settles after the sag; on the way to 8000 rpm it loses the
+/// rotor (the divergence monitor stops it).
+#[test]
+fn with_the_constant_ld_the_estimate_and_the_field_weakening_feed_each_other() {
+    let (t, sag) = dc_sag(false);
+    let late: Vec<&Record> = between(&t.records, sag + 0.1, sag + 0.3).collect();
+    let (lo, hi) = late
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| (l.min(r.i_d_ref), h.max(r.i_d_ref)));
+    let speed_error = late.iter().map(|r| (r.speed_hat_rpm - r.speed_rpm).abs()).fold(0.0, f64::max);
+    println!(
+        "constant Ld, dc sag: id reference between {lo:.2} and {hi:.2} A 0.1–0.3 s after, speed estimate off by up to {speed_error:.1} rpm"
+    );
+    assert!(hi - lo > 5.0 && speed_error > 30.0);
+
+    let t = run(&drive(false), &to_twice_base_speed(0.9)).unwrap();
+    println!("constant Ld, 0 → 8000 rpm at 90 % of rated power: faults {:?}", t.summary.faults);
+    assert!(!t.summary.faults.is_empty());
 }
