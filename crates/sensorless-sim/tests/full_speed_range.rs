@@ -94,3 +94,38 @@ fn creep_under_rated_load_with_wrong_parameters() {
     assert!(worst <= 3.0);
     assert!((mean - 30.0).abs() < 3.0, "{mean} rpm");
 }
+
+/// Through zero speed: the paper's scenario (start, 1000 rpm, rated load at 0.3 s), and a reversal
+/// +1000 → −1000 rpm in 0.3 s under the rated torque of an active load (it pulls the same way on both
+/// sides of zero: the drive motors, then brakes against it), through both hand-overs. With the
+/// estimator's parameters right: with `Rs` 30 % high and `ψf` 10 % low the EKF's model error above
+/// the injection's band trips the divergence monitor in both (the adaptive estimation's to solve, see
+/// `docs/low-speed.md`).
+#[test]
+fn through_zero_speed_under_rated_load() {
+    let mismatch = sensorless_sim::Mismatch::NONE;
+    let mut paper = Scenario::paper();
+    paper.mismatch = mismatch;
+    let mut reversal = Scenario::reversal();
+    reversal.duration = 1.4;
+    reversal.speed_profile = vec![(0.0, 0.0), (0.3, 1000.0), (0.6, 1000.0), (0.9, -1000.0)];
+    reversal.load_profile = vec![(0.35, pmsm_model::mechanics::Load::constant(3.3))];
+    reversal.steady_window = Some((1.15, 1.35));
+    reversal.mismatch = mismatch;
+    for sc in [reversal, paper] {
+        let t = run(&drive(), &sc).unwrap();
+        report(&sc.name, &t);
+        let s = &t.summary;
+        assert!(s.faults.is_empty(), "{}: {:?}", sc.name, s.faults);
+        assert_eq!(s.final_phase, PhaseKind::Run, "{}", sc.name);
+        let t0 = s.run_start.unwrap();
+        let slow = between(&t.records, t0, f64::INFINITY)
+            .filter(|r| r.speed_rpm.abs() < 100.0)
+            .map(|r| r.angle_error.abs().to_degrees())
+            .fold(0.0, f64::max);
+        let end = t.records.last().unwrap();
+        println!("{}: worst below 100 rpm {slow:.2}°, end {:.1} rpm", sc.name, end.speed_rpm);
+        assert!(slow <= 10.0, "{}: {slow}°", sc.name);
+        assert!((end.speed_rpm - end.speed_ref_rpm).abs() < 30.0, "{}: {} rpm", sc.name, end.speed_rpm);
+    }
+}
