@@ -3,16 +3,18 @@
 //! figures (PNG and SVG) and a JSON summary; `gallery` renders every scenario's figure for the docs.
 //!
 //! The contract scripts rely on (see `README.md`): standard output carries only the command's result
-//! (the JSON summary of `run` and `detect`, the TOML of `config`, the table of `tables`); everything else
-//! goes to standard error. Exit code 0: done, and for `run` the drive ends in closed-loop control; 2:
-//! the results are written but the drive ends in a fault or never started (`run`), or a detection
-//! failed (`detect`); 1: bad input, configuration or I/O, and nothing is written.
+//! (the JSON summary of `run`, `detect` and `montecarlo`, the TOML of `config`, the table of `tables`);
+//! everything else goes to standard error. Exit code 0: done, and for `run` the drive ends in closed-loop
+//! control; 2: the results are written but the drive ends in a fault or never started (`run`, or one of
+//! the runs of `montecarlo`), or a detection failed (`detect`); 1: bad input, configuration or I/O, and
+//! nothing is written.
 
 mod config;
 mod detect;
 mod figures;
 mod gallery;
 mod keys;
+mod montecarlo;
 mod output;
 #[cfg(test)]
 mod props;
@@ -92,6 +94,10 @@ enum Command {
         #[arg(long, default_value = "docs/gallery.md")]
         out: PathBuf,
     },
+    /// Run a scenario over many seeds of the sensor noise (and, with `--grid mismatch`, over a grid of
+    /// the estimator's Rs and ψf errors) on all cores. Prints the JSON summary; exit code 2 when some
+    /// run does not end in closed-loop control.
+    Montecarlo(montecarlo::Args),
     /// Print the verified detection table (θ modulo 180° in 15° sectors).
     Tables,
     /// Print the effective configuration as TOML: every key with the value in force, the `[derived]`
@@ -201,6 +207,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             println!("{}", json(&summary)?);
             Ok(ExitCode::SUCCESS)
         }
+        Command::Montecarlo(args) => montecarlo::main(path, args),
         Command::Tables => {
             print!("{}", detect::table_markdown());
             Ok(ExitCode::SUCCESS)

@@ -20,6 +20,8 @@ pub(crate) const MAX_RUN_SUBSTEPS: f64 = 2e8;
 pub(crate) const MAX_SWEEP_SUBSTEPS: f64 = 1e9;
 /// Most pulse tests of a detector sweep.
 pub(crate) const MAX_DETECTOR_TESTS: f64 = 1e5;
+/// Most runs of a Monte Carlo campaign (`montecarlo`): one row each is kept, and each is a whole run.
+pub(crate) const MAX_CAMPAIGN_RUNS: f64 = 1e4;
 
 /// The step of the simulated probe's decay regulator (`pulse_position::sim::SimProbe`, 1 µs).
 const DECAY_STEP: f64 = 1e-6;
@@ -139,6 +141,34 @@ pub(crate) fn sweep(tests: f64, plants: f64, detector: &DetectorConfig<f64>, h: 
         control_periods: 0,
         records: tests as u64,
         detector_tests: tests as u64,
+        plant_substeps: total as u64,
+    })
+}
+
+/// The work of a Monte Carlo campaign of `runs` runs of the work `per_run` each (`run`'s estimate of
+/// the scenario, which neither the seed nor the estimator's parameter errors change), or why it is
+/// refused. Its sub-steps are bounded as a sweep's: they are spread over the cores alike.
+pub(crate) fn campaign(runs: f64, per_run: &Work) -> Result<Work, String> {
+    if !(runs <= MAX_CAMPAIGN_RUNS) {
+        return Err(format!(
+            "the campaign needs {runs:.0} runs, more than the limit of {MAX_CAMPAIGN_RUNS:.0e}; lower --seeds \
+             or give fewer --rs or --psi-f factors"
+        ));
+    }
+    let total = runs * per_run.plant_substeps as f64;
+    if !(total <= MAX_SWEEP_SUBSTEPS) {
+        return Err(format!(
+            "the campaign needs up to {total:.3e} plant sub-steps ({runs:.0} runs of up to {:.3e}), more than \
+             the limit of {MAX_SWEEP_SUBSTEPS:.0e}; lower --seeds, give fewer --rs or --psi-f factors, or \
+             shorten `scenario.duration`",
+            per_run.plant_substeps as f64
+        ));
+    }
+    let times = |n: u64| (n as f64 * runs) as u64;
+    Ok(Work {
+        control_periods: times(per_run.control_periods),
+        records: runs as u64,
+        detector_tests: times(per_run.detector_tests),
         plant_substeps: total as u64,
     })
 }

@@ -14,6 +14,7 @@
 //! are decimated to a few thousand points per line by keeping each bucket's extremes, so spikes survive.
 
 pub(crate) mod detect;
+pub(crate) mod montecarlo;
 pub(crate) mod run;
 
 use plotters::chart::MeshStyle;

@@ -1,0 +1,214 @@
+//! `sensorless montecarlo` end to end: one JSON document on standard output whose statistics are those
+//! of the CSV rows, the grid's cells in order, the same output for the same seeds whatever the threads,
+//! exit code 2 when runs fault, and the work bounded before anything runs.
+
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Output;
+
+mod common;
+
+use common::{scratch, sensorless};
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn json(o: &Output) -> Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!("stdout is not one JSON document ({e}):\n{}", String::from_utf8_lossy(&o.stdout))
+    })
+}
+
+/// A CSV file of the program (no quoting: none of its fields holds a comma) as rows of named fields.
+fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    lines
+        .map(|l| {
+            let fields: Vec<&str> = l.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "{l}");
+            header.iter().zip(fields).map(|(h, f)| (h.to_string(), f.to_string())).collect()
+        })
+        .collect()
+}
+
+const FIGURES: [&str; 5] = [
+    "angle_error_mean_deg",
+    "angle_error_std_deg",
+    "mean_abs_plus_2sigma_deg",
+    "worst_angle_error_deg",
+    "speed_error_rms_rpm",
+];
+
+/// Count, mean, largest |value| and 95th percentile of |value| (nearest rank) of `values`.
+fn stats(values: &[f64]) -> (usize, Option<f64>, Option<f64>, Option<f64>) {
+    if values.is_empty() {
+        return (0, None, None, None);
+    }
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let mut abs: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let rank = ((0.95 * n as f64).ceil() as usize).clamp(1, n);
+    (n, Some(mean), Some(abs[n - 1]), Some(abs[rank - 1]))
+}
+
+fn close(a: Option<f64>, b: Option<f64>, what: &str) {
+    match (a, b) {
+        (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-12 * (1.0 + a.abs()), "{what}: {a} != {b}"),
+        (None, None) => {}
+        _ => panic!("{what}: {a:?} != {b:?}"),
+    }
+}
+
+/// Every cell of the summary (and its row of `cells.csv`) holds the statistics of its rows of
+/// `runs.csv`; returns the number of cells.
+fn check_statistics(out: &Path, s: &Value) -> usize {
+    let runs = csv(&out.join("runs.csv"));
+    let table = csv(&out.join("cells.csv"));
+    let cells = s["cells"].as_array().unwrap();
+    assert_eq!(table.len(), cells.len());
+    assert_eq!(runs.len() as u64, s["runs"].as_u64().unwrap());
+    for (k, (cell, row)) in cells.iter().zip(&table).enumerate() {
+        let mine: Vec<_> = runs.iter().filter(|r| r["cell"] == k.to_string()).collect();
+        assert_eq!(cell["cell"], k);
+        assert_eq!(cell["runs"].as_u64().unwrap() as usize, mine.len());
+        assert_eq!(row["runs"], mine.len().to_string());
+        for r in &mine {
+            assert_eq!(r["rs"].parse::<f64>().unwrap(), cell["rs"].as_f64().unwrap());
+            assert_eq!(r["psi_f"].parse::<f64>().unwrap(), cell["psi_f"].as_f64().unwrap());
+        }
+        let count = |f: &dyn Fn(&BTreeMap<String, String>) -> bool| mine.iter().filter(|r| f(r)).count();
+        let faulted = count(&|r| r["faults"] != "0");
+        let not_started = count(&|r| r["started"] == "false");
+        let not_running = count(&|r| r["outcome"] != "running");
+        assert_eq!(cell["faulted"], faulted);
+        assert_eq!(cell["not_started"], not_started);
+        assert_eq!(cell["not_running"], not_running);
+        assert_eq!(row["faulted"], faulted.to_string());
+        for f in FIGURES {
+            let values: Vec<f64> =
+                mine.iter().filter(|r| !r[f].is_empty()).map(|r| r[f].parse().unwrap()).collect();
+            let (n, mean, worst, p95) = stats(&values);
+            let j = &cell[f];
+            assert_eq!(j["count"].as_u64().unwrap() as usize, n, "{f}");
+            close(j["mean"].as_f64(), mean, f);
+            close(j["worst"].as_f64(), worst, f);
+            close(j["p95"].as_f64(), p95, f);
+            let table = |stat: &str| row[&format!("{f}_{stat}")].parse::<f64>().ok();
+            close(table("mean"), mean, f);
+            close(table("worst"), worst, f);
+            close(table("p95"), p95, f);
+        }
+    }
+    cells.len()
+}
+
+#[test]
+fn seeds_give_one_json_document_whose_statistics_are_the_csv_rows() {
+    let dir = scratch("montecarlo-seeds");
+    let out = dir.join("out");
+    let o =
+        sensorless(&["montecarlo", "--scenario", "paper", "--seeds", "3", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = json(&o);
+    assert_eq!(s["program"], "sensorless-cli");
+    assert_eq!(s["scenario"], "paper");
+    assert_eq!(s["seeds"]["first"], 1);
+    assert_eq!(s["seeds"]["count"], 3);
+    assert!(s["grid"].is_null());
+    assert_eq!(
+        (s["runs"].as_u64(), s["faulted"].as_u64(), s["not_started"].as_u64()),
+        (Some(3), Some(0), Some(0))
+    );
+    assert_eq!(s["configuration"]["scenario"]["preset"], "paper");
+    assert_eq!(s["work"]["records"], 3);
+    assert_eq!(check_statistics(&out, &s), 1);
+    let runs = csv(&out.join("runs.csv"));
+    let seeds: Vec<&str> = runs.iter().map(|r| r["seed"].as_str()).collect();
+    assert_eq!(seeds, ["1", "2", "3"]);
+    // The paper's drive holds its angle: well within a degree at steady state, every seed.
+    let steady = &s["cells"][0]["mean_abs_plus_2sigma_deg"];
+    assert_eq!(steady["count"], 3);
+    assert!(steady["worst"].as_f64().unwrap() < 1.0, "{steady}");
+    let png = std::fs::read(out.join("montecarlo.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
+    assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("<svg"));
+    assert_eq!(std::fs::read(out.join("montecarlo_summary.json")).unwrap(), o.stdout.trim_ascii_end());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
+    let dir = scratch("montecarlo-grid");
+    let run = |name: &str, threads: &str| {
+        let out = dir.join(name);
+        let o = sensorless(&[
+            "montecarlo",
+            "--seeds",
+            "2",
+            "--grid",
+            "mismatch",
+            "--rs",
+            "1.0,1.5",
+            "--psi-f",
+            "1.0,1.05",
+            "--threads",
+            threads,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        (out, o)
+    };
+    let (out, o) = run("a", "2");
+    // An estimator's Rs 50 % high faults the drive: the outputs are written, the exit code says so.
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let s = json(&o);
+    assert_eq!(s["grid"]["kind"], "mismatch");
+    assert_eq!(s["grid"]["rs"], serde_json::json!([1.0, 1.5]));
+    assert_eq!(s["grid"]["psi_f"], serde_json::json!([1.0, 1.05]));
+    assert_eq!(check_statistics(&out, &s), 4);
+    let cells = s["cells"].as_array().unwrap();
+    let at: Vec<(f64, f64)> =
+        cells.iter().map(|c| (c["rs"].as_f64().unwrap(), c["psi_f"].as_f64().unwrap())).collect();
+    assert_eq!(at, [(1.0, 1.0), (1.0, 1.05), (1.5, 1.0), (1.5, 1.05)]);
+    assert_eq!(cells[0]["faulted"], 0);
+    assert!(cells[2]["faulted"].as_u64().unwrap() > 0, "{}", cells[2]);
+    assert!(s["not_running"].as_u64().unwrap() > 0);
+    assert!(stderr(&o).contains("do not end in closed-loop control"), "{}", stderr(&o));
+
+    let (again, o2) = run("b", "1");
+    assert_eq!(o2.status.code(), Some(2), "{}", stderr(&o2));
+    assert_eq!(o.stdout, o2.stdout, "the same seeds give the same summary");
+    for f in ["runs.csv", "cells.csv", "montecarlo.svg", "montecarlo.png", "montecarlo_summary.json"] {
+        assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(again.join(f)).unwrap(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_grids_and_too_much_work_are_refused_before_anything_runs() {
+    let dir = scratch("montecarlo-refused");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (&["--seeds", "10000", "--grid", "mismatch"], "limit"),
+        (&["--grid", "mismatch", "--rs", "0"], "--rs = 0"),
+        (&["--grid", "mismatch", "--psi-f", "1,1"], "given twice"),
+        (&["--rs", "1.1"], "--grid"),
+        (&["--seeds", "0"], "--seeds"),
+    ];
+    for (args, message) in cases {
+        let mut all = vec!["montecarlo", "--out", o];
+        all.extend_from_slice(args);
+        let r = sensorless(&all);
+        assert_eq!(r.status.code(), Some(1), "{args:?}: {}", stderr(&r));
+        assert!(r.stdout.is_empty(), "{args:?}");
+        assert!(stderr(&r).contains(message), "{args:?}: {}", stderr(&r));
+        assert!(!out.exists(), "{args:?}: nothing is written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
