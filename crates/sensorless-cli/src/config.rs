@@ -772,7 +772,12 @@ impl Config {
     /// The scenario: the preset with the file's overrides.
     fn scenario(&self) -> Result<Scenario, ConfigError> {
         let sc = &self.scenario;
-        let mut s = sc.preset.scenario().map_err(|e| self.rejected_sim(e))?;
+        let m = &self.motor;
+        let mut s = sc.preset.scenario().map_err(|e| self.rejected_sim(e))?.for_motor(
+            m.rated_torque,
+            m.max_speed_rpm,
+            m.max_phase_current,
+        );
         if let Some(d) = sc.duration {
             s.duration = d;
         }

@@ -262,6 +262,43 @@ fn the_config_output_reads_back_as_the_same_configuration() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A preset on another motor means the same thing for it: speeds scaled to its maximum speed, loads to
+/// its rated torque (the paper's 1000 rpm and 3.3 N m become 750 rpm and 1.3 N m on a 3000 rpm, 1.3 N m
+/// motor); the printed configuration holds the scaled values, and reads back as the same run.
+#[test]
+fn presets_are_scaled_to_the_configured_motor() {
+    let dir = scratch("scaled");
+    let text = "[motor]
+pole_pairs = 4
+stator_resistance = 0.9
+ld = 0.0032
+lq = 0.0048
+                max_phase_current = 10.0
+rated_torque = 1.3
+max_speed_rpm = 3000.0
+                torque_constant = 0.35
+inertia = 0.0006
+friction = 0.0002
+                [inverter]
+dc_voltage = 150.0
+pwm_frequency = 10000.0
+[scenario]
+preset = \"paper\"
+";
+    let file = config_file(&dir, text);
+    let o = sensorless(&["--config", &file, "config"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let printed = String::from_utf8(o.stdout).unwrap();
+    assert!(printed.contains("750.0]") && printed.contains("1.3"), "{printed}");
+    let o = sensorless(&["--config", &file, "run", "--out", dir.join("run").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = json(&o);
+    let speed = s["speed_mean_rpm"].as_f64().unwrap();
+    println!("the paper's scenario on a 400 W motor: {speed:.1} rpm, faults {}", s["faults"]);
+    assert!((speed - 750.0).abs() < 5.0, "{speed} rpm");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn detect_sweeps_and_reports() {
     let dir = scratch("detect");

@@ -359,6 +359,43 @@ impl Scenario {
         s
     }
 
+    /// The scenario written for the built-in motor, carried over to a motor of `rated_torque` (N m),
+    /// `max_speed_rpm` and `max_phase_current` (A): every speed (profile, initial speed) scaled by the
+    /// ratio of the maximum speeds, every load torque by the ratio of the rated torques (a viscous
+    /// coefficient by both), a sensor glitch by the ratio of the current limits, so that "rated load at
+    /// 1000 rpm" means a quarter of that motor's speed at its rated torque. The built-in motor's own
+    /// values leave the scenario as it is, to the bit; DC-link voltages are not scaled.
+    ///
+    /// ```
+    /// use sensorless_sim::Scenario;
+    /// let paper = Scenario::paper();
+    /// assert_eq!(paper.clone().for_motor(3.3, 4000.0, 15.0), paper);
+    /// let small = paper.for_motor(1.3, 3000.0, 10.0);
+    /// assert_eq!(small.speed_profile.last().unwrap().1, 750.0);
+    /// assert!((small.load_profile[0].1.constant - 1.3).abs() < 1e-12);
+    /// ```
+    #[must_use]
+    pub fn for_motor(mut self, rated_torque: f64, max_speed_rpm: f64, max_phase_current: f64) -> Self {
+        let speed = max_speed_rpm / TABLE_III.max_speed_rpm;
+        let torque = rated_torque / RATED_TORQUE;
+        let current = max_phase_current / TABLE_III.max_phase_current;
+        // Multiplying by exactly 1 changes nothing: the built-in motor's scenario stays bit for bit.
+        self.initial_speed_rpm *= speed;
+        for p in &mut self.speed_profile {
+            p.1 *= speed;
+        }
+        for (_, l) in &mut self.load_profile {
+            l.constant *= torque;
+            l.viscous *= torque / speed;
+        }
+        for (_, i) in &mut self.injections {
+            if let Injection::SensorGlitch { current: c } = i {
+                *c *= current;
+            }
+        }
+        self
+    }
+
     /// A preset by name (see [`Scenario::PRESETS`]).
     ///
     /// ```
