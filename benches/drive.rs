@@ -9,6 +9,8 @@
 //!   it (`exact`: the closed-form solution over the sample, the default, with its exact Jacobian), the
 //!   previous default (`rk4x2`: RK4 with 2 sub-steps, Jacobian of that map) and the forward-Euler
 //!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
+//! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs` and `ψf` as states) through the estimator
+//!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM. Target:
 //!   ≤ 250 ns (f64).
@@ -30,8 +32,10 @@ use foc_controller::FocConfig;
 use nalgebra::SVector;
 use pmsm_model::frames::AlphaBeta;
 use pmsm_model::params::MotorParams;
+use sensorless_drive::adaptive::{AdaptiveEstimator, AdaptiveSettings};
 use sensorless_drive::{
-    Discretisation, Drive, DriveSettings, EkfTuning, MotorModel, PhaseKind, PmsmModel, Sample, Scalar,
+    Discretisation, Drive, DriveSettings, EkfTuning, Estimator, EstimatorInput, MotorModel, PhaseKind,
+    PmsmModel, Sample, Scalar, Seed,
 };
 use sensorless_sim::{Record, Scenario, SimConfig, run};
 
@@ -82,6 +86,48 @@ impl<T: Scalar> Replay<T> {
             let _ = black_box(f.predict(&self.model, &self.u[i], dt));
         }
         black_box(f.state());
+    }
+}
+
+/// The adaptive estimator (6 states, `Rs` and `ψf` learned) through the estimator seam, on the same
+/// recording: one update plus one prediction per step, its gating and bounds included.
+struct AdaptiveReplay {
+    inputs: Vec<EstimatorInput<f64>>,
+    estimator: AdaptiveEstimator<f64>,
+}
+
+impl AdaptiveReplay {
+    fn new(records: &[Record]) -> Self {
+        let s = DriveSettings::<f64>::chbeb2009();
+        let mut estimator =
+            AdaptiveEstimator::new(&s.motor, s.ekf, AdaptiveSettings::chbeb2009()).expect("valid estimator");
+        let r0 = &records[0];
+        let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
+        estimator
+            .seed(Seed { angle: r0.theta, omega, sigma: 0.01, speed_sigma: Some(1.0), currents: None })
+            .expect("a valid seed");
+        let inputs = records
+            .iter()
+            .map(|r| EstimatorInput {
+                i_ab: AlphaBeta::new(r.i_alpha_meas, r.i_beta_meas),
+                v_ab: Some(AlphaBeta::new(r.v_alpha, r.v_beta)),
+                dt: TS,
+            })
+            .collect();
+        Self { inputs, estimator }
+    }
+
+    /// Runs `n` steps, restarting the replay (and the estimator) at the end of the recording.
+    fn run(&self, n: u64) {
+        let mut e = self.estimator.clone();
+        for k in 0..n as usize {
+            let i = k % self.inputs.len();
+            if i == 0 {
+                e = self.estimator.clone();
+            }
+            let _ = black_box(e.update(&self.inputs[i]));
+        }
+        black_box(e.parameters());
     }
 }
 
@@ -166,7 +212,7 @@ type Case<'a> = (String, Box<dyn Fn(u64) + 'a>, Option<f64>);
 type EkfReplays = Vec<(&'static str, Replay<f64>, Replay<f32>)>;
 
 /// The recorded inputs, ready to replay in every row.
-fn setup() -> (EkfReplays, (ControlReplay<f64>, ControlReplay<f32>)) {
+fn setup() -> (EkfReplays, AdaptiveReplay, (ControlReplay<f64>, ControlReplay<f32>)) {
     let rec = recording();
     let ekf = [
         ("exact", Discretisation::Exact),
@@ -176,10 +222,14 @@ fn setup() -> (EkfReplays, (ControlReplay<f64>, ControlReplay<f32>)) {
     .into_iter()
     .map(|(name, d)| (name, Replay::new(&rec, d), Replay::new(&rec, d)))
     .collect();
-    (ekf, (ControlReplay::new(&rec), ControlReplay::new(&rec)))
+    (ekf, AdaptiveReplay::new(&rec), (ControlReplay::new(&rec), ControlReplay::new(&rec)))
 }
 
-fn cases<'a>(ekf: &'a EkfReplays, control: &'a (ControlReplay<f64>, ControlReplay<f32>)) -> Vec<Case<'a>> {
+fn cases<'a>(
+    ekf: &'a EkfReplays,
+    adaptive: &'a AdaptiveReplay,
+    control: &'a (ControlReplay<f64>, ControlReplay<f32>),
+) -> Vec<Case<'a>> {
     let mut rows: Vec<Case<'a>> = Vec::new();
     for (name, r64, _) in ekf {
         let target = (*name == "exact").then_some(160.0);
@@ -188,14 +238,15 @@ fn cases<'a>(ekf: &'a EkfReplays, control: &'a (ControlReplay<f64>, ControlRepla
     for (name, _, r32) in ekf {
         rows.push((format!("ekf_step/f32/{name}"), Box::new(|n| r32.run(n)), None));
     }
+    rows.push(("adaptive_step/f64".into(), Box::new(|n| adaptive.run(n)), Some(250.0)));
     rows.push(("control_step/f64".into(), Box::new(|n| control.0.run(n)), Some(250.0)));
     rows.push(("control_step/f32".into(), Box::new(|n| control.1.run(n)), None));
     rows
 }
 
 fn benches(c: &mut Criterion) {
-    let (ekf, control) = setup();
-    let rows = cases(&ekf, &control);
+    let (ekf, adaptive, control) = setup();
+    let rows = cases(&ekf, &adaptive, &control);
     let mut g = c.benchmark_group("drive");
     for (name, run, _) in &rows {
         g.bench_function(name, |b| b.iter_custom(|n| time(n, run)));
@@ -225,8 +276,8 @@ fn counted(run: &dyn Fn(u64)) {
 
 fn main() {
     if let Ok(filter) = std::env::var("DRIVE_BENCH_COUNT") {
-        let (ekf, control) = setup();
-        for (name, run, _) in cases(&ekf, &control).iter().filter(|r| r.0.contains(&filter)) {
+        let (ekf, adaptive, control) = setup();
+        for (name, run, _) in cases(&ekf, &adaptive, &control).iter().filter(|r| r.0.contains(&filter)) {
             counted(run);
             println!("counted {COUNT_STEPS} steps of drive/{name}");
         }

@@ -16,6 +16,7 @@ use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
+use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::model::Discretisation;
 use sensorless_drive::{CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
 use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
@@ -315,6 +316,7 @@ pub(crate) struct EkfSection {
     pub(crate) p0_current: Option<f64>,
     pub(crate) p0_speed: Option<f64>,
     pub(crate) min_seed_sigma_deg: Option<f64>,
+    pub(crate) adaptive: Option<bool>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -726,6 +728,9 @@ impl Config {
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
         drive.dead_time_compensation = (c.dead_time_band > 0.0).then_some(c.dead_time_band);
         drive.injection = injection;
+        drive.adaptive = self.ekf.adaptive.unwrap_or(false).then(|| {
+            AdaptiveSettings::fitted(&drive.motor, self.motor.max_speed_rpm, self.motor.max_phase_current)
+        });
         let built_in = MonitorConfig::<f64>::chbeb2009();
         let link =
             |stated: Option<f64>, built: f64| stated.unwrap_or(built / TABLE_III.dc_voltage * inv.dc_voltage);
@@ -840,6 +845,7 @@ impl Config {
                 p0_speed: Some(t.p0_speed),
                 // The file's degrees as written, so that reading the output back gives the same radians.
                 min_seed_sigma_deg: Some(e.min_seed_sigma_deg.unwrap_or(t.min_seed_sigma.to_degrees())),
+                adaptive: Some(drive.adaptive.is_some()),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,

@@ -43,6 +43,7 @@
 //! ```
 #![cfg_attr(not(feature = "std"), no_std)]
 
+pub mod adaptive;
 pub mod board;
 pub mod commission;
 pub mod drive;

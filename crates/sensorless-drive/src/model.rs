@@ -423,6 +423,13 @@ impl<T: Real> PmsmModel<T> {
         }
     }
 
+    /// This model with the resistance `rs` and the magnet flux `psi_f` in place of its own (the adaptive
+    /// estimator's per-sample model; a d-axis curve is not carried over).
+    #[inline]
+    pub(crate) fn with_resistance_and_flux(&self, rs: T, psi_f: T) -> Self {
+        Self::of(rs, self.ld, self.lq, psi_f, self.discretisation, None)
+    }
+
     /// The model with the d-axis flux `ψd(id)` of `curve` in place of `Ld id + ψf`: before each
     /// prediction ([`MotorModel::schedule`]) the model takes the curve's tangent at the estimated d
     /// current, `Ld = ∂ψd/∂id` there and `ψf` the tangent's intercept, whenever that current has moved

@@ -14,6 +14,7 @@ use pmsm_model::inverter::PwmMode;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, Saliency};
+use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::{
     CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig,
     RestartPolicy, SensorSettings,
@@ -124,6 +125,9 @@ pub struct SimConfig {
     pub catch: Option<CatchSettings<f64>>,
     /// Saliency tracking by injection at low speed (`None`: the EKF at every speed).
     pub injection: Option<InjectionSettings<f64>>,
+    /// The estimator that also learns `Rs` and `ψf` (`sensorless_drive::adaptive`) in place of the
+    /// 4-state EKF (`None`, the default).
+    pub adaptive: Option<AdaptiveSettings<f64>>,
     /// How many times a fault may restart the detection (0: a fault ends the run's control).
     pub max_restarts: u32,
     /// Time spent in the fault state, at zero voltage, before a restart (s).
@@ -160,6 +164,7 @@ impl SimConfig {
             seed: 1,
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
+            adaptive: None,
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
         }

@@ -19,7 +19,10 @@ use pmsm_model::params::MotorParams;
 use pmsm_model::sensor::CurrentSensor;
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::motion::Motion;
-use sensorless_drive::{Command, DefaultEstimator, Drive, EkfEstimator, Estimator, Event, Output, PhaseKind};
+use sensorless_drive::adaptive::AdaptiveEstimator;
+use sensorless_drive::{
+    Command, DefaultEstimator, Drive, DriveSettings, EkfEstimator, Estimator, Event, Output, PhaseKind,
+};
 
 use crate::board::SimBoard;
 use crate::config::{CurrentLoop, Magnetics, SimConfig};
@@ -51,7 +54,28 @@ pub fn run(config: &SimConfig, scenario: &Scenario) -> Result<Trace, SimError> {
     if scenario.ekf_alone {
         settings.injection = None;
     }
-    let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+    match config.adaptive {
+        None => {
+            let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+            with_estimator(config, scenario, settings, estimator)
+        }
+        Some(a) => {
+            let estimator = AdaptiveEstimator::new(&settings.motor, settings.ekf, a)?;
+            with_estimator(config, scenario, settings, estimator)
+        }
+    }
+}
+
+/// [`run`] with `estimator`, on the current controller `config` names.
+fn with_estimator<E>(
+    config: &SimConfig,
+    scenario: &Scenario,
+    settings: DriveSettings<f64>,
+    estimator: E,
+) -> Result<Trace, SimError>
+where
+    E: Estimator<f64>,
+{
     match config.current_loop {
         CurrentLoop::DqPi => {
             let foc = FocController::new(settings.foc).map_err(|e| ConfigError::from(e).within("foc"))?;

@@ -1,0 +1,404 @@
+//! An EKF that estimates the stator resistance and the magnet flux alongside the currents, the speed
+//! and the angle: six states `[iα, iβ, ω, θ, Rs, ψf]`, the two parameters random walks, each let move
+//! only where the measurements can tell it from the other.
+//!
+//! **What is observable where.** In steady state the q-axis voltage is `vq = Rs iq + ω (Ld id + ψf)`:
+//! one equation for two unknowns, so `Rs` and `ψf` cannot both be estimated at one operating point. The
+//! resistance's share `Rs iq` dominates at low speed and needs current; the flux's `ω ψf` dominates at
+//! speed. So `Rs` adapts below [`AdaptiveSettings::split_speed`] when the current exceeds
+//! [`AdaptiveSettings::min_current`], and `ψf` above that speed; the other is held (its process noise
+//! zero, so it stays where it is, with no transient at the switch). Each absorbs what the other's error
+//! does to the q-axis voltage at the operating point: the model's voltages, and with them the angle,
+//! are right where the drive runs, even when the two values are not both the motor's.
+//!
+//! [`AdaptiveEstimator`] implements the drive's [`Estimator`] seam; [`Drive::with_parts`] takes it in
+//! place of the 4-state [`EkfEstimator`](crate::EkfEstimator). The parameters it has learned survive
+//! a reseed (a restart after a fault keeps them).
+//!
+//! [`Drive::with_parts`]: crate::Drive::with_parts
+
+use ekf::{Ekf, MeasurementModel, ProcessModel};
+use nalgebra::{SMatrix, SVector};
+use num_traits::Float;
+use pmsm_model::FieldError;
+use pmsm_model::params::MotorParams;
+
+use crate::DriveError;
+use crate::estimator::{EkfEstimatorError, Estimate, Estimator, EstimatorInput, Seed};
+use crate::model::{EkfTuning, PmsmModel, Scalar};
+
+/// How the parameters adapt (variances per sample, speeds electrical).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSettings<T> {
+    /// Random walk of `Rs` per sample while it adapts (Ω²).
+    pub q_rs: T,
+    /// Random walk of `ψf` per sample while it adapts (Wb²).
+    pub q_psi_f: T,
+    /// Initial variance of `Rs` (Ω²): how far the nameplate may be off.
+    pub p0_rs: T,
+    /// Initial variance of `ψf` (Wb²).
+    pub p0_psi_f: T,
+    /// Speed (rad/s) below which `Rs` adapts and above which `ψf` does, with a ±10 % band of hysteresis.
+    pub split_speed: T,
+    /// Current amplitude (A) below which `Rs` is held (there is no `Rs i` to see).
+    pub min_current: T,
+    /// The range the estimates are kept in, as factors of the nameplate values: `(low, high)`.
+    pub bounds: (T, T),
+}
+
+impl<T: Scalar> AdaptiveSettings<T> {
+    /// Settings for a motor of nameplate `motor`, maximum speed `max_speed_rpm` and current limit
+    /// `max_current` (A), sampled at 500 µs: `Rs` known to ±35 %, `ψf` to ±16 % (one standard
+    /// deviation); random walks of 0.36 % of `Rs` and 0.016 % of `ψf` per sample, which let `Rs` settle
+    /// in some 0.1 s and `ψf` in about 1 s; the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
+    /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
+    /// within ×0.5…×2.
+    pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T) -> Self {
+        let (rs, psi) = (motor.rs(), motor.psi_f());
+        let sq = |v: T| v * v;
+        let omega_max = max_speed_rpm * T::of(core::f64::consts::PI / 30.0) * motor.np();
+        Self {
+            q_rs: sq(T::of(0.005 / 1.4) * rs),
+            q_psi_f: sq(T::of(1e-5 / 0.061_466_666_666_666_67) * psi),
+            p0_rs: sq(T::of(0.5 / 1.4) * rs),
+            p0_psi_f: sq(T::of(0.01 / 0.061_466_666_666_666_67) * psi),
+            split_speed: T::of(0.3) * omega_max,
+            min_current: max_current / T::of(15.0),
+            bounds: (T::of(0.5), T::of(2.0)),
+        }
+    }
+
+    /// [`AdaptiveSettings::fitted`] to the built-in motor (4000 rpm, 15 A): `Rs` within 0.5 Ω, `ψf`
+    /// within 10 mWb, the split at 628 rad/s, `Rs` held below 1 A.
+    pub fn chbeb2009() -> Self {
+        Self::fitted(&MotorParams::chbeb2009(), T::of(4000.0), T::of(15.0))
+    }
+
+    /// Checks every setting; the error names the field.
+    ///
+    /// # Errors
+    /// A [`FieldError`] for a negative or non-finite variance, a non-positive speed or current, or
+    /// bounds that do not contain 1.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        use pmsm_model::error::{non_negative, positive};
+        non_negative("q_rs", self.q_rs)?;
+        non_negative("q_psi_f", self.q_psi_f)?;
+        positive("p0_rs", self.p0_rs)?;
+        positive("p0_psi_f", self.p0_psi_f)?;
+        positive("split_speed", self.split_speed)?;
+        positive("min_current", self.min_current)?;
+        let (lo, hi) = self.bounds;
+        if !(lo > T::zero() && lo <= T::one()) {
+            return Err(FieldError::new("bounds.low", lo.to_f64(), "in (0, 1]"));
+        }
+        if !(hi >= T::one() && Float::is_finite(hi)) {
+            return Err(FieldError::new("bounds.high", hi.to_f64(), "finite and >= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The six-state model: the drive's 4-state model with `Rs` and `ψf` taken from the state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdaptiveModel<T: Copy> {
+    nominal: PmsmModel<T>,
+}
+
+impl<T: Scalar> AdaptiveModel<T> {
+    /// The 4-state model at the state's `Rs` and `ψf`.
+    #[inline]
+    fn at(&self, x: &SVector<T, 6>) -> PmsmModel<T> {
+        self.nominal.with_resistance_and_flux(x[4], x[5])
+    }
+}
+
+fn head<T: Scalar>(x: &SVector<T, 6>) -> SVector<T, 4> {
+    SVector::<T, 4>::new(x[0], x[1], x[2], x[3])
+}
+
+impl<T: Scalar> ProcessModel<T, 6, 2> for AdaptiveModel<T> {
+    fn predict(&self, x: &SVector<T, 6>, u: &SVector<T, 2>, dt: T) -> SVector<T, 6> {
+        let y = self.at(x).predict(&head(x), u, dt);
+        SVector::<T, 6>::new(y[0], y[1], y[2], y[3], x[4], x[5])
+    }
+
+    fn process_jacobian(&self, x: &SVector<T, 6>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, 6, 6> {
+        self.predict_with_jacobian(x, u, dt).1
+    }
+
+    /// The 4-state block is the model's exact Jacobian; the columns of `Rs` and `ψf` are central
+    /// differences of the map (steps of 1e-6 relative, where the map's round-off is far below them).
+    fn predict_with_jacobian(
+        &self,
+        x: &SVector<T, 6>,
+        u: &SVector<T, 2>,
+        dt: T,
+    ) -> (SVector<T, 6>, SMatrix<T, 6, 6>) {
+        let h4 = head(x);
+        let (y, f) = self.at(x).predict_with_jacobian(&h4, u, dt);
+        let mut jac = SMatrix::<T, 6, 6>::identity();
+        jac.fixed_view_mut::<4, 4>(0, 0).copy_from(&f);
+        for k in 4..6 {
+            let step = T::of(1e-6) * Float::max(Float::abs(x[k]), T::of(1e-3));
+            let (mut up, mut down) = (*x, *x);
+            up[k] += step;
+            down[k] -= step;
+            let (yu, yd) = (self.at(&up).predict(&h4, u, dt), self.at(&down).predict(&h4, u, dt));
+            for r in 0..4 {
+                // The angle wraps at 2π: the difference of the two predictions is taken on the circle.
+                let d = if r == 3 { pmsm_model::frames::wrap_pi(yu[r] - yd[r]) } else { yu[r] - yd[r] };
+                jac[(r, k)] = d / (step + step);
+            }
+        }
+        (SVector::<T, 6>::new(y[0], y[1], y[2], y[3], x[4], x[5]), jac)
+    }
+}
+
+impl<T: Scalar> MeasurementModel<T, 6, 2> for AdaptiveModel<T> {
+    const MEASUREMENT_PATTERN: ekf::Pattern<2, 6> = ekf::Pattern::selection(0);
+
+    fn measure(&self, x: &SVector<T, 6>) -> SVector<T, 2> {
+        SVector::<T, 2>::new(x[0], x[1])
+    }
+
+    fn measurement_jacobian(&self, _x: &SVector<T, 6>) -> SMatrix<T, 2, 6> {
+        let mut h = SMatrix::<T, 2, 6>::zeros();
+        h[(0, 0)] = T::one();
+        h[(1, 1)] = T::one();
+        h
+    }
+}
+
+/// Which parameters adapt now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Gate {
+    rs: bool,
+    psi_f: bool,
+}
+
+/// The sensorless estimator with online `Rs` and `ψf` (see the module documentation).
+///
+/// ```
+/// use sensorless_drive::adaptive::{AdaptiveEstimator, AdaptiveSettings};
+/// use sensorless_drive::{DriveSettings, Estimator};
+///
+/// let s = DriveSettings::<f64>::chbeb2009();
+/// let mut e = AdaptiveEstimator::new(&s.motor, s.ekf, AdaptiveSettings::chbeb2009())?;
+/// assert_eq!(e.parameters(), (s.motor.rs(), s.motor.psi_f()));
+/// # Ok::<(), sensorless_drive::DriveError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct AdaptiveEstimator<T: Scalar> {
+    model: AdaptiveModel<T>,
+    tuning: EkfTuning<T>,
+    settings: AdaptiveSettings<T>,
+    nominal: (T, T),
+    filter: Ekf<T, 6, 2>,
+    gate: Gate,
+    nis: Option<T>,
+}
+
+impl<T: Scalar> AdaptiveEstimator<T> {
+    /// The estimator for `motor` (its nameplate `Rs` and `ψf` are where the estimates start).
+    ///
+    /// # Errors
+    /// `ekf.*` or `adaptive.*` for settings out of range, or a motor the model cannot use.
+    pub fn new(
+        motor: &MotorParams<T>,
+        tuning: EkfTuning<T>,
+        settings: AdaptiveSettings<T>,
+    ) -> Result<Self, DriveError> {
+        tuning.validate().map_err(|e| e.within("ekf"))?;
+        settings.validate().map_err(|e| e.within("adaptive"))?;
+        let nominal = PmsmModel::new(motor, tuning.discretisation).map_err(|e| e.within("ekf"))?;
+        let model = AdaptiveModel { nominal };
+        let gate = Gate { rs: false, psi_f: false };
+        let x0 = SVector::<T, 6>::new(T::zero(), T::zero(), T::zero(), T::zero(), motor.rs(), motor.psi_f());
+        let p0 = Self::covariance(
+            &tuning,
+            &settings,
+            tuning.min_seed_sigma,
+            None,
+            (settings.p0_rs, settings.p0_psi_f),
+        );
+        let filter =
+            Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
+        Ok(Self { model, tuning, settings, nominal: (motor.rs(), motor.psi_f()), filter, gate, nis: None })
+    }
+
+    /// The estimates `(Rs, ψf)` now.
+    pub fn parameters(&self) -> (T, T) {
+        let x = self.filter.state();
+        (x[4], x[5])
+    }
+
+    /// Whether `Rs` and `ψf` adapt at this sample: `(rs, psi_f)`.
+    pub fn adapting(&self) -> (bool, bool) {
+        (self.gate.rs, self.gate.psi_f)
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &Ekf<T, 6, 2> {
+        &self.filter
+    }
+
+    fn process_noise(t: &EkfTuning<T>, s: &AdaptiveSettings<T>, g: Gate) -> SMatrix<T, 6, 6> {
+        let on = |yes: bool, q: T| if yes { q } else { T::zero() };
+        SMatrix::from_diagonal(&SVector::<T, 6>::new(
+            t.q_current,
+            t.q_current,
+            t.q_speed,
+            t.q_angle,
+            on(g.rs, s.q_rs),
+            on(g.psi_f, s.q_psi_f),
+        ))
+    }
+
+    fn covariance(
+        t: &EkfTuning<T>,
+        _s: &AdaptiveSettings<T>,
+        sigma: T,
+        speed_sigma: Option<T>,
+        parameters: (T, T),
+    ) -> SMatrix<T, 6, 6> {
+        let p_speed = speed_sigma.map_or(t.p0_speed, |s| s * s);
+        SMatrix::from_diagonal(&SVector::<T, 6>::new(
+            t.p0_current,
+            t.p0_current,
+            p_speed,
+            sigma * sigma,
+            parameters.0,
+            parameters.1,
+        ))
+    }
+
+    /// The gate at state `x`, with ±10 % of hysteresis around the split speed.
+    fn gate_at(&self, x: &SVector<T, 6>) -> Gate {
+        let s = &self.settings;
+        let w = Float::abs(x[2]);
+        let band = T::of(0.1) * s.split_speed;
+        let low = if self.gate.rs { w < s.split_speed + band } else { w < s.split_speed - band };
+        let high = if self.gate.psi_f { w > s.split_speed - band } else { w > s.split_speed + band };
+        let current = Float::hypot(x[0], x[1]) > s.min_current;
+        Gate { rs: low && current, psi_f: high }
+    }
+
+    /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
+    /// from any motor, is put back on the bound with its covariance unchanged).
+    fn bound(&mut self) -> Result<(), ekf::Error> {
+        let (lo, hi) = self.settings.bounds;
+        let x = *self.filter.state();
+        let clamp = |v: T, n: T| Float::min(Float::max(v, lo * n), hi * n);
+        let (rs, psi) = (clamp(x[4], self.nominal.0), clamp(x[5], self.nominal.1));
+        if rs != x[4] || psi != x[5] {
+            let mut y = x;
+            y[4] = rs;
+            y[5] = psi;
+            let p = *self.filter.covariance();
+            self.filter.reset(y, p)?;
+        }
+        Ok(())
+    }
+}
+
+impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
+    type Error = EkfEstimatorError;
+
+    /// Seeds the currents, speed and angle as [`EkfEstimator`](crate::EkfEstimator) does; the parameter
+    /// estimates and their variances are kept.
+    fn seed(&mut self, seed: Seed<T>) -> Result<(), Self::Error> {
+        let floor = self.tuning.min_seed_sigma;
+        let sigma = if Float::is_finite(seed.sigma) { Float::max(seed.sigma, floor) } else { floor };
+        let (rs, psi) = self.parameters();
+        let p = self.filter.covariance();
+        let kept = (p[(4, 4)], p[(5, 5)]);
+        let x0 = SVector::<T, 6>::new(
+            T::zero(),
+            T::zero(),
+            seed.omega,
+            pmsm_model::frames::wrap_2pi(seed.angle),
+            rs,
+            psi,
+        );
+        let before = self.filter;
+        let tuning = match seed.currents {
+            // The currents start unknown and the measurement sets them.
+            Some(_) => EkfTuning { p0_current: T::of(1e6), ..self.tuning },
+            None => self.tuning,
+        };
+        self.filter.reset(x0, Self::covariance(&tuning, &self.settings, sigma, seed.speed_sigma, kept))?;
+        if let Some(i) = seed.currents {
+            let z = SVector::<T, 2>::new(i.alpha, i.beta);
+            if let Err(e) = self.filter.update(&self.model, &z) {
+                self.filter = before;
+                return Err(e.into());
+            }
+        }
+        self.nis = None;
+        Ok(())
+    }
+
+    fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
+        let gate = self.gate_at(self.filter.state());
+        if gate != self.gate {
+            self.filter.set_process_noise(Self::process_noise(&self.tuning, &self.settings, gate))?;
+            self.gate = gate;
+        }
+        let z = SVector::<T, 2>::new(input.i_ab.alpha, input.i_ab.beta);
+        let innovation = match input.v_ab {
+            Some(v) => {
+                let u = SVector::<T, 2>::new(v.alpha, v.beta);
+                self.filter.step(&self.model, &u, input.dt, &self.model, &z)?
+            }
+            None => self.filter.update(&self.model, &z)?,
+        };
+        self.bound()?;
+        self.nis = Some(innovation.nis);
+        Ok(self.estimate())
+    }
+
+    fn estimate(&self) -> Estimate<T> {
+        let x = self.filter.state();
+        Estimate { theta: x[3], omega: x[2], nis: self.nis }
+    }
+
+    /// A commissioned motor: its `Rs` and `ψf` become the nameplate the estimates start from again.
+    fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), Self::Error> {
+        let nominal = PmsmModel::new(motor, self.tuning.discretisation)
+            .map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
+        let mut x = *self.filter.state();
+        x[4] = motor.rs();
+        x[5] = motor.psi_f();
+        let p = *self.filter.covariance();
+        self.filter.reset(x, p)?;
+        self.model = AdaptiveModel { nominal };
+        self.nominal = (motor.rs(), motor.psi_f());
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jacobian_is_the_derivative_of_the_map() {
+        let p = MotorParams::<f64>::chbeb2009();
+        let m = AdaptiveModel { nominal: PmsmModel::new(&p, crate::Discretisation::Exact).unwrap() };
+        for (w, theta) in [(0.0, 0.3), (523.6, 2.0), (-1047.0, 6.1), (2094.4, 4.0)] {
+            let x = SVector::<f64, 6>::new(-1.0, 6.0, w, theta, 1.7, 0.058);
+            let c = ekf::check_process_jacobian(&m, &x, &SVector::<f64, 2>::new(40.0, -120.0), 500e-6);
+            assert!(c.max_rel_error < 1e-5, "{w} rad/s: {c:?}");
+        }
+    }
+
+    #[test]
+    fn fitted_to_the_built_in_motor_is_the_documented_settings() {
+        let s = AdaptiveSettings::<f64>::chbeb2009();
+        assert!((s.p0_rs - 0.25).abs() < 1e-12 && (s.p0_psi_f - 1e-4).abs() < 1e-12);
+        assert!((s.split_speed - 628.3185307179587).abs() < 1e-9 && (s.min_current - 1.0).abs() < 1e-12);
+        assert!(s.validate().is_ok());
+        let bad = AdaptiveSettings { bounds: (1.2, 2.0), ..s };
+        assert_eq!(bad.validate().unwrap_err().field, "bounds.low");
+    }
+}

@@ -1,0 +1,133 @@
+//! The adaptive estimator (`sensorless_drive::adaptive`: `Rs` and `ψf` as states) against the 4-state
+//! EKF, with the estimator's `Rs` ×0.7…×1.5 and `ψf` ×0.9…×1.1 wrong: the steady angle at rated torque
+//! from 250 to 4000 rpm, starts from 72 rotor angles, and through zero speed under rated load. Switching
+//! inverter, saturating plant, 20 mA noise, 12-bit ADC, 1 µs dead time compensated. Run with
+//! `-- --nocapture` for the tables `docs/results.md` reports.
+
+use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_sim::sweep::parallel_map_on;
+use sensorless_sim::{Mismatch, Scenario, SimConfig, Trace, run};
+
+fn drive(adaptive: bool) -> SimConfig {
+    let cfg = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+    SimConfig { adaptive: adaptive.then(AdaptiveSettings::chbeb2009), ..cfg }
+}
+
+fn wrong(rs: f64, psi_f: f64) -> Mismatch {
+    Mismatch { rs, psi_f, ..Mismatch::NONE }
+}
+
+/// The corners of the range and the right parameters.
+const CELLS: [(f64, f64); 5] = [(1.0, 1.0), (0.7, 0.9), (0.7, 1.1), (1.5, 0.9), (1.5, 1.1)];
+
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// `|mean| + 2σ` of the steady angle error (°), infinite for a run without a steady window or with a
+/// fault.
+fn accuracy(t: &Trace) -> f64 {
+    let s = &t.summary;
+    match (s.angle_error_mean_deg, s.angle_error_std_deg) {
+        (Some(m), Some(sd)) if s.faults.is_empty() => m.abs() + 2.0 * sd,
+        _ => f64::INFINITY,
+    }
+}
+
+#[test]
+fn steady_angle_within_one_degree_at_rated_load_with_wrong_rs_and_psi_f() {
+    let mut items = Vec::new();
+    for rpm in [250.0, 1000.0, 4000.0] {
+        for (rs, psi_f) in CELLS {
+            for adaptive in [true, false] {
+                items.push((rpm, rs, psi_f, adaptive));
+            }
+        }
+    }
+    let results = parallel_map_on(threads(), &items, |&(rpm, rs, psi_f, adaptive)| {
+        let mut sc = Scenario::low_speed(rpm);
+        sc.mismatch = wrong(rs, psi_f);
+        let t = run(&drive(adaptive), &sc).unwrap();
+        (accuracy(&t), t.summary.faults.len(), t.summary.speed_mean_rpm)
+    });
+    let mut worst = 0.0_f64;
+    for (&(rpm, rs, psi_f, adaptive), &(acc, faults, speed)) in items.iter().zip(&results) {
+        println!(
+            "{rpm:4} rpm, Rs ×{rs}, ψf ×{psi_f}, {}: |mean| + 2σ = {acc:.2}°, {faults} faults, speed {speed:?}",
+            if adaptive { "adaptive" } else { "4-state " }
+        );
+        if adaptive {
+            assert_eq!(faults, 0, "{rpm} rpm, Rs ×{rs}, ψf ×{psi_f}");
+            assert!(acc <= 1.0, "{rpm} rpm, Rs ×{rs}, ψf ×{psi_f}: {acc}°");
+            worst = worst.max(acc);
+        }
+    }
+    println!("adaptive: worst |mean| + 2σ {worst:.2}° over the grid");
+    // With the right parameters it gives up little against the 4-state filter that is told them.
+    for k in (0..items.len()).step_by(2 * CELLS.len()) {
+        let (adaptive, told) = (results[k].0, results[k + 1].0);
+        assert!(adaptive <= told + 0.1, "{} rpm: {adaptive}° against {told}°", items[k].0);
+    }
+}
+
+#[test]
+fn starts_from_72_rotor_angles_with_wrong_rs_and_psi_f() {
+    let mut items = Vec::new();
+    for (rs, psi_f) in [(1.5, 0.9), (0.7, 1.1)] {
+        for k in 0..72 {
+            items.push((rs, psi_f, f64::from(k) * 5.0));
+        }
+    }
+    let results = parallel_map_on(threads(), &items, |&(rs, psi_f, deg)| {
+        let mut sc = Scenario::paper();
+        sc.initial_angle = deg.to_radians();
+        sc.mismatch = wrong(rs, psi_f);
+        let t = run(&drive(true), &sc).unwrap();
+        (t.summary.faults.len(), t.summary.speed_mean_rpm.unwrap_or(0.0), accuracy(&t))
+    });
+    let faults: usize = results.iter().map(|r| r.0).sum();
+    let slowest = results.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+    let worst = results.iter().map(|r| r.2).fold(0.0, f64::max);
+    println!(
+        "144 starts (Rs ×1.5 ψf ×0.9, Rs ×0.7 ψf ×1.1; every 5°): {faults} faults, slowest {slowest:.1} rpm, worst \
+         |mean| + 2σ {worst:.2}°"
+    );
+    assert_eq!(faults, 0);
+    assert!((slowest - 1000.0).abs() < 5.0);
+    assert!(worst <= 1.0);
+}
+
+/// Where the 4-state filter trips its divergence monitor with `Rs` 30 % high and `ψf` 10 % low
+/// (`full_speed_range.rs`): the paper's scenario, a reversal under the rated torque of an active load,
+/// and zero speed under rated load (the saliency tracker below the hand-over, the adaptive filter
+/// above).
+#[test]
+fn through_zero_speed_under_rated_load_with_wrong_rs_and_psi_f() {
+    let mut reversal = Scenario::reversal();
+    reversal.duration = 1.4;
+    reversal.speed_profile = vec![(0.0, 0.0), (0.3, 1000.0), (0.6, 1000.0), (0.9, -1000.0)];
+    reversal.load_profile = vec![(0.35, pmsm_model::mechanics::Load::constant(3.3))];
+    reversal.steady_window = Some((1.15, 1.35));
+    let mut paper = Scenario::paper();
+    for sc in [&mut reversal, &mut paper] {
+        sc.mismatch = wrong(1.3, 0.9);
+    }
+    let scenarios = [paper, reversal, Scenario::zero_speed()];
+    let traces = parallel_map_on(threads(), &scenarios, |sc| run(&drive(true), sc).unwrap());
+    for (sc, t) in scenarios.iter().zip(&traces) {
+        let s = &t.summary;
+        let t0 = s.run_start.unwrap();
+        let worst = t
+            .records
+            .iter()
+            .filter(|r| r.t > t0 + 0.05)
+            .map(|r| r.angle_error.abs().to_degrees())
+            .fold(0.0, f64::max);
+        println!(
+            "{}: steady {:?}° ± {:?}°, worst {worst:.2}° after the first 50 ms, faults {:?}",
+            sc.name, s.angle_error_mean_deg, s.angle_error_std_deg, s.faults
+        );
+        assert!(s.faults.is_empty(), "{}: {:?}", sc.name, s.faults);
+        assert!(worst <= 10.0, "{}: {worst}°", sc.name);
+    }
+}
