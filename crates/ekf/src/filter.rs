@@ -52,6 +52,25 @@ pub struct Innovation<T: RealField + Copy, const M: usize> {
     pub nis: T,
 }
 
+/// The outcome of a gated step ([`Ekf::step_gated`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Gated<T: RealField + Copy, const M: usize> {
+    /// The measurement was within the gate: the update is committed.
+    Accepted(Innovation<T, M>),
+    /// The measurement's NIS exceeded the gate: only the prediction is committed. The innovation is
+    /// the rejected one (the stored [`Ekf::innovation`] stays the last accepted).
+    Rejected(Innovation<T, M>),
+}
+
+impl<T: RealField + Copy, const M: usize> Gated<T, M> {
+    /// The innovation, accepted or not.
+    pub fn innovation(&self) -> &Innovation<T, M> {
+        match self {
+            Gated::Accepted(i) | Gated::Rejected(i) => i,
+        }
+    }
+}
+
 /// An extended Kalman filter with `N` states and a default measurement of dimension `M`.
 ///
 /// The filter owns the estimate, its covariance, the process noise `Q` and the measurement noise `R` of
@@ -331,6 +350,58 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
             |f| f.stepped::<P, H, U, DIAGNOSE>(process, u, dt, measurement, z),
             Self::commit,
         )
+    }
+
+    /// [`step`](Self::step) with an innovation gate: a measurement whose NIS exceeds `max_nis` (a
+    /// glitch, a sample from a sensor that is failing, many standard deviations from the prediction) is
+    /// not used; the prediction alone is committed and the result says [`Gated::Rejected`]. The gate is
+    /// chosen per call, so a caller can open it (`T::max_value()`) or tighten it as it goes.
+    ///
+    /// ```
+    /// use ekf::{Ekf, Gated, MeasurementModel, ProcessModel};
+    /// use nalgebra::{SMatrix, SVector};
+    /// struct Still;
+    /// impl ProcessModel<f64, 1, 0> for Still {
+    ///     fn predict(&self, x: &SVector<f64, 1>, _u: &SVector<f64, 0>, _dt: f64) -> SVector<f64, 1> { *x }
+    /// }
+    /// impl MeasurementModel<f64, 1, 1> for Still {
+    ///     fn measure(&self, x: &SVector<f64, 1>) -> SVector<f64, 1> { *x }
+    /// }
+    /// let one = SMatrix::<f64, 1, 1>::new;
+    /// let mut f = Ekf::new(SVector::<f64, 1>::new(0.0), one(1.0), one(0.01), one(0.01))?;
+    /// let u = SVector::<f64, 0>::zeros();
+    /// // 100 standard deviations away: rejected, the estimate unchanged, its variance grown by Q.
+    /// let g = f.step_gated(&Still, &u, 1.0, &Still, &SVector::<f64, 1>::new(101.0), 25.0)?;
+    /// assert!(matches!(g, Gated::Rejected(i) if i.nis > 25.0));
+    /// assert_eq!((f.state()[0], f.covariance()[(0, 0)]), (0.0, 1.01));
+    /// assert!(matches!(f.step_gated(&Still, &u, 1.0, &Still, &SVector::<f64, 1>::new(0.5), 25.0)?, Gated::Accepted(_)));
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// Those of [`step`](Self::step) (a non-finite measurement is an error, not a rejection); on error
+    /// nothing changes.
+    pub fn step_gated<P, H, const U: usize>(
+        &mut self,
+        process: &P,
+        u: &SVector<T, U>,
+        dt: T,
+        measurement: &H,
+        z: &SVector<T, M>,
+        max_nis: T,
+    ) -> Result<Gated<T, M>, Error>
+    where
+        P: ProcessModel<T, N, U> + ?Sized,
+        H: MeasurementModel<T, N, M> + ?Sized,
+    {
+        let before = (self.x, self.p, self.innovation);
+        let innovation = self.step(process, u, dt, measurement, z)?;
+        if innovation.nis <= max_nis {
+            return Ok(Gated::Accepted(innovation));
+        }
+        (self.x, self.p, self.innovation) = before;
+        self.predict(process, u, dt)?;
+        Ok(Gated::Rejected(innovation))
     }
 
     /// Commits an update of the main measurement.

@@ -11,7 +11,7 @@ mod model;
 
 pub use consistency::{NisMonitor, NisStatus, chi_square_quantile, normal_quantile};
 pub use error::{Error, Quantity};
-pub use filter::{CovarianceForm, Ekf, Innovation};
+pub use filter::{CovarianceForm, Ekf, Gated, Innovation};
 pub use model::{
     Entry, JacobianCheck, MeasurementModel, Pattern, ProcessModel, check_measurement_jacobian,
     check_process_jacobian, numerical_measurement_jacobian, numerical_process_jacobian,

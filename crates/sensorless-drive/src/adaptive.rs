@@ -24,7 +24,7 @@ use pmsm_model::FieldError;
 use pmsm_model::params::MotorParams;
 
 use crate::DriveError;
-use crate::estimator::{EkfEstimatorError, Estimate, Estimator, EstimatorInput, Seed};
+use crate::estimator::{self, EkfEstimatorError, Estimate, Estimator, EstimatorInput, Seed};
 use crate::model::{EkfTuning, PmsmModel, Scalar};
 
 /// How the parameters adapt (variances per sample, speeds electrical).
@@ -196,6 +196,8 @@ pub struct AdaptiveEstimator<T: Scalar> {
     filter: Ekf<T, 6, 2>,
     gate: Gate,
     nis: Option<T>,
+    /// Samples rejected by the innovation gate since the last accepted one.
+    rejected: u16,
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -223,7 +225,16 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         );
         let filter =
             Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
-        Ok(Self { model, tuning, settings, nominal: (motor.rs(), motor.psi_f()), filter, gate, nis: None })
+        Ok(Self {
+            model,
+            tuning,
+            settings,
+            nominal: (motor.rs(), motor.psi_f()),
+            filter,
+            gate,
+            nis: None,
+            rejected: 0,
+        })
     }
 
     /// The estimates `(Rs, ψf)` now.
@@ -348,7 +359,16 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         let innovation = match input.v_ab {
             Some(v) => {
                 let u = SVector::<T, 2>::new(v.alpha, v.beta);
-                self.filter.step(&self.model, &u, input.dt, &self.model, &z)?
+                let gated = self.filter.step_gated(
+                    &self.model,
+                    &u,
+                    input.dt,
+                    &self.model,
+                    &z,
+                    self.tuning.max_nis,
+                )?;
+                self.rejected = estimator::gate(gated, self.rejected, self.tuning.max_rejected)?;
+                *gated.innovation()
             }
             None => self.filter.update(&self.model, &z)?,
         };

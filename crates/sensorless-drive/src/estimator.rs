@@ -16,6 +16,7 @@ use pmsm_model::params::MotorParams;
 
 use crate::error::DriveError;
 use crate::model::{EkfTuning, MotorModel, PmsmModel, Scalar};
+use ekf::Gated;
 
 /// What an estimator is given at a sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -68,6 +69,9 @@ pub enum EstimatorErrorKind {
     Numerical,
     /// A seed or setting the estimator cannot use.
     InvalidSetting,
+    /// Measurements far outside the prediction, rejected one after the other beyond the allowed run
+    /// (a sensor that is failing, or an estimate that has lost the rotor).
+    Rejected,
     /// Anything else.
     Other,
 }
@@ -189,6 +193,14 @@ pub enum EkfEstimatorError {
     Filter(ekf::Error),
     /// The model rejected new motor parameters.
     Motor(FieldError),
+    /// More than `EkfTuning::max_rejected` samples in a row were outside the innovation gate; the last
+    /// one's NIS.
+    Rejected {
+        /// Samples rejected in a row.
+        count: u16,
+        /// The NIS of the last one.
+        nis: f64,
+    },
 }
 
 impl EstimatorError for EkfEstimatorError {
@@ -196,6 +208,7 @@ impl EstimatorError for EkfEstimatorError {
         match self {
             EkfEstimatorError::Filter(e) => e.kind(),
             EkfEstimatorError::Motor(e) => e.kind(),
+            EkfEstimatorError::Rejected { .. } => EstimatorErrorKind::Rejected,
         }
     }
 }
@@ -205,6 +218,9 @@ impl core::fmt::Display for EkfEstimatorError {
         match self {
             EkfEstimatorError::Filter(e) => e.fmt(f),
             EkfEstimatorError::Motor(e) => e.fmt(f),
+            EkfEstimatorError::Rejected { count, nis } => {
+                write!(f, "{count} measurements in a row outside the innovation gate (last NIS {nis:.3e})")
+            }
         }
     }
 }
@@ -243,6 +259,29 @@ pub struct EkfEstimator<T: Scalar, M, const N: usize> {
     tuning: EkfTuning<T>,
     filter: Ekf<T, N, 2>,
     nis: Option<T>,
+    /// Samples rejected by the innovation gate since the last accepted one.
+    rejected: u16,
+}
+
+/// The run of rejected samples after a gated step: reset by an accepted one, an error past `limit`.
+///
+/// # Errors
+/// [`EkfEstimatorError::Rejected`] when the run exceeds `limit`.
+pub(crate) fn gate<T: Scalar>(
+    gated: Gated<T, 2>,
+    rejected: u16,
+    limit: u16,
+) -> Result<u16, EkfEstimatorError> {
+    match gated {
+        Gated::Accepted(_) => Ok(0),
+        Gated::Rejected(i) => {
+            let count = rejected.saturating_add(1);
+            if count > limit {
+                return Err(EkfEstimatorError::Rejected { count, nis: i.nis.to_f64() });
+            }
+            Ok(count)
+        }
+    }
 }
 
 impl<T: Scalar> EkfEstimator<T, PmsmModel<T>, 4> {
@@ -273,7 +312,7 @@ impl<T: Scalar, M: MotorModel<T, N>, const N: usize> EkfEstimator<T, M, N> {
         let x0 = model.seed_state(T::zero(), T::zero());
         let p0 = model.seed_covariance(&tuning, tuning.min_seed_sigma, None);
         let filter = Ekf::new(x0, p0, model.process_noise(&tuning), tuning.measurement_noise())?;
-        Ok(Self { model, tuning, filter, nis: None })
+        Ok(Self { model, tuning, filter, nis: None, rejected: 0 })
     }
 
     /// The filter (state, covariance, last innovation).
@@ -331,7 +370,16 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
             Some(v) => {
                 let u = SVector::<T, 2>::new(v.alpha, v.beta);
                 self.model.schedule(self.filter.state());
-                self.filter.step(&self.model, &u, input.dt, &self.model, &z)?
+                let gated = self.filter.step_gated(
+                    &self.model,
+                    &u,
+                    input.dt,
+                    &self.model,
+                    &z,
+                    self.tuning.max_nis,
+                )?;
+                self.rejected = gate(gated, self.rejected, self.tuning.max_rejected)?;
+                *gated.innovation()
             }
             None => self.filter.update(&self.model, &z)?,
         };

@@ -864,6 +864,15 @@ pub struct EkfTuning<T> {
     pub p0_speed: T,
     /// Smallest standard deviation given to a seeded angle, rad (covers the detector's systematic error).
     pub min_seed_sigma: T,
+    /// The innovation gate: a sample whose NIS exceeds it is not used (the prediction alone goes on;
+    /// `ekf::Ekf::step_gated`): 10⁵, some 300 standard deviations, above what the filter sees in any
+    /// transient of the presets (a start seeded 90° off peaks at 1.9·10⁴, every other below 400): only
+    /// a measurement that cannot be the motor's (a glitch of amperes, a failing sensor, an overflowing
+    /// value) is rejected.
+    pub max_nis: T,
+    /// Rejected samples in a row after which the estimator refuses (the drive faults): 5, 2.5 ms at the
+    /// preset's rate.
+    pub max_rejected: u16,
     /// The motor's d-axis flux curve, for a model that follows it ([`PmsmModel::with_d_axis_flux`]);
     /// `None`: the constant `Ld` (the default).
     pub d_axis_flux: Option<SaturatingD<T>>,
@@ -894,6 +903,8 @@ impl<T: Scalar> EkfTuning<T> {
             p0_current: T::of(1e-2),
             p0_speed: T::of(1.0),
             min_seed_sigma: T::of(5f64.to_radians()),
+            max_nis: T::of(1e5),
+            max_rejected: 5,
             d_axis_flux: None,
         }
     }
@@ -917,6 +928,7 @@ impl<T: Scalar> EkfTuning<T> {
         positive("p0_current", self.p0_current)?;
         positive("p0_speed", self.p0_speed)?;
         positive("min_seed_sigma", self.min_seed_sigma)?;
+        positive("max_nis", self.max_nis)?;
         self.discretisation.validate()
     }
 }
