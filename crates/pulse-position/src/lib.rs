@@ -32,6 +32,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 mod detector;
+pub mod fit;
 pub mod motion;
 pub mod polarity;
 mod probe;
@@ -43,6 +44,7 @@ pub mod table;
 mod vector;
 
 pub use detector::{AngleMethod, Detection, Detector, DetectorConfig, Error, Saliency, VectorSet};
+pub use fit::PulseFit;
 pub use pmsm_model::FieldError;
 pub use polarity::{Polarity, PolarityDecision, PolarityRule};
 pub use probe::{Probe, ProbeError, ProbeErrorKind};

@@ -15,7 +15,7 @@ use pmsm_model::inverter::PwmMode;
 use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::CurrentSensorSpec;
-use pulse_position::{AngleMethod, DetectorConfig, PolarityRule};
+use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::model::Discretisation;
 use sensorless_drive::{CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
@@ -124,15 +124,16 @@ pub(crate) enum AngleMethodName {
     Table,
 }
 
-/// `[pulse_test]`.
+/// `[pulse_test]`. The durations a file leaves out are fitted to the configured motor and link
+/// ([`pulse_durations`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub(crate) struct PulseSection {
-    pub(crate) short_pulse: f64,
-    pub(crate) long_pulse: f64,
+    pub(crate) short_pulse: Option<f64>,
+    pub(crate) long_pulse: Option<f64>,
     pub(crate) short_repeats: u16,
     pub(crate) long_repeats: u16,
-    pub(crate) decay_timeout: f64,
+    pub(crate) decay_timeout: Option<f64>,
     pub(crate) min_current: f64,
     pub(crate) min_saliency: f64,
     pub(crate) ambiguity_margin: f64,
@@ -144,11 +145,11 @@ impl Default for PulseSection {
     fn default() -> Self {
         let d = DetectorConfig::<f64>::default();
         Self {
-            short_pulse: TABLE_III.short_pulse,
-            long_pulse: TABLE_III.long_pulse,
+            short_pulse: None,
+            long_pulse: None,
             short_repeats: d.short_repeats,
             long_repeats: d.long_repeats,
-            decay_timeout: d.decay_timeout,
+            decay_timeout: None,
             min_current: d.min_current,
             min_saliency: d.min_saliency,
             ambiguity_margin: d.ambiguity_margin,
@@ -235,6 +236,44 @@ pub(crate) enum StrategyName {
     Mtpa,
     /// The paper's `id = 0`.
     Id0,
+}
+
+/// The pulse test's short pulse, long pulse and decay timeout (s): each as the file sets it, else the
+/// paper's for the built-in motor on the built-in link (so that it behaves exactly as before), else
+/// fitted to the configured motor and link by `DetectorConfig::fitted` (the rule in
+/// `docs/initial-position.md`), held within the keys' ranges so that `config`'s output reads back.
+fn pulse_durations(m: &MotorSection, inv: &InverterSection, p: &PulseSection) -> (f64, f64, f64) {
+    let built = MotorSection::default();
+    let paper = DetectorConfig::<f64>::default();
+    let is_built_in = m.ld == built.ld
+        && m.lq == built.lq
+        && m.stator_resistance == built.stator_resistance
+        && m.max_phase_current == built.max_phase_current
+        && m.rated_torque == built.rated_torque
+        && m.torque_constant == built.torque_constant
+        && inv.dc_voltage == InverterSection::default().dc_voltage;
+    let fitted = if is_built_in {
+        DetectorConfig { short_pulse: TABLE_III.short_pulse, long_pulse: TABLE_III.long_pulse, ..paper }
+    } else {
+        DetectorConfig::fitted(&PulseFit {
+            ld: m.ld,
+            lq: m.lq,
+            rs: m.stator_resistance,
+            dc_voltage: inv.dc_voltage,
+            max_current: m.max_phase_current,
+            // K_t is per ampere of peak phase current, as the limit is.
+            rated_current: m.rated_torque / m.torque_constant,
+        })
+    };
+    let within = |key: &str, x: f64| match keys::key(key).map(|k| k.rule) {
+        Some(Rule::Real { min, max, .. }) => x.clamp(min, max),
+        _ => x,
+    };
+    (
+        p.short_pulse.unwrap_or_else(|| within("pulse_test.short_pulse", fitted.short_pulse)),
+        p.long_pulse.unwrap_or_else(|| within("pulse_test.long_pulse", fitted.long_pulse)),
+        p.decay_timeout.unwrap_or_else(|| within("pulse_test.decay_timeout", fitted.decay_timeout)),
+    )
 }
 
 /// The electrical speed (rad/s) of a key in mechanical rpm on `np` pole pairs, `built_in` when it is left
@@ -326,7 +365,9 @@ pub(crate) struct EkfSection {
 pub(crate) struct ProtectionSection {
     pub(crate) max_restarts: u32,
     pub(crate) restart_delay: f64,
-    pub(crate) overcurrent: f64,
+    /// Default: the built-in trip's multiple of the built-in current limit (18 A / 15 A = 1.2), applied to
+    /// `motor.max_phase_current`.
+    pub(crate) overcurrent: Option<f64>,
     pub(crate) nis_limit: f64,
     /// Default: the built-in window's fractions of the built-in link, applied to `inverter.dc_voltage`.
     pub(crate) min_dc_voltage: Option<f64>,
@@ -339,7 +380,7 @@ impl Default for ProtectionSection {
         Self {
             max_restarts: d.max_restarts,
             restart_delay: d.restart_delay,
-            overcurrent: d.monitor.overcurrent,
+            overcurrent: None,
             nis_limit: d.monitor.nis_limit,
             min_dc_voltage: None,
             max_dc_voltage: None,
@@ -571,11 +612,25 @@ impl Config {
         // plant make before the first period, and nothing `run` would reject is left unchecked here.
         scenario.validate().map_err(|e| self.rejected(e))?;
         let set_up = Scenario { duration: 1e-12, ..scenario.clone() };
-        sensorless_sim::run(&drive, &set_up).map_err(|e| self.rejected_sim(e))?;
+        sensorless_sim::run(&drive, &set_up).map_err(|e| Self::without_saliency(self.rejected_sim(e)))?;
         let work = work::run(&drive, &scenario)?;
         let effective = self.effective(&drive, &scenario);
         self.check_derived(&effective.derived)?;
         Ok(Validated { drive, scenario, effective, work, origins: Origins::default() })
+    }
+
+    /// The saliency check's refusal, told for what it means on a real motor: a surface-magnet rotor
+    /// gives the pulse test nothing to read, and the drive has no other way to find its angle at
+    /// standstill yet. Other errors pass unchanged.
+    fn without_saliency(mut e: ConfigError) -> ConfigError {
+        if e.key == "motor.lq" && e.message.contains("pulse test") {
+            e.message.push_str(
+                ". With ld and lq this close (a surface-magnet rotor) there is no saliency for the pulse \
+                 test to read the rotor angle from, and the drive has no alignment start yet, so it cannot \
+                 start this motor from standstill",
+            );
+        }
+        e
     }
 
     /// Each key's own range ([`KEYS`]) and the shape of the lists.
@@ -679,12 +734,13 @@ impl Config {
             }
         });
         let p = &self.pulse_test;
+        let (short_pulse, long_pulse, decay_timeout) = pulse_durations(m, inv, p);
         let detector = DetectorConfig {
-            short_pulse: p.short_pulse,
-            long_pulse: p.long_pulse,
+            short_pulse,
+            long_pulse,
             short_repeats: p.short_repeats,
             long_repeats: p.long_repeats,
-            decay_timeout: p.decay_timeout,
+            decay_timeout,
             min_current: p.min_current,
             min_saliency: p.min_saliency,
             ambiguity_margin: p.ambiguity_margin,
@@ -736,7 +792,9 @@ impl Config {
             |stated: Option<f64>, built: f64| stated.unwrap_or(built / TABLE_III.dc_voltage * inv.dc_voltage);
         drive.monitor = MonitorConfig {
             nis_limit: pr.nis_limit,
-            overcurrent: pr.overcurrent,
+            overcurrent: pr
+                .overcurrent
+                .unwrap_or(built_in.overcurrent / TABLE_III.max_phase_current * m.max_phase_current),
             min_dc_voltage: link(pr.min_dc_voltage, built_in.min_dc_voltage),
             max_dc_voltage: link(pr.max_dc_voltage, built_in.max_dc_voltage),
             ..drive.monitor
@@ -821,7 +879,14 @@ impl Config {
                 speed_kp: Some(foc.speed.kp),
                 speed_ki: Some(foc.speed.ki),
             },
+            pulse_test: PulseSection {
+                short_pulse: Some(drive.detector.short_pulse),
+                long_pulse: Some(drive.detector.long_pulse),
+                decay_timeout: Some(drive.detector.decay_timeout),
+                ..self.pulse_test.clone()
+            },
             protection: ProtectionSection {
+                overcurrent: Some(drive.monitor.overcurrent),
                 min_dc_voltage: Some(drive.monitor.min_dc_voltage),
                 max_dc_voltage: Some(drive.monitor.max_dc_voltage),
                 ..self.protection.clone()
@@ -1023,6 +1088,42 @@ mod tests {
             assert_eq!(again.drive, v.drive);
             assert_eq!(again.scenario, v.scenario);
         }
+    }
+
+    #[test]
+    fn the_pulse_test_and_the_trip_follow_a_configured_motor() {
+        // The built-in motor keeps the paper's test and the 18 A trip exactly.
+        let d = Config::default().validate().unwrap().drive;
+        assert_eq!(d.detector, DetectorConfig::default());
+        assert_eq!(d.monitor.overcurrent, 18.0);
+        // Another motor gets the fitted test and a trip at 1.2 times its limit ...
+        let v = validate("[motor]\nld = 0.02\nlq = 0.04\nmax_phase_current = 10.0").unwrap();
+        let m = &v.effective.motor;
+        let fitted = DetectorConfig::fitted(&PulseFit {
+            ld: 0.02,
+            lq: 0.04,
+            rs: m.stator_resistance,
+            dc_voltage: v.effective.inverter.dc_voltage,
+            max_current: 10.0,
+            rated_current: m.rated_torque / m.torque_constant,
+        });
+        assert_eq!(v.drive.detector.short_pulse, fitted.short_pulse);
+        assert_eq!(v.drive.detector.long_pulse, fitted.long_pulse);
+        assert_eq!(v.drive.detector.decay_timeout, fitted.decay_timeout);
+        assert_eq!(v.effective.pulse_test.long_pulse, Some(fitted.long_pulse));
+        assert!((v.drive.monitor.overcurrent - 12.0).abs() < 1e-12);
+        // ... and what the file states wins.
+        let v = validate(
+            "[motor]\nld = 0.02\nlq = 0.04\n[pulse_test]\nlong_pulse = 2e-3\n[protection]\novercurrent = 17.0",
+        )
+        .unwrap();
+        assert_eq!(v.drive.detector.long_pulse, 2e-3);
+        assert_eq!(v.drive.monitor.overcurrent, 17.0);
+        // A fitted value beyond a key's range is held to it, so that `config`'s output reads back.
+        let v =
+            validate("[motor]\nld = 0.1\nlq = 0.2\nstator_resistance = 0.5\n[plant]\nmagnetics = \"linear\"")
+                .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(v.drive.detector.decay_timeout, 0.02);
     }
 
     #[test]

@@ -101,11 +101,26 @@ pub(crate) const KEYS: &[Key] = &[
     real("inverter.pwm_frequency", 100.0, 1e6, "carrier frequency, Hz"),
     real("inverter.dead_time", 0.0, 1e-4, "s, shorter than half a PWM period"),
     real("control.sampling_period", 1e-6, 0.1, "T_s, s"),
-    real("pulse_test.short_pulse", 1e-6, 1e-3, "T_C, s"),
-    real("pulse_test.long_pulse", 1e-6, 5e-3, "T_L, s"),
+    real(
+        "pulse_test.short_pulse",
+        1e-6,
+        1e-3,
+        "T_C, s; default 30 µs on the built-in motor, else fitted: the largest peak at 10 % of motor.max_phase_current",
+    ),
+    real(
+        "pulse_test.long_pulse",
+        1e-6,
+        5e-3,
+        "T_L, s; default 300 µs on the built-in motor, else fitted: the d-axis peak at 2 × rated current within 60–75 % of motor.max_phase_current",
+    ),
     int("pulse_test.short_repeats", 1, 50, "short-pulse sets averaged"),
     int("pulse_test.long_repeats", 1, 50, "long-pulse sets (polarity votes)"),
-    real("pulse_test.decay_timeout", 1e-5, 0.02, "longest wait for a pulse's current to decay, s"),
+    real(
+        "pulse_test.decay_timeout",
+        1e-5,
+        0.02,
+        "longest wait for a pulse's current to decay, s; default 2 ms on the built-in motor, else fitted: 4 long pulses, at least 0.4 max(ld, lq) / stator_resistance",
+    ),
     real(
         "pulse_test.min_current",
         0.0,
@@ -186,7 +201,12 @@ pub(crate) const KEYS: &[Key] = &[
     pos("ekf.min_seed_sigma_deg", 0.0, 180.0, "smallest standard deviation of a seeded angle, degrees"),
     int("protection.max_restarts", 0, 10, "restarts after a fault (0: a fault is final)"),
     real("protection.restart_delay", 0.0, 10.0, "time at standstill before a restart, s"),
-    pos("protection.overcurrent", 0.0, 1e4, "phase-current trip, A"),
+    pos(
+        "protection.overcurrent",
+        0.0,
+        1e4,
+        "phase-current trip, A; default 1.2 × motor.max_phase_current (18 A built in)",
+    ),
     pos("protection.nis_limit", 0.0, 1e9, "mean NIS over 40 samples that counts as divergence"),
     pos("protection.min_dc_voltage", 0.0, 1e5, "V; default 60 % of inverter.dc_voltage"),
     pos(
