@@ -143,6 +143,8 @@ impl<T: Scalar> ControlReplay<T> {
         // The first wave's bench configuration: id = 0 (the drive's default is MTPA).
         let mut cfg = DriveSettings::<T> { foc: FocConfig::chbeb2009(), ..DriveSettings::chbeb2009() };
         cfg.monitor.nis_limit = T::of(1e30);
+        // Nor the innovation gate: the replayed currents do not answer this drive's voltages.
+        cfg.ekf.max_nis = T::of(1e30);
         // The largest trip the sensor's range allows (the replayed currents stay below 10 A).
         cfg.monitor.overcurrent = cfg.sensor.full_scale * T::of(0.99);
         // The loop cannot reach its reference on currents that do not answer it: no overload or stall.
