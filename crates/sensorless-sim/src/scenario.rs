@@ -137,6 +137,10 @@ pub struct Scenario {
     /// Run on the paper's drive, the EKF at every speed (no saliency tracker at low speed), whatever the
     /// drive's settings: the studies of the paper's EKF (its seeded starts).
     pub ekf_alone: bool,
+    /// `(speed, torque)`: the ratios of the motor the scenario was carried over to
+    /// ([`Scenario::for_motor`]) to the built-in one, `(1, 1)` for a scenario written for it; above 1
+    /// they widen the limits [`Scenario::validate`] checks speeds and loads against.
+    pub motor_scale: (f64, f64),
 }
 
 /// Rated torque of the built-in motor (N m).
@@ -185,6 +189,7 @@ impl Scenario {
             steady_window: None,
             injections: Vec::new(),
             ekf_alone: false,
+            motor_scale: (1.0, 1.0),
         }
     }
 
@@ -393,6 +398,7 @@ impl Scenario {
                 *c *= current;
             }
         }
+        self.motor_scale = (self.motor_scale.0 * speed, self.motor_scale.1 * torque);
         self
     }
 
@@ -464,17 +470,23 @@ impl Scenario {
     /// # Errors
     /// `scenario.<field>` out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        let (speed, torque) = self.motor_scale;
+        if !(speed.is_finite() && speed > 0.0 && torque.is_finite() && torque > 0.0) {
+            return Err(ConfigError::new("scenario.motor_scale", speed.min(torque), "finite and > 0"));
+        }
+        // Twice the motor's maximum speed and thirty times its rated torque, and never less than the
+        // built-in motor's (a small motor may still be given a scenario written for that one).
+        let max_rpm = 2.0 * TABLE_III.max_speed_rpm * speed.max(1.0);
+        let max_torque = 100.0 * torque.max(1.0);
         let d = self.duration;
         if !(d.is_finite() && d > 0.0 && d <= 600.0) {
             return Err(ConfigError::new("scenario.duration", d, "in (0, 600] s"));
         }
-        if !(self.initial_speed_rpm.is_finite()
-            && self.initial_speed_rpm.abs() <= 2.0 * TABLE_III.max_speed_rpm)
-        {
+        if !(self.initial_speed_rpm.is_finite() && self.initial_speed_rpm.abs() <= max_rpm) {
             return Err(ConfigError::new(
                 "scenario.initial_speed_rpm",
                 self.initial_speed_rpm,
-                "within ±8000 rpm",
+                format!("within ±{max_rpm} rpm"),
             ));
         }
         if !self.initial_angle.is_finite() {
@@ -492,11 +504,11 @@ impl Scenario {
                     format!("finite, >= 0 and >= the previous time ({last} s)"),
                 ));
             }
-            if !(n.is_finite() && n.abs() <= 2.0 * TABLE_III.max_speed_rpm) {
+            if !(n.is_finite() && n.abs() <= max_rpm) {
                 return Err(ConfigError::new(
                     format!("scenario.speed_profile[{k}].rpm"),
                     n,
-                    "within ±8000 rpm",
+                    format!("within ±{max_rpm} rpm"),
                 ));
             }
             last = t;
@@ -510,11 +522,11 @@ impl Scenario {
                     format!("finite, >= 0 and >= the previous time ({last} s)"),
                 ));
             }
-            if !(l.constant.is_finite() && l.constant.abs() <= 100.0) {
+            if !(l.constant.is_finite() && l.constant.abs() <= max_torque) {
                 return Err(ConfigError::new(
                     format!("scenario.load_profile[{k}].constant"),
                     l.constant,
-                    "within ±100 N m",
+                    format!("within ±{max_torque} N m"),
                 ));
             }
             if !(l.viscous.is_finite() && l.viscous >= 0.0) {

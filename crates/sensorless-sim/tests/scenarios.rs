@@ -148,6 +148,7 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
         injections: Vec::new(),
         ekf_alone: false,
+        motor_scale: (1.0, 1.0),
     };
     run(cfg, &sc).unwrap().summary
 }
