@@ -222,7 +222,9 @@ pub(crate) fn sample_fault<T: Scalar>(
 ///   (the noise alone moves it by an LSB or more); one that repeats for many samples is stuck. With three
 ///   channels the phase sum fails first, and the channel that has not moved meanwhile is named.
 /// - **Offset**: over many electrical periods each phase current averages zero; a drifting offset
-///   does not. Two first-order stages of `offset_time` attenuate the fundamental as `(ω τ)⁻²`.
+///   does not. Two first-order stages of `offset_time` attenuate the fundamental as `(ω τ)⁻²`, but a
+///   change of its amplitude leaves a transient of up to `A/(ω τ)`, so the limit is `offset` plus that
+///   (with `A` the amplitude's recent peak): 0.6 A is found at 236 rad/s and 7 A, 0.3 A at 2094 rad/s.
 /// - **Open phase**: a healthy phase stays below a tenth of the current vector's length for 3 % of an
 ///   electrical period at each zero crossing; one that stays there for an eighth of a period (and three
 ///   samples) carries nothing.
@@ -232,6 +234,8 @@ pub(crate) struct SensorMonitor<T> {
     channels: [Channel<T>; 3],
     /// Time turning above the check speed since the means were last unsettled (s).
     turning: T,
+    /// The current vector's amplitude, held at its peaks and fading over `offset_time` (A).
+    peak: T,
 }
 
 /// What the monitor remembers of one current channel.
@@ -250,7 +254,7 @@ impl<T: Scalar> SensorMonitor<T> {
     pub(crate) fn new() -> Self {
         let z = T::zero();
         let channel = Channel { last: z, unchanged: 0, mean: [z; 2], quiet: z };
-        Self { phase_sum_count: 0, channels: [channel; 3], turning: z }
+        Self { phase_sum_count: 0, channels: [channel; 3], turning: z, peak: z }
     }
 
     /// What a failed phase sum says about the channels: one that has not moved while the sum went wrong
@@ -288,6 +292,7 @@ impl<T: Scalar> SensorMonitor<T> {
         let amplitude = i_abc.to_alpha_beta().norm();
         let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
         let k_mean = Float::min(dt / limits.offset_time, T::one());
+        self.peak = Float::max(amplitude, self.peak - k_mean * self.peak);
         for (c, &x) in self.channels.iter_mut().zip(&i) {
             c.unchanged = if turning && x == c.last { c.unchanged + 1 } else { 0 };
             c.last = x;
@@ -314,8 +319,12 @@ impl<T: Scalar> SensorMonitor<T> {
         if let Some(k) = (0..3).find(|&k| c[k].quiet > Float::max(eighth_period, T::of(2.5) * dt)) {
             return Some(FaultReason::OpenPhase { phase: k as u8 });
         }
+        // What of the fundamental gets through the means: a change of the current's amplitude leaves a
+        // transient of up to `A/(ω τ)` in the first stage, which the second only halves; at a low
+        // electrical frequency that is tenths of an ampere (a 2 → 14 A step at 150 rad/s read 0.20 A).
+        let leak = self.peak / Float::max(Float::abs(omega) * limits.offset_time, T::one());
         if self.turning > T::of(5.0) * limits.offset_time
-            && let Some(k) = (0..3).find(|&k| Float::abs(c[k].mean[1]) > limits.offset)
+            && let Some(k) = (0..3).find(|&k| Float::abs(c[k].mean[1]) > limits.offset + leak)
         {
             return Some(FaultReason::Sensor {
                 check: SensorCheck::Offset,
@@ -446,6 +455,7 @@ impl<T: Scalar> StandstillWait<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pmsm_model::frames::AlphaBeta;
 
     const TS: f64 = 500e-6;
 
@@ -459,6 +469,52 @@ mod tests {
         let limits = MonitorConfig::<f64>::chbeb2009();
         let mut m = MotionMonitor::new();
         (0..n).find_map(|k| m.check(&limits, speed_ref, omega(k), true, 15.0, TS).map(|f| (k, f)))
+    }
+
+    /// The sensor monitor over `seconds` of a current vector of amplitude `amplitude(t)` turning at
+    /// `omega` (rad/s), phase a read `offset` A high and b, c half that low (so that the phase sum holds);
+    /// the first fault and its time.
+    fn sensor_run(
+        omega: f64,
+        amplitude: impl Fn(f64) -> f64,
+        offset: f64,
+        seconds: f64,
+    ) -> Option<(f64, FaultReason<f64>)> {
+        let limits = MonitorConfig::<f64>::chbeb2009();
+        let mut m = SensorMonitor::new();
+        (0..(seconds / TS) as usize).find_map(|k| {
+            let t = k as f64 * TS;
+            let i =
+                AlphaBeta::new(amplitude(t) * (omega * t).cos(), amplitude(t) * (omega * t).sin()).to_abc();
+            // Quantised as a 12-bit ADC over ±20 A would: every reading moves from sample to sample.
+            let q = |x: f64| (x / (40.0 / 4096.0)).round() * (40.0 / 4096.0);
+            let i = Abc::new(q(i.a + offset), q(i.b - 0.5 * offset), q(i.c - 0.5 * offset));
+            m.check(&limits, 20.0, i, omega, TS).map(|f| (t, f))
+        })
+    }
+
+    #[test]
+    fn a_step_of_the_current_at_a_low_frequency_is_not_an_offset() {
+        // 2 → 14 A at 0.6 s, at 236 rad/s electrical (750 rpm on 3 pole pairs): the running means see the
+        // step's transient, not an offset.
+        for omega in [150.0, 236.0, 524.0] {
+            let step = |t: f64| if t < 0.6 { 2.0 } else { 14.0 };
+            assert_eq!(sensor_run(omega, step, 0.0, 1.5), None, "{omega} rad/s");
+        }
+    }
+
+    #[test]
+    fn an_offset_is_found_on_its_channel() {
+        for (omega, offset) in [(236.0, 0.6), (524.0, 0.5), (2094.0, 0.3)] {
+            let f = sensor_run(omega, |_| 7.0, offset, 2.0);
+            assert!(
+                matches!(
+                    f,
+                    Some((_, FaultReason::Sensor { check: SensorCheck::Offset, phase: Some(0), .. }))
+                ),
+                "{omega} rad/s, {offset} A: {f:?}"
+            );
+        }
     }
 
     #[test]
