@@ -318,33 +318,15 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
     /// Seeds the currents, speed and angle as [`EkfEstimator`](crate::EkfEstimator) does; the parameter
     /// estimates and their variances are kept.
     fn seed(&mut self, seed: Seed<T>) -> Result<(), Self::Error> {
-        let floor = self.tuning.min_seed_sigma;
-        let sigma = if Float::is_finite(seed.sigma) { Float::max(seed.sigma, floor) } else { floor };
+        let sigma = estimator::seed_sigma(seed.sigma, self.tuning.min_seed_sigma);
         let (rs, psi) = self.parameters();
         let p = self.filter.covariance();
         let kept = (p[(4, 4)], p[(5, 5)]);
-        let x0 = SVector::<T, 6>::new(
-            T::zero(),
-            T::zero(),
-            seed.omega,
-            pmsm_model::frames::wrap_2pi(seed.angle),
-            rs,
-            psi,
-        );
-        let before = self.filter;
-        let tuning = match seed.currents {
-            // The currents start unknown and the measurement sets them.
-            Some(_) => EkfTuning { p0_current: T::of(1e6), ..self.tuning },
-            None => self.tuning,
-        };
-        self.filter.reset(x0, Self::covariance(&tuning, &self.settings, sigma, seed.speed_sigma, kept))?;
-        if let Some(i) = seed.currents {
-            let z = SVector::<T, 2>::new(i.alpha, i.beta);
-            if let Err(e) = self.filter.update(&self.model, &z) {
-                self.filter = before;
-                return Err(e.into());
-            }
-        }
+        let angle = pmsm_model::frames::wrap_2pi(seed.angle);
+        let x0 = SVector::<T, 6>::new(T::zero(), T::zero(), seed.omega, angle, rs, psi);
+        let settings = &self.settings;
+        let p0 = |t: &EkfTuning<T>| Self::covariance(t, settings, sigma, seed.speed_sigma, kept);
+        estimator::reset_to_seed(&mut self.filter, &self.model, x0, &self.tuning, p0, seed.currents)?;
         self.nis = None;
         Ok(())
     }
@@ -355,23 +337,8 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
             self.filter.set_process_noise(Self::process_noise(&self.tuning, &self.settings, gate))?;
             self.gate = gate;
         }
-        let z = SVector::<T, 2>::new(input.i_ab.alpha, input.i_ab.beta);
-        let innovation = match input.v_ab {
-            Some(v) => {
-                let u = SVector::<T, 2>::new(v.alpha, v.beta);
-                let gated = self.filter.step_gated(
-                    &self.model,
-                    &u,
-                    input.dt,
-                    &self.model,
-                    &z,
-                    self.tuning.max_nis,
-                )?;
-                self.rejected = estimator::gate(gated, self.rejected, self.tuning.max_rejected)?;
-                *gated.innovation()
-            }
-            None => self.filter.update(&self.model, &z)?,
-        };
+        let innovation =
+            estimator::filter_sample(&mut self.filter, &self.model, input, &self.tuning, &mut self.rejected)?;
         self.bound()?;
         self.nis = Some(innovation.nis);
         Ok(self.estimate())

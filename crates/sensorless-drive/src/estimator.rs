@@ -7,8 +7,8 @@
 //! on any [`MotorModel`] (the 4-state [`PmsmModel`] by default); an encoder, an injection tracker or a
 //! fusion of several estimators can stand behind the same trait.
 
-use ekf::{Ekf, Quantity};
-use nalgebra::SVector;
+use ekf::{Ekf, Gated, Innovation, MeasurementModel, ProcessModel, Quantity};
+use nalgebra::{SMatrix, SVector};
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::frames::AlphaBeta;
@@ -16,7 +16,6 @@ use pmsm_model::params::MotorParams;
 
 use crate::error::DriveError;
 use crate::model::{EkfTuning, MotorModel, PmsmModel, Scalar};
-use ekf::Gated;
 
 /// What an estimator is given at a sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -284,6 +283,60 @@ pub(crate) fn gate<T: Scalar>(
     }
 }
 
+/// The seed's sigma: `max(sigma, floor)`, the floor for a non-finite sigma.
+pub(crate) fn seed_sigma<T: Scalar>(sigma: T, floor: T) -> T {
+    if Float::is_finite(sigma) { Float::max(sigma, floor) } else { floor }
+}
+
+/// Resets `filter` to `x0` with the covariance `p0(tuning)`; for a seed with `currents`, the currents of
+/// the state start unknown (`p0_current` of 10⁶ A²) and that measurement sets them: nothing else moves,
+/// since the seed's covariance couples nothing. On error the filter is as it was.
+pub(crate) fn reset_to_seed<T: Scalar, H: MeasurementModel<T, N, 2>, const N: usize>(
+    filter: &mut Ekf<T, N, 2>,
+    model: &H,
+    x0: SVector<T, N>,
+    tuning: &EkfTuning<T>,
+    p0: impl Fn(&EkfTuning<T>) -> SMatrix<T, N, N>,
+    currents: Option<AlphaBeta<T>>,
+) -> Result<(), EkfEstimatorError> {
+    let Some(i) = currents else {
+        filter.reset(x0, p0(tuning))?;
+        return Ok(());
+    };
+    let before = *filter;
+    filter.reset(x0, p0(&EkfTuning { p0_current: T::of(1e6), ..*tuning }))?;
+    if let Err(e) = filter.update(model, &SVector::<T, 2>::new(i.alpha, i.beta)) {
+        *filter = before;
+        return Err(e.into());
+    }
+    Ok(())
+}
+
+/// One sample through `filter`: the gated step over the interval that ends here (counting the run of
+/// rejected samples in `rejected`, refused past `tuning.max_rejected`), or the update alone for the first
+/// sample after a seed. The innovation, accepted or not.
+pub(crate) fn filter_sample<T: Scalar, M, const N: usize>(
+    filter: &mut Ekf<T, N, 2>,
+    model: &M,
+    input: &EstimatorInput<T>,
+    tuning: &EkfTuning<T>,
+    rejected: &mut u16,
+) -> Result<Innovation<T, 2>, EkfEstimatorError>
+where
+    M: ProcessModel<T, N, 2> + MeasurementModel<T, N, 2>,
+{
+    let z = SVector::<T, 2>::new(input.i_ab.alpha, input.i_ab.beta);
+    match input.v_ab {
+        Some(v) => {
+            let u = SVector::<T, 2>::new(v.alpha, v.beta);
+            let gated = filter.step_gated(model, &u, input.dt, model, &z, tuning.max_nis)?;
+            *rejected = gate(gated, *rejected, tuning.max_rejected)?;
+            Ok(*gated.innovation())
+        }
+        None => Ok(filter.update(model, &z)?),
+    }
+}
+
 impl<T: Scalar> EkfEstimator<T, PmsmModel<T>, 4> {
     /// The 4-state salient-PMSM EKF for `motor` with `tuning`.
     ///
@@ -341,48 +394,22 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
 
     /// Seeds at `seed.angle` with `max(seed.sigma, min_seed_sigma)` (a non-finite sigma takes the floor).
     fn seed(&mut self, seed: Seed<T>) -> Result<(), Self::Error> {
-        let floor = self.tuning.min_seed_sigma;
-        let sigma = if Float::is_finite(seed.sigma) { Float::max(seed.sigma, floor) } else { floor };
+        let sigma = seed_sigma(seed.sigma, self.tuning.min_seed_sigma);
         let x0 = self.model.seed_state(seed.angle, seed.omega);
-        let Some(i) = seed.currents else {
-            self.filter.reset(x0, self.model.seed_covariance(&self.tuning, sigma, seed.speed_sigma))?;
-            self.nis = None;
-            return Ok(());
-        };
-        // The currents of the state start unknown and the measurement sets them: nothing but the
-        // currents moves, since the seed's covariance couples nothing.
-        let unknown = EkfTuning { p0_current: T::of(1e6), ..self.tuning };
-        let before = self.filter;
-        self.filter.reset(x0, self.model.seed_covariance(&unknown, sigma, seed.speed_sigma))?;
-        let z = SVector::<T, 2>::new(i.alpha, i.beta);
-        if let Err(e) = self.filter.update(&self.model, &z) {
-            self.filter = before;
-            return Err(e.into());
-        }
+        let model = &self.model;
+        let p0 = |t: &EkfTuning<T>| model.seed_covariance(t, sigma, seed.speed_sigma);
+        reset_to_seed(&mut self.filter, model, x0, &self.tuning, p0, seed.currents)?;
         self.nis = None;
         Ok(())
     }
 
     #[inline]
     fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
-        let z = SVector::<T, 2>::new(input.i_ab.alpha, input.i_ab.beta);
-        let innovation = match input.v_ab {
-            Some(v) => {
-                let u = SVector::<T, 2>::new(v.alpha, v.beta);
-                self.model.schedule(self.filter.state());
-                let gated = self.filter.step_gated(
-                    &self.model,
-                    &u,
-                    input.dt,
-                    &self.model,
-                    &z,
-                    self.tuning.max_nis,
-                )?;
-                self.rejected = gate(gated, self.rejected, self.tuning.max_rejected)?;
-                *gated.innovation()
-            }
-            None => self.filter.update(&self.model, &z)?,
-        };
+        if input.v_ab.is_some() {
+            self.model.schedule(self.filter.state());
+        }
+        let innovation =
+            filter_sample(&mut self.filter, &self.model, input, &self.tuning, &mut self.rejected)?;
         self.nis = Some(innovation.nis);
         Ok(self.estimate())
     }
