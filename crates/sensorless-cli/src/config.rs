@@ -356,6 +356,7 @@ pub(crate) struct EkfSection {
     pub(crate) p0_speed: Option<f64>,
     pub(crate) min_seed_sigma_deg: Option<f64>,
     pub(crate) adaptive: Option<bool>,
+    pub(crate) d_axis_flux: Option<bool>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -426,6 +427,10 @@ pub(crate) enum Preset {
     ZeroSpeed,
     /// ±30 rpm reversals under rated torque (an active load) by the saliency tracker; the EKF's Rs 30 % high and ψf 10 % low
     Creep,
+    /// Field weakening: 0 → 8000 rpm (twice base speed) at rated power and back, at Ts = 100 µs and 10 kHz PWM, the EKF following the d-axis flux curve
+    FieldWeakening,
+    /// A DC-link sag from 316 V to 250 V at 4000 rpm under rated torque, at Ts = 100 µs and 10 kHz PWM, the EKF following the d-axis flux curve
+    DcSag,
 }
 
 impl Preset {
@@ -437,6 +442,31 @@ impl Preset {
     /// The one-line description (the variant's documentation, as `run --help` shows it).
     pub(crate) fn description(self) -> String {
         self.to_possible_value().and_then(|v| v.get_help().map(|h| h.to_string())).unwrap_or_default()
+    }
+
+    /// Sets the keys of the drive the preset is written for that the file and the flags leave out, and
+    /// records them as set by the preset: above base speed the estimator and the current loop sample
+    /// at the carrier's 10 kHz, and the EKF follows the d-axis flux curve.
+    fn apply_drive_defaults(self, c: &mut Config, origins: &mut Origins) {
+        if !matches!(self, Self::FieldWeakening | Self::DcSag) {
+            return;
+        }
+        let mut unset = |key| {
+            let free = !origins.is_set(key);
+            if free {
+                origins.set_by_flag(key, "scenario.preset");
+            }
+            free
+        };
+        if unset("control.sampling_period") {
+            c.control.sampling_period = 100e-6;
+        }
+        if unset("inverter.pwm_frequency") {
+            c.inverter.pwm_frequency = 10e3;
+        }
+        if unset("ekf.d_axis_flux") {
+            c.ekf.d_axis_flux = Some(true);
+        }
     }
 
     /// The harness's scenario of this name.
@@ -460,6 +490,8 @@ pub(crate) struct ScenarioSection {
     pub(crate) speed_profile: Option<Vec<Vec<f64>>>,
     /// `[time s, N m]` or `[time s, N m, N m s/rad]` entries.
     pub(crate) load_steps: Option<Vec<Vec<f64>>>,
+    /// `[time s, V]` entries.
+    pub(crate) dc_link: Option<Vec<Vec<f64>>>,
     pub(crate) ekf_mismatch: Option<MismatchSection>,
 }
 
@@ -650,6 +682,7 @@ impl Config {
         }
         let lists = [
             ("scenario.speed_profile", &self.scenario.speed_profile, 1, [2, 2], "[time s, rpm]"),
+            ("scenario.dc_link", &self.scenario.dc_link, 0, [2, 2], "[time s, V]"),
             (
                 "scenario.load_steps",
                 &self.scenario.load_steps,
@@ -787,6 +820,9 @@ impl Config {
         drive.adaptive = self.ekf.adaptive.unwrap_or(false).then(|| {
             AdaptiveSettings::fitted(&drive.motor, self.motor.max_speed_rpm, self.motor.max_phase_current)
         });
+        if self.ekf.d_axis_flux.unwrap_or(false) {
+            drive = drive.with_d_axis_flux().map_err(|e| self.rejected(e))?;
+        }
         let built_in = MonitorConfig::<f64>::chbeb2009();
         let link =
             |stated: Option<f64>, built: f64| stated.unwrap_or(built / TABLE_III.dc_voltage * inv.dc_voltage);
@@ -804,10 +840,16 @@ impl Config {
         Ok(drive)
     }
 
-    /// The filter tuning: the built-in one for the sensor, with the file's overrides.
+    /// The filter tuning: the built-in one for the sensor and the sampling period, with the file's
+    /// overrides.
     fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> EkfTuning<f64> {
         let e = &self.ekf;
-        let mut t = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb());
+        // The built-in noises are per 500 µs sample; the file's own values are per sample as it samples.
+        let mut t = sensorless_sim::resample_process_noise(
+            EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
+            TABLE_III.sampling_period,
+            self.control.sampling_period,
+        );
         // `rk4_substeps` alone chooses RK4 (0: forward Euler), as before there was a choice.
         t.discretisation = match (e.discretisation, e.rk4_substeps) {
             (None, None) => t.discretisation,
@@ -836,11 +878,12 @@ impl Config {
     fn scenario(&self) -> Result<Scenario, ConfigError> {
         let sc = &self.scenario;
         let m = &self.motor;
-        let mut s = sc.preset.scenario().map_err(|e| self.rejected_sim(e))?.for_motor(
-            m.rated_torque,
-            m.max_speed_rpm,
-            m.max_phase_current,
-        );
+        let mut s = sc
+            .preset
+            .scenario()
+            .map_err(|e| self.rejected_sim(e))?
+            .for_motor(m.rated_torque, m.max_speed_rpm, m.max_phase_current)
+            .for_link(self.inverter.dc_voltage);
         if let Some(d) = sc.duration {
             s.duration = d;
         }
@@ -856,6 +899,9 @@ impl Config {
         if let Some(l) = &sc.load_steps {
             let load = |e: &Vec<f64>| Load { constant: e[1], viscous: e.get(2).copied().unwrap_or(0.0) };
             s.load_profile = l.iter().map(|e| (e[0], load(e))).collect();
+        }
+        if let Some(p) = &sc.dc_link {
+            s.dc_link_profile = p.iter().map(|e| (e[0], e[1])).collect();
         }
         if let Some(m) = sc.ekf_mismatch {
             s.mismatch = Mismatch { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq };
@@ -911,6 +957,7 @@ impl Config {
                 // The file's degrees as written, so that reading the output back gives the same radians.
                 min_seed_sigma_deg: Some(e.min_seed_sigma_deg.unwrap_or(t.min_seed_sigma.to_degrees())),
                 adaptive: Some(drive.adaptive.is_some()),
+                d_axis_flux: Some(drive.ekf.d_axis_flux.is_some()),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,
@@ -933,6 +980,7 @@ impl Config {
                         })
                         .collect(),
                 ),
+                dc_link: Some(scenario.dc_link_profile.iter().map(|&(t, v)| vec![t, v]).collect()),
                 ekf_mismatch: Some(MismatchSection { rs: m.rs, psi_f: m.psi_f, ld: m.ld, lq: m.lq }),
             },
             controller: ControllerSection {
@@ -988,6 +1036,7 @@ pub(crate) fn load(
         None => (Config::default(), Origins::default()),
     };
     set(&mut config, &mut origins);
+    config.scenario.preset.apply_drive_defaults(&mut config, &mut origins);
     let v = config.validate().map_err(|e| origins.locate(e, |k| config.shown(k)))?;
     Ok(Validated { origins, ..v })
 }
@@ -1040,6 +1089,9 @@ mod tests {
             ("[motor]\nresistance = 1.0", "motor.resistance", 2, "unknown field"),
             ("\n[motor]\nld = 0.01\nld = 0.02", "motor.ld", 4, "duplicate key"),
             ("[scenario]\nspeed_profile = [[0.0, 500.0, 99.0]]", "scenario.speed_profile[0]", 2, "3 values"),
+            ("[scenario]\ndc_link = [[0.0, 300.0], [0.1, -5.0]]", "scenario.dc_link[1]", 2, "> 0 V"),
+            ("[scenario]\ndc_link = [[0.2, 300.0], [0.1, 250.0]]", "scenario.dc_link[1]", 2, "previous time"),
+            ("[ekf]\nd_axis_flux = 1", "ekf.d_axis_flux", 2, "wrong type"),
             (
                 "[scenario]\nspeed_profile = [\n [0.0, 9.0],\n [0.1, \"x\"],\n]",
                 "scenario.speed_profile[1]",
@@ -1124,6 +1176,34 @@ mod tests {
             validate("[motor]\nld = 0.1\nlq = 0.2\nstator_resistance = 0.5\n[plant]\nmagnetics = \"linear\"")
                 .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(v.drive.detector.decay_timeout, 0.02);
+    }
+
+    #[test]
+    fn the_presets_above_base_speed_set_the_sampling_they_need_unless_told_otherwise() {
+        let v = validate("[scenario]\npreset = \"dc-sag\"").unwrap();
+        assert_eq!(v.drive.sample_time(), 100e-6);
+        assert_eq!(v.drive.inverter.pwm_frequency(), 10e3);
+        assert!(v.drive.ekf.d_axis_flux.is_some());
+        assert_eq!(v.origins.origin("control.sampling_period"), "from scenario.preset");
+        // The built-in process noises are per 500 µs sample: a fifth of them per 100 µs.
+        let built_in = Config::default().validate().unwrap().drive.ekf;
+        assert!((v.drive.ekf.q_speed - 0.2 * built_in.q_speed).abs() < 1e-12 * built_in.q_speed);
+        // The sag keeps its depth as a share of another link.
+        assert_eq!(v.scenario.dc_link_profile[2].1, 250.0);
+        let v = validate("[scenario]\npreset = \"dc-sag\"\n[inverter]\ndc_voltage = 540.0").unwrap();
+        assert!((v.scenario.dc_link_profile[2].1 - 250.0 * 540.0 / 316.0).abs() < 1e-9);
+        // What the file states wins, and other presets are left alone.
+        let v = validate(
+            "[scenario]\npreset = \"field-weakening\"\n[control]\nsampling_period = 2e-4\n[ekf]\nd_axis_flux = false",
+        )
+        .unwrap();
+        assert_eq!(v.drive.sample_time(), 2e-4);
+        assert_eq!(v.drive.inverter.pwm_frequency(), 10e3);
+        assert!(v.drive.ekf.d_axis_flux.is_none());
+        let v = validate("[scenario]\npreset = \"steps\"\ndc_link = [[0.0, 316.0], [0.5, 300.0]]").unwrap();
+        assert_eq!(v.drive.sample_time(), 500e-6);
+        assert!(v.drive.ekf.d_axis_flux.is_none());
+        assert_eq!(v.scenario.dc_link(0.25), Some(308.0));
     }
 
     #[test]

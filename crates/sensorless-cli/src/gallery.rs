@@ -116,6 +116,17 @@ fn what_to_see(p: Preset) -> &'static str {
             "Creeping at ±30 rpm under rated torque on the saliency tracker: the reversals cross zero under \
              load, the angle error stays within a few degrees, and iq carries the load throughout."
         }
+        Preset::FieldWeakening => {
+            "Above base speed the voltage rides its limit line while id goes negative to weaken the field; \
+             at 8000 rpm the load takes the rated power. The current stays within its limit and the angle \
+             error within a fraction of a degree on the way up, at 8000 rpm and back down; near standstill \
+             at the end the saliency tracker takes over again."
+        }
+        Preset::DcSag => {
+            "At the sag the voltage limit line drops with the link: id steps further negative within \
+             milliseconds to keep the voltage inside the smaller circle, iq keeps carrying the load, and the \
+             speed and the angle error hardly move."
+        }
     }
 }
 

@@ -239,12 +239,12 @@ fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
     w.write(
         "t,phase,theta_deg,theta_hat_deg,angle_error_deg,speed_rpm,speed_hat_rpm,speed_ref_rpm,\
          i_alpha,i_beta,i_peak,i_alpha_meas,i_beta_meas,i_d,i_q,i_d_meas,i_q_meas,i_d_ref,i_q_ref,\
-         v_alpha,v_beta,duty_a,duty_b,duty_c,nis,torque,load_torque\n",
+         v_alpha,v_beta,duty_a,duty_b,duty_c,nis,torque,load_torque,dc_voltage\n",
     )?;
     for r in records {
         w.write(&format!(
             "{:.6},{},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},\
-             {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5}\n",
+             {:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.5},{:.3}\n",
             r.t,
             r.phase.name(),
             r.theta.to_degrees(),
@@ -271,7 +271,8 @@ fn write_csv(staging: &Staging, records: &[Record]) -> Result<(), String> {
             r.duty_c,
             r.nis,
             r.torque,
-            r.load_torque
+            r.load_torque,
+            r.dc_voltage
         ))?;
     }
     w.finish()

@@ -115,7 +115,7 @@ impl Origins {
     }
 
     /// Whether the file or a flag sets `key`.
-    fn is_set(&self, key: &str) -> bool {
+    pub(crate) fn is_set(&self, key: &str) -> bool {
         self.flags.contains_key(key) || self.spans.iter().any(|(k, _)| k == key)
     }
 

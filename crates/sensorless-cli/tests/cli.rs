@@ -338,12 +338,17 @@ fn run_help_describes_every_scenario() {
     assert!(o.status.success());
     let help = String::from_utf8(o.stdout).unwrap();
     // One line per preset: its name, a colon and its description.
-    for (name, words) in [("paper", "rated load step"), ("fig6", "90° off"), ("trip-restart", "glitch")] {
+    for (name, words) in [
+        ("paper", "rated load step"),
+        ("fig6", "90° off"),
+        ("trip-restart", "glitch"),
+        ("dc-sag", "Ts = 100 µs"),
+    ] {
         let line = help.lines().find(|l| l.trim_start().starts_with(&format!("- {name}:")));
         assert!(line.is_some_and(|l| l.contains(words)), "{name}: `{words}` not in\n{help}");
     }
     let described = help.lines().filter(|l| l.trim_start().starts_with("- ") && l.contains(": ")).count();
-    assert_eq!(described, 15, "{help}");
+    assert_eq!(described, 17, "{help}");
 }
 
 #[test]

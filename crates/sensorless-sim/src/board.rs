@@ -161,14 +161,17 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
                 sim.set_max_substep(OPEN_PHASE_SUBSTEP);
             }
             Injection::SensorGlitch { current } => f.glitch = Some(current),
-            Injection::DcLink { voltage } => {
-                self.dc_voltage = voltage;
-                if let Ok(i) =
-                    InverterParams::new(voltage, self.inverter.pwm_frequency(), self.inverter.dead_time())
-                {
-                    self.inverter = i;
-                }
-            }
+        }
+    }
+
+    /// The DC link is at `voltage` (V) from now on: the inverter switches it and the board reports it.
+    /// A voltage the inverter refuses (not finite and positive; [`crate::Scenario::validate`] rejects
+    /// those first) leaves the link as it was.
+    pub fn set_dc_voltage(&mut self, voltage: f64) {
+        if let Ok(i) = InverterParams::new(voltage, self.inverter.pwm_frequency(), self.inverter.dead_time())
+        {
+            self.inverter = i;
+            self.dc_voltage = voltage;
         }
     }
 

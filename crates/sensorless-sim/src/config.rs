@@ -11,6 +11,7 @@ use foc_controller::{
     LowSpeedCurrent, Machine, Tuning,
 };
 use pmsm_model::inverter::PwmMode;
+use pmsm_model::magnetics::{CHBEB2009_B, SATURATION_EXPONENT, SaturatingD};
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, Saliency};
@@ -34,6 +35,26 @@ use crate::scenario::Mismatch;
 /// from 0.2 A on the phase currents spend so long inside the band at a few rpm, under-compensated, that
 /// the angle error at 10 rpm grows to −11° (0.2 A) and −22° (0.5 A).
 pub const DEAD_TIME_BAND: f64 = 0.05;
+
+/// `tuning`'s process noises, given per sample of `from` seconds, per sample of `to` seconds: each is
+/// the variance of a random walk, which grows with the time it covers. The measurement noise and the
+/// initial variances are per sample or absolute, and stay.
+///
+/// ```
+/// use sensorless_drive::EkfTuning;
+/// let t = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
+/// let fast = sensorless_sim::resample_process_noise(t, 500e-6, 100e-6);
+/// assert!((fast.q_speed - t.q_speed / 5.0).abs() < 1e-12 * t.q_speed);
+/// assert_eq!(fast.r_current, t.r_current);
+/// ```
+#[must_use]
+pub fn resample_process_noise(mut tuning: EkfTuning<f64>, from: f64, to: f64) -> EkfTuning<f64> {
+    let r = to / from;
+    tuning.q_current *= r;
+    tuning.q_speed *= r;
+    tuning.q_angle *= r;
+    tuning
+}
 
 /// The plant's flux–current map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -247,10 +268,42 @@ impl SimConfig {
                 .with_field_weakening(old.field_weakening);
         self.foc.angle_advance = old.angle_advance;
         self.foc.modulation_limit = old.modulation_limit;
-        let r = sample_time / old.sample_time;
-        self.ekf.q_current *= r;
-        self.ekf.q_speed *= r;
-        self.ekf.q_angle *= r;
+        self.ekf = resample_process_noise(self.ekf, old.sample_time, sample_time);
+        Ok(self)
+    }
+
+    /// The plant's d-axis flux curve: `None` on linear magnetics, else the saturating model fitted to
+    /// the motor's `Ld` (incremental at no current) and `ψf`, with the built-in calibration's
+    /// saturation coefficient and exponent.
+    ///
+    /// # Errors
+    /// `motor.*` when the motor's `Ld` and `ψf` leave no positive linear coefficient.
+    pub fn plant_d_axis_flux(&self) -> Result<Option<SaturatingD<f64>>, ConfigError> {
+        match self.plant.magnetics {
+            Magnetics::Linear => Ok(None),
+            Magnetics::Saturating => {
+                SaturatingD::with_ld_and_b(&self.motor, CHBEB2009_B, SATURATION_EXPONENT)
+                    .map(Some)
+                    .map_err(|e| ConfigError::from(e).within("motor"))
+            }
+        }
+    }
+
+    /// The same drive with the EKF following the plant's d-axis flux curve
+    /// ([`SimConfig::plant_d_axis_flux`]; `EkfTuning::d_axis_flux`), which field weakening at high
+    /// speed needs: with the constant `Ld`, the incremental inductance's rise under demagnetising
+    /// current reads as a speed error. On a real motor the curve would be measured; here it is the
+    /// plant's own. Linear magnetics leave the EKF on its constant `Ld`.
+    ///
+    /// ```
+    /// let cfg = sensorless_sim::SimConfig::chbeb2009().with_d_axis_flux().unwrap();
+    /// assert!(cfg.ekf.d_axis_flux.is_some());
+    /// ```
+    ///
+    /// # Errors
+    /// As [`SimConfig::plant_d_axis_flux`].
+    pub fn with_d_axis_flux(mut self) -> Result<Self, ConfigError> {
+        self.ekf.d_axis_flux = self.plant_d_axis_flux()?;
         Ok(self)
     }
 

@@ -13,7 +13,7 @@
 
 use foc_controller::{CurrentControl, CurrentController, FocController, HysteresisController, InputError};
 use pmsm_model::frames::angle_diff;
-use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use pmsm_model::magnetics::{Linear, MagneticModel};
 use pmsm_model::mechanics::{Load, electrical_to_rpm, rpm_to_electrical};
 use pmsm_model::params::MotorParams;
 use pmsm_model::sensor::CurrentSensor;
@@ -25,7 +25,7 @@ use sensorless_drive::{
 };
 
 use crate::board::SimBoard;
-use crate::config::{CurrentLoop, Magnetics, SimConfig};
+use crate::config::{CurrentLoop, SimConfig};
 use crate::error::{ConfigError, SimError};
 use crate::scenario::{Scenario, Start};
 use crate::trace::{
@@ -106,17 +106,9 @@ where
     C::Error: From<InputError>,
 {
     scenario.validate()?;
-    match config.plant.magnetics {
-        Magnetics::Linear => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
-        Magnetics::Saturating => {
-            let m = SaturatingD::with_ld_and_b(
-                &config.motor,
-                pmsm_model::magnetics::CHBEB2009_B,
-                pmsm_model::magnetics::SATURATION_EXPONENT,
-            )
-            .map_err(|e| ConfigError::from(e).within("motor"))?;
-            Ok(Runner::new(config, scenario, drive, m)?.run())
-        }
+    match config.plant_d_axis_flux()? {
+        None => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
+        Some(m) => Ok(Runner::new(config, scenario, drive, m)?.run()),
     }
 }
 
@@ -289,9 +281,14 @@ where
     }
 
     /// The speed reference (rpm) and the load for the time since the closed loop started (the
-    /// references of `t = 0` hold until then).
+    /// references of `t = 0` hold until then); the DC link follows the scenario's profile.
     fn references(&mut self) -> (f64, Load<f64>) {
         let tr = self.recorder.run_start.map_or(0.0, |t0| self.board.simulator().time() - t0);
+        if let Some(v) = self.scenario.dc_link(tr)
+            && v != self.board.dc_voltage()
+        {
+            self.board.set_dc_voltage(v);
+        }
         (self.scenario.speed_ref_rpm(tr), self.scenario.load(tr))
     }
 
@@ -464,6 +461,7 @@ where
             nis: tel.estimate.nis.unwrap_or(0.0),
             torque: sim.torque(),
             load_torque: load.torque(sim.speed_mech()),
+            dc_voltage: self.board.dc_voltage(),
         });
     }
 

@@ -50,11 +50,6 @@ pub enum Injection {
         /// The phase (0 = a, 1 = b, 2 = c).
         phase: u8,
     },
-    /// The DC link steps to `voltage` (V).
-    DcLink {
-        /// The new link voltage (V).
-        voltage: f64,
-    },
     /// One sample of phase a reads `current` (A), then the sensor is sound again (a glitch).
     SensorGlitch {
         /// The reading (A).
@@ -132,6 +127,10 @@ pub struct Scenario {
     /// `(from, to)` (s, from the start of the closed loop) over which the steady-state errors are
     /// reported.
     pub steady_window: Option<(f64, f64)>,
+    /// The DC-link voltage as `(time s, V)` breakpoints, linear in between and held after the last,
+    /// as the speed profile is; empty: the inverter's own voltage throughout. The drive measures it
+    /// every sample. Times count from the start of the closed loop; the first value holds until then.
+    pub dc_link_profile: Vec<(f64, f64)>,
     /// Faults injected at `(time s, fault)`; times count from the start of the closed loop.
     pub injections: Vec<(f64, Injection)>,
     /// Run on the paper's drive, the EKF at every speed (no saliency tracker at low speed), whatever the
@@ -156,6 +155,52 @@ pub fn load_for_torque(torque: f64, rpm: f64) -> Load<f64> {
     Load::constant(torque - TABLE_III.friction * rpm * core::f64::consts::PI / 30.0)
 }
 
+/// A profile of `(time, value)` breakpoints at `t`: linear in between, the first value before the first
+/// breakpoint and the last after the last; two breakpoints at the same time make a step (resolved to
+/// the later value). `None` for an empty profile.
+fn piecewise_linear(p: &[(f64, f64)], t: f64) -> Option<f64> {
+    let &(t0, v0) = p.first()?;
+    if t < t0 {
+        return Some(v0);
+    }
+    // The last segment that starts at or before t.
+    for w in p.windows(2).rev() {
+        let ((ta, va), (tb, vb)) = (w[0], w[1]);
+        if t >= tb {
+            return Some(vb);
+        }
+        if t >= ta {
+            return Some(va + (vb - va) * (t - ta) / (tb - ta));
+        }
+    }
+    Some(v0)
+}
+
+/// Checks a profile's breakpoints: times finite, from 0 and in order, and each value by `value`, which
+/// returns the rejected part's name (`rpm`, `constant`, ...), its value and what it expects. The error
+/// names `scenario.<name>[k].time` or `scenario.<name>[k].<part>`.
+fn check_profile<V>(
+    name: &str,
+    profile: &[(f64, V)],
+    value: impl Fn(&V) -> Result<(), (&'static str, f64, String)>,
+) -> Result<(), ConfigError> {
+    let mut last = 0.0;
+    for (k, (t, v)) in profile.iter().enumerate() {
+        if !(t.is_finite() && *t >= last) {
+            return Err(ConfigError::new(
+                format!("scenario.{name}[{k}].time"),
+                *t,
+                format!("finite, >= 0 and >= the previous time ({last} s)"),
+            ));
+        }
+        value(v).map_err(|(part, x, expected)| {
+            ConfigError::new(format!("scenario.{name}[{k}].{part}"), x, expected)
+        })?;
+        last = *t;
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// The preset names accepted by [`Scenario::preset`].
     pub const PRESETS: &'static [&'static str] = &[
@@ -174,6 +219,8 @@ impl Scenario {
         "trip_restart",
         "zero_speed",
         "creep",
+        "field_weakening",
+        "dc_sag",
     ];
 
     fn base(name: &str, duration: f64, rpm: f64) -> Self {
@@ -187,6 +234,7 @@ impl Scenario {
             start: Start::Detect,
             mismatch: Mismatch::NONE,
             steady_window: None,
+            dc_link_profile: Vec::new(),
             injections: Vec::new(),
             ekf_alone: false,
             motor_scale: (1.0, 1.0),
@@ -355,12 +403,28 @@ impl Scenario {
 
     /// A DC-link sag at speed: 4000 rpm at rated torque, the link steps from 316 V to 250 V at 0.6 s
     /// of closed loop. Above base speed at 250 V, the drive must weaken the field to keep the current.
+    /// Written for `Ts` = 100 µs with a 10 kHz carrier (`SimConfig::with_sample_time`), the EKF following
+    /// the d-axis flux curve (`SimConfig::with_d_axis_flux`), as `sensorless run --scenario dc-sag`
+    /// sets up.
     pub fn dc_sag() -> Self {
         let mut s = Self::base("dc_sag", 0.9, 4000.0);
         s.speed_profile = vec![(0.0, 0.0), (0.3, 4000.0)];
         s.load_profile = vec![(0.35, load_for_torque(RATED_TORQUE, 4000.0))];
-        s.injections = vec![(0.6, Injection::DcLink { voltage: 250.0 })];
+        let link = TABLE_III.dc_voltage;
+        s.dc_link_profile = vec![(0.0, link), (0.6, link), (0.6, 250.0)];
         s.steady_window = Some((0.7, 0.88));
+        s
+    }
+
+    /// Field weakening to twice base speed and back: 0 → 8000 rpm over 1.2 s, held, back to 0 by 3 s,
+    /// against a load proportional to speed that takes the rated power (3.3 N m × 4000 rpm) at
+    /// 8000 rpm; steady errors over the hold. Written for the sampling of [`Scenario::dc_sag`].
+    pub fn field_weakening() -> Self {
+        let mut s = Self::base("field_weakening", 3.2, 8000.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.1, 0.0), (1.3, 8000.0), (2.0, 8000.0), (3.0, 0.0)];
+        let rated_power = RATED_TORQUE * TABLE_III.max_speed_rpm;
+        s.load_profile = vec![(0.0, viscous_load(rated_power / 8000.0, 8000.0))];
+        s.steady_window = Some((1.6, 1.95));
         s
     }
 
@@ -402,6 +466,25 @@ impl Scenario {
         self
     }
 
+    /// The scenario written for the built-in 316 V link, carried over to a link of `dc_voltage` (V): the
+    /// DC-link profile's voltages scaled by the ratio, so that a sag keeps its depth as a share of the
+    /// link. The built-in link leaves the scenario as it is, to the bit.
+    ///
+    /// ```
+    /// use sensorless_sim::Scenario;
+    /// let sag = Scenario::dc_sag().for_link(540.0);
+    /// assert_eq!(sag.dc_link_profile[0].1, 540.0);
+    /// assert!((sag.dc_link_profile[2].1 - 250.0 * 540.0 / 316.0).abs() < 1e-9);
+    /// ```
+    #[must_use]
+    pub fn for_link(mut self, dc_voltage: f64) -> Self {
+        let ratio = dc_voltage / TABLE_III.dc_voltage;
+        for p in &mut self.dc_link_profile {
+            p.1 *= ratio;
+        }
+        self
+    }
+
     /// A preset by name (see [`Scenario::PRESETS`]).
     ///
     /// ```
@@ -430,6 +513,8 @@ impl Scenario {
             "trip_restart" => Self::trip_restart(),
             "zero_speed" => Self::zero_speed(),
             "creep" => Self::creep(),
+            "field_weakening" => Self::field_weakening(),
+            "dc_sag" => Self::dc_sag(),
             _ => {
                 return Err(ConfigError::new(
                     "scenario.preset",
@@ -442,22 +527,13 @@ impl Scenario {
 
     /// The speed reference (rpm) at `t` seconds after the start of the closed loop.
     pub fn speed_ref_rpm(&self, t: f64) -> f64 {
-        let p = &self.speed_profile;
-        let Some(&(t0, n0)) = p.first() else { return 0.0 };
-        if t < t0 {
-            return n0;
-        }
-        // The last segment that starts at or before t: steps (equal times) resolve to the later value.
-        for w in p.windows(2).rev() {
-            let ((ta, na), (tb, nb)) = (w[0], w[1]);
-            if t >= tb {
-                return nb;
-            }
-            if t >= ta {
-                return na + (nb - na) * (t - ta) / (tb - ta);
-            }
-        }
-        n0
+        piecewise_linear(&self.speed_profile, t).unwrap_or(0.0)
+    }
+
+    /// The DC-link voltage (V) at `t` seconds after the start of the closed loop; `None` when the
+    /// scenario leaves the link at the inverter's voltage.
+    pub fn dc_link(&self, t: f64) -> Option<f64> {
+        piecewise_linear(&self.dc_link_profile, t)
     }
 
     /// The load at `t` seconds after the start of the closed loop.
@@ -495,49 +571,25 @@ impl Scenario {
         if self.speed_profile.is_empty() {
             return Err(ConfigError::new("scenario.speed_profile", 0.0, "at least one breakpoint"));
         }
-        let mut last = 0.0;
-        for (k, &(t, n)) in self.speed_profile.iter().enumerate() {
-            if !(t.is_finite() && t >= last) {
-                return Err(ConfigError::new(
-                    format!("scenario.speed_profile[{k}].time"),
-                    t,
-                    format!("finite, >= 0 and >= the previous time ({last} s)"),
-                ));
+        check_profile("speed_profile", &self.speed_profile, |&n| {
+            if n.is_finite() && n.abs() <= max_rpm {
+                Ok(())
+            } else {
+                Err(("rpm", n, format!("within ±{max_rpm} rpm")))
             }
-            if !(n.is_finite() && n.abs() <= max_rpm) {
-                return Err(ConfigError::new(
-                    format!("scenario.speed_profile[{k}].rpm"),
-                    n,
-                    format!("within ±{max_rpm} rpm"),
-                ));
-            }
-            last = t;
-        }
-        let mut last = 0.0;
-        for (k, (t, l)) in self.load_profile.iter().enumerate() {
-            if !(t.is_finite() && *t >= last) {
-                return Err(ConfigError::new(
-                    format!("scenario.load_profile[{k}].time"),
-                    *t,
-                    format!("finite, >= 0 and >= the previous time ({last} s)"),
-                ));
-            }
+        })?;
+        check_profile("dc_link_profile", &self.dc_link_profile, |&v| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(("voltage", v, "finite and > 0 V".into())) }
+        })?;
+        check_profile("load_profile", &self.load_profile, |l| {
             if !(l.constant.is_finite() && l.constant.abs() <= max_torque) {
-                return Err(ConfigError::new(
-                    format!("scenario.load_profile[{k}].constant"),
-                    l.constant,
-                    format!("within ±{max_torque} N m"),
-                ));
+                return Err(("constant", l.constant, format!("within ±{max_torque} N m")));
             }
             if !(l.viscous.is_finite() && l.viscous >= 0.0) {
-                return Err(ConfigError::new(
-                    format!("scenario.load_profile[{k}].viscous"),
-                    l.viscous,
-                    "finite and >= 0 N m s",
-                ));
+                return Err(("viscous", l.viscous, "finite and >= 0 N m s".into()));
             }
-            last = *t;
-        }
+            Ok(())
+        })?;
         if let Start::Seeded { offset, sigma } = self.start {
             if !offset.is_finite() {
                 return Err(ConfigError::new("scenario.start.offset", offset, "finite (rad)"));
@@ -576,7 +628,7 @@ impl Scenario {
                     }
                     None
                 }
-                Injection::SensorRange { full_scale: v } | Injection::DcLink { voltage: v } => {
+                Injection::SensorRange { full_scale: v } => {
                     if !(v.is_finite() && v > 0.0) {
                         return Err(ConfigError::new(
                             format!("scenario.injections[{k}].value"),

@@ -69,6 +69,8 @@ pub struct Record {
     pub torque: f64,
     /// Load torque applied (N m).
     pub load_torque: f64,
+    /// DC-link voltage the board measured this sample (V).
+    pub dc_voltage: f64,
 }
 
 /// A polarity verdict as every output of the project spells it (kebab-case, like

@@ -42,7 +42,7 @@ fn cases() -> Vec<Case> {
     let mut open = base("open_phase");
     open.injections = vec![(AT, Injection::OpenPhase { phase: 2 })];
     let mut collapse = base("dc_collapse");
-    collapse.injections = vec![(AT, Injection::DcLink { voltage: 158.0 })];
+    collapse.dc_link_profile = vec![(0.0, 316.0), (AT, 316.0), (AT, 158.0)];
     vec![
         Case { scenario: overload, expected: |r| matches!(r, FaultReason::Overload { .. }), within: 0.1 },
         Case {

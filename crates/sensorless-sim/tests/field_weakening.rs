@@ -4,35 +4,21 @@
 //! (`EkfTuning::d_axis_flux`); with the constant `Ld` it loses the rotor on the way to 8000 rpm, which
 //! the last test shows. Run with `-- --nocapture` for the figures `docs/control.md` reports.
 
-use pmsm_model::magnetics::SaturatingD;
-use pmsm_model::mechanics::Load;
 use sensorless_sim::{Record, Scenario, SimConfig, Trace, run};
 
-/// Rated power: 3.3 N m at 4000 rpm.
-const RATED_POWER: f64 = 3.3 * 4000.0 * core::f64::consts::PI / 30.0;
-
 fn drive(curve: bool) -> SimConfig {
-    let mut cfg =
-        SimConfig::chbeb2009().with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
-    cfg.ekf.d_axis_flux = curve.then(SaturatingD::chbeb2009);
-    cfg
+    let cfg = SimConfig::chbeb2009().with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
+    if curve { cfg.with_d_axis_flux().unwrap() } else { cfg }
 }
 
 fn between(records: &[Record], t0: f64, t1: f64) -> impl Iterator<Item = &Record> {
     records.iter().filter(move |r| r.t >= t0 && r.t < t1)
 }
 
-/// 0 → 8000 rpm over 1.2 s, held, and back to 0 by 3 s, against a load proportional to speed that takes
-/// `share` of the rated power at 8000 rpm (plus the motor's own friction in the plant).
+/// The `field_weakening` preset with a load that takes `share` of the rated power at 8000 rpm.
 fn to_twice_base_speed(share: f64) -> Scenario {
-    let mut s = Scenario::dc_sag();
-    s.name = "field_weakening".into();
-    s.injections.clear();
-    s.duration = 3.2;
-    s.speed_profile = vec![(0.0, 0.0), (0.1, 0.0), (1.3, 8000.0), (2.0, 8000.0), (3.0, 0.0)];
-    let torque = share * RATED_POWER / (8000.0 * core::f64::consts::PI / 30.0);
-    s.load_profile = vec![(0.0, Load::proportional(torque, 8000.0))];
-    s.steady_window = Some((1.6, 1.95));
+    let mut s = Scenario::field_weakening();
+    s.load_profile[0].1.viscous *= share;
     s
 }
 

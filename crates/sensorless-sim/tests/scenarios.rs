@@ -146,6 +146,7 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         start: Start::Detect,
         mismatch: Mismatch::NONE,
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
+        dc_link_profile: Vec::new(),
         injections: Vec::new(),
         ekf_alone: false,
         motor_scale: (1.0, 1.0),

@@ -426,9 +426,11 @@ impl RunFigure<'_> {
     }
 
     fn voltages<DB: DrawingBackend>(&self, p: &Panel<'_, DB>, r: &[Record]) -> Result<Vec<Entry>, String> {
-        let x = p.x;
         let base = self.limits.dc_voltage / 3f64.sqrt();
         let limit = self.limits.modulation_limit * base;
+        // The limit follows the link the drive measured (a sag lowers it); the index stays on the
+        // configured link.
+        let limit_line = series(r, always, |r| self.limits.modulation_limit * r.dc_voltage / 3f64.sqrt());
         let vd = series(r, always, |r| v_dq(r).0);
         let vq = series(r, always, |r| v_dq(r).1);
         let magnitude = series(r, always, |r| r.v_alpha.hypot(r.v_beta));
@@ -449,7 +451,7 @@ impl RunFigure<'_> {
         polyline(&mut *c, &vd, pens[0])?;
         polyline(&mut *c, &vq, pens[1])?;
         polyline(&mut *c, &magnitude, pens[2])?;
-        polyline(&mut *c, &[(x.0, limit), (x.1, limit)], pens[3])?;
+        polyline(&mut *c, &limit_line, pens[3])?;
         Ok(vec![
             Entry::line("vd", pens[0]),
             Entry::line("vq", pens[1]),
