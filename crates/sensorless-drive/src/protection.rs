@@ -289,7 +289,10 @@ impl<T: Scalar> SensorMonitor<T> {
         if let Some(k) = (0..3).find(|&k| Float::abs(i[k]) >= clip) {
             return Some(FaultReason::SensorClipped { phase: k as u8, current: i[k] });
         }
-        let amplitude = i_abc.to_alpha_beta().norm();
+        // The readings are below the full scale here: the plain root cannot overflow, and costs a
+        // fraction of `hypot`'s library call.
+        let ab = i_abc.to_alpha_beta();
+        let amplitude = Float::sqrt(ab.alpha * ab.alpha + ab.beta * ab.beta);
         let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
         let k_mean = Float::min(dt / limits.offset_time, T::one());
         self.peak = Float::max(amplitude, self.peak - k_mean * self.peak);
@@ -315,16 +318,21 @@ impl<T: Scalar> SensorMonitor<T> {
                 value: i[k],
             });
         }
-        let eighth_period = T::of(0.125) * T::TAU() / Float::max(Float::abs(omega), T::of(1e-3));
-        if let Some(k) = (0..3).find(|&k| c[k].quiet > Float::max(eighth_period, T::of(2.5) * dt)) {
+        // Quiet for an eighth of an electrical period, `quiet > (τ/8)/|ω|`, multiplied out: most samples
+        // have no quiet channel, and none of them pays for the division.
+        let w = Float::max(Float::abs(omega), T::of(1e-3));
+        let open = |q: T| q > T::of(2.5) * dt && q * w > T::of(0.125) * T::TAU();
+        if let Some(k) = (0..3).find(|&k| open(c[k].quiet)) {
             return Some(FaultReason::OpenPhase { phase: k as u8 });
         }
         // What of the fundamental gets through the means: a change of the current's amplitude leaves a
         // transient of up to `A/(ω τ)` in the first stage, which the second only halves; at a low
         // electrical frequency that is tenths of an ampere (a 2 → 14 A step at 150 rad/s read 0.20 A).
-        let leak = self.peak / Float::max(Float::abs(omega) * limits.offset_time, T::one());
+        // `|mean| > offset + peak / s` with `s ≥ 1`, multiplied out by `s`.
+        let s = Float::max(Float::abs(omega) * limits.offset_time, T::one());
+        let offset = |m: T| (Float::abs(m) - limits.offset) * s > self.peak;
         if self.turning > T::of(5.0) * limits.offset_time
-            && let Some(k) = (0..3).find(|&k| Float::abs(c[k].mean[1]) > limits.offset + leak)
+            && let Some(k) = (0..3).find(|&k| offset(c[k].mean[1]))
         {
             return Some(FaultReason::Sensor {
                 check: SensorCheck::Offset,
