@@ -24,6 +24,17 @@ pub trait MagneticModel<T: Real> {
     fn energy(&self, psi: Dq<T>) -> T;
     /// Incremental inductances `(∂ψd/∂id, ∂ψq/∂iq)` at `psi` (H).
     fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T>;
+    /// The same iron with a magnet of flux `psi_f` (Wb, the d flux at zero current): a magnet that has
+    /// warmed or cooled. The default refuses, for a model that has no magnet flux to change.
+    ///
+    /// # Errors
+    /// `psi_f` not finite and positive, or a model that cannot change its magnet.
+    fn with_magnet_flux(&self, psi_f: T) -> Result<Self, FieldError>
+    where
+        Self: Sized,
+    {
+        Err(FieldError::new("psi_f", psi_f.to_f64(), "a magnetic model whose magnet flux can change"))
+    }
 }
 
 /// Constant inductances: `ψd = Ld id + ψf`, `ψq = Lq iq`.
@@ -64,6 +75,9 @@ impl<T: Real> MagneticModel<T> for Linear<T> {
     fn incremental_inductance(&self, _psi: Dq<T>) -> Dq<T> {
         Dq::new(self.ld, self.lq)
     }
+    fn with_magnet_flux(&self, psi_f: T) -> Result<Self, FieldError> {
+        Ok(Self { psi_f: positive("psi_f", psi_f)?, ..*self })
+    }
 }
 
 /// d-axis saturation with magnet bias; the q axis stays linear.
@@ -74,15 +88,26 @@ impl<T: Real> MagneticModel<T> for Linear<T> {
 /// characteristic. `A, B > 0` make the map strictly increasing, hence invertible.
 ///
 /// As in [`Linear`], `u` and `iq` are the fluxes times reciprocals kept from construction.
+///
+/// A magnet of another flux ([`MagneticModel::with_magnet_flux`]) keeps the iron's curve and shifts
+/// the magnet's share of the MMF: `id(ψd) = A u + B u^N − (A k + B k^N)` with `k = ψf' / ψf`, so that
+/// `id = 0` at `ψd = ψf'`. A weaker (hotter) magnet saturates the iron less, and the incremental `Ld`
+/// at no current rises a little (+2 % for `ψf` −10 % on the built-in motor) rather than falling with
+/// `ψf`, as scaling `u` by the new flux would make it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaturatingD<T> {
     a: T,
     b: T,
     n: i32,
+    /// The flux the iron's curve is written in (the motor's `ψf`).
     psi_f: T,
     lq: T,
     inv_psi_f: T,
     inv_lq: T,
+    /// `k`: the magnet's flux over `ψf`.
+    magnet: T,
+    /// `A k + B k^N`: the magnet's MMF as a d current (A).
+    offset: T,
 }
 
 /// Exponent `N` of the saturation term used by the built-in calibration.
@@ -117,7 +142,8 @@ impl<T: Real> SaturatingD<T> {
     /// The model with checked coefficients.
     fn of(a: T, b: T, n: i32, params: &MotorParams<T>) -> Self {
         let (psi_f, lq) = (params.psi_f(), params.lq());
-        Self { a, b, n, psi_f, lq, inv_psi_f: T::one() / psi_f, inv_lq: T::one() / lq }
+        let (inv_psi_f, inv_lq) = (T::one() / psi_f, T::one() / lq);
+        Self { a, b, n, psi_f, lq, inv_psi_f, inv_lq, magnet: T::one(), offset: a + b }
     }
 
     /// Coefficient `A` (A).
@@ -134,7 +160,7 @@ impl<T: Real> SaturatingD<T> {
     }
 
     fn id_of_u(&self, u: T) -> T {
-        self.a * u + self.b * powi(u, self.n) - (self.a + self.b)
+        self.a * u + self.b * powi(u, self.n) - self.offset
     }
 
     fn did_du(&self, u: T) -> T {
@@ -153,7 +179,7 @@ impl<T: Real> SaturatingD<T> {
         while f(hi) < T::zero() {
             hi = hi + hi;
         }
-        let mut u = T::one() + id / self.did_du(T::one());
+        let mut u = self.magnet + id / self.did_du(self.magnet);
         if !(u > lo && u < hi) {
             u = (lo + hi) * T::of(0.5);
         }
@@ -216,16 +242,21 @@ impl<T: Real> MagneticModel<T> for SaturatingD<T> {
     }
     fn energy(&self, psi: Dq<T>) -> T {
         let u = psi.d * self.inv_psi_f;
-        let one = T::one();
+        let k = self.magnet;
         let n1 = T::of(f64::from(self.n + 1));
         let wd = self.psi_f
-            * (self.a * (u * u - one) * T::of(0.5) + self.b * (powi(u, self.n + 1) - one) / n1
-                - (self.a + self.b) * (u - one));
+            * (self.a * (u * u - k * k) * T::of(0.5)
+                + self.b * (powi(u, self.n + 1) - powi(k, self.n + 1)) / n1
+                - self.offset * (u - k));
         let iq = psi.q * self.inv_lq;
         T::of(1.5) * wd + T::of(0.75) * self.lq * iq * iq
     }
     fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T> {
         Dq::new(self.psi_f / self.did_du(psi.d * self.inv_psi_f), self.lq)
+    }
+    fn with_magnet_flux(&self, psi_f: T) -> Result<Self, FieldError> {
+        let k = positive("psi_f", psi_f)? * self.inv_psi_f;
+        Ok(Self { magnet: k, offset: self.a * k + self.b * powi(k, self.n), ..*self })
     }
 }
 

@@ -9,6 +9,7 @@
 
 use crate::Real;
 use crate::dq;
+use crate::error::FieldError;
 use crate::frames::{Abc, AlphaBeta, Dq, Rotation, wrap_2pi};
 use crate::integrate::{Rate, rk4_step_from, substeps};
 use crate::inverter::{Carrier, PwmMode, SwitchState, averaged_phase_voltages};
@@ -167,6 +168,43 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
     /// ```
     pub fn set_phase_resistances(&mut self, r: Option<Abc<T>>) {
         self.phase_resistance = r.filter(|r| r.to_array().iter().all(|x| x.is_finite() && *x >= T::zero()));
+    }
+
+    /// Gives the magnet the flux `psi_f` (Wb; [`MagneticModel::with_magnet_flux`]), keeping the dq
+    /// currents: the flux linkage state is derived anew from them.
+    ///
+    /// A magnet's flux follows its temperature, over seconds to minutes: the voltage `dψf/dt` that
+    /// drift induces is far below the resistive drop (0.1 mV for 10 % over a minute on the built-in
+    /// motor), so the currents hardly move while it happens. Keeping the flux linkages instead would
+    /// turn a step of `ψf` into a current step of `Δψf / Ld`; a slow drift applied in small steps
+    /// gives the same trajectory either way.
+    ///
+    /// ```
+    /// use pmsm_model::dq::torque;
+    /// use pmsm_model::frames::Dq;
+    /// use pmsm_model::magnetics::SaturatingD;
+    /// use pmsm_model::params::MotorParams;
+    /// use pmsm_model::sim::{RotorMode, Simulator};
+    /// let p = MotorParams::<f64>::chbeb2009();
+    /// let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), RotorMode::Locked);
+    /// sim.set_currents_dq(Dq::new(0.0, 5.0));
+    /// let before = sim.torque();
+    /// sim.set_magnet_flux(0.9 * p.psi_f())?;
+    /// assert!((sim.currents_dq().q - 5.0).abs() < 1e-12);
+    /// assert!((sim.flux_dq().d - 0.9 * p.psi_f()).abs() < 1e-12);
+    /// assert!((sim.torque() / before - 0.9).abs() < 1e-9);
+    /// # Ok::<(), pmsm_model::FieldError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// The magnetic model's refusal (`psi_f` not finite and positive, or a model without a magnet
+    /// flux to change); the simulator is then unchanged.
+    pub fn set_magnet_flux(&mut self, psi_f: T) -> Result<(), FieldError> {
+        let magnetics = self.magnetics.with_magnet_flux(psi_f)?;
+        let i = self.currents_dq();
+        self.magnetics = magnetics;
+        self.set_currents_dq(i);
+        Ok(())
     }
 
     /// Sets the largest RK4 sub-step (s); non-positive or non-finite values are ignored.

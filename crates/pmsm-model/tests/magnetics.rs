@@ -97,3 +97,47 @@ fn invalid_saturation_coefficients_are_rejected() {
     // B too large for the Ld constraint makes A negative.
     assert_eq!(SaturatingD::with_ld_and_b(&p, 5.0, 5).unwrap_err().field, "a");
 }
+
+/// A magnet of another flux (a warmer or colder one): no current at the new flux, the maps still
+/// inverse, the energy still the integral of the current, the iron's curve unchanged; bad fluxes
+/// refused by name.
+#[test]
+fn a_changed_magnet_keeps_the_iron_and_moves_the_zero_current_flux() {
+    let p = MotorParams::<f64>::chbeb2009();
+    let nominal = SaturatingD::<f64>::chbeb2009();
+    for k in [0.9, 1.0, 1.05] {
+        let psi_f = k * p.psi_f();
+        let sat = nominal.with_magnet_flux(psi_f).unwrap();
+        let lin = Linear::new(&p).with_magnet_flux(psi_f).unwrap();
+        for m in [&sat as &dyn MagneticModel<f64>, &lin] {
+            assert!((m.flux(Dq::new(0.0, 0.0)).d - psi_f).abs() < 1e-12 * psi_f, "×{k}");
+            assert!(m.energy(Dq::new(psi_f, 0.0)).abs() < 1e-12);
+            for j in -50..=50 {
+                let i = Dq::new(0.3 * f64::from(j), 0.2 * f64::from(j));
+                let back = m.current(m.flux(i));
+                assert!((back.d - i.d).abs() < 1e-10 && (back.q - i.q).abs() < 1e-12, "×{k}: {i:?}");
+                // dW/dψd = 1.5 id.
+                let (psi, h) = (m.flux(i), 1e-7);
+                let dw =
+                    (m.energy(Dq::new(psi.d + h, psi.q)) - m.energy(Dq::new(psi.d - h, psi.q))) / (2.0 * h);
+                assert!((dw - 1.5 * i.d).abs() < 1e-6 * (1.0 + i.d.abs()), "×{k}: {dw} vs {}", 1.5 * i.d);
+            }
+        }
+        // The same iron: the incremental inductance at a given total flux does not depend on the magnet.
+        for psi_d in [0.04, 0.06, 0.07] {
+            let (a, b) = (
+                nominal.incremental_inductance(Dq::new(psi_d, 0.0)),
+                sat.incremental_inductance(Dq::new(psi_d, 0.0)),
+            );
+            assert_eq!(a, b);
+        }
+    }
+    // A weaker magnet saturates the iron less: Ld at no current rises a little.
+    let hot = nominal.with_magnet_flux(0.9 * p.psi_f()).unwrap();
+    let ld = hot.incremental_inductance(Dq::new(0.9 * p.psi_f(), 0.0)).d;
+    assert!(ld > p.ld() && ld < 1.03 * p.ld(), "{ld}");
+    for bad in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+        assert_eq!(nominal.with_magnet_flux(bad).unwrap_err().field, "psi_f");
+        assert_eq!(Linear::new(&p).with_magnet_flux(bad).unwrap_err().field, "psi_f");
+    }
+}
