@@ -362,6 +362,11 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.nominal = (motor.rs(), motor.psi_f());
         Ok(())
     }
+
+    /// The estimates `(Rs, ψf)`, as [`AdaptiveEstimator::parameters`].
+    fn learned_parameters(&self) -> Option<(T, T)> {
+        Some(self.parameters())
+    }
 }
 
 #[cfg(test)]

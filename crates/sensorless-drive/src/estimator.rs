@@ -167,6 +167,12 @@ pub trait Estimator<T> {
         let _ = motor;
         Ok(())
     }
+
+    /// The motor parameters the estimator learns while it runs, `(Rs, ψf)` (Ω, Wb), for telemetry;
+    /// `None`, the default, for one whose parameters are fixed.
+    fn learned_parameters(&self) -> Option<(T, T)> {
+        None
+    }
 }
 
 impl<T, E: Estimator<T> + ?Sized> Estimator<T> for &mut E {
@@ -182,6 +188,9 @@ impl<T, E: Estimator<T> + ?Sized> Estimator<T> for &mut E {
     }
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), Self::Error> {
         (**self).set_motor(motor)
+    }
+    fn learned_parameters(&self) -> Option<(T, T)> {
+        (**self).learned_parameters()
     }
 }
 
