@@ -68,6 +68,10 @@ pub struct SimBoard<M> {
     measured_at: Option<f64>,
     /// The pulses and shorts applied since the last [`SimBoard::take_pulses`].
     pulses: Vec<PulseRecord>,
+    /// The winding's resistance as a factor of the motor's `Rs` (its temperature).
+    resistance_factor: f64,
+    /// The phases an injected fault has opened.
+    open: [bool; 3],
 }
 
 /// Faults of the current sensing, applied to each conversion of the run sensor.
@@ -138,6 +142,8 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
             faults: SensorFaults::default(),
             measured_at: None,
             pulses: Vec::new(),
+            resistance_factor: 1.0,
+            open: [false; 3],
         })
     }
 
@@ -152,13 +158,10 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
                 f.stuck[k] = Some(f.last[k]);
             }
             Injection::OpenPhase { phase } => {
-                let rs = self.simulator().params().rs();
-                let mut r = [rs; 3];
-                r[usize::from(phase) % 3] = OPEN_PHASE_RESISTANCE;
-                let sim = self.simulator_mut();
-                sim.set_phase_resistances(Some(Abc::new(r[0], r[1], r[2])));
+                self.open[usize::from(phase) % 3] = true;
+                self.set_resistances();
                 // L/R of the open phase is 11 µs on the built-in motor: RK4 needs sub-steps below it.
-                sim.set_max_substep(OPEN_PHASE_SUBSTEP);
+                self.simulator_mut().set_max_substep(OPEN_PHASE_SUBSTEP);
             }
             Injection::SensorGlitch { current } => f.glitch = Some(current),
             Injection::DcLink { voltage } => {
@@ -170,6 +173,25 @@ impl<M: MagneticModel<f64>> SimBoard<M> {
                 }
             }
         }
+    }
+
+    /// Scales the resistance of every phase to `factor` times the motor's `Rs` (the winding's
+    /// temperature); a phase a fault has opened stays open. A factor that is not finite and positive
+    /// is ignored.
+    pub fn set_resistance_factor(&mut self, factor: f64) {
+        if factor.is_finite() && factor > 0.0 {
+            self.resistance_factor = factor;
+            self.set_resistances();
+        }
+    }
+
+    /// Gives the plant the phase resistances of the winding's temperature and the open phases.
+    fn set_resistances(&mut self) {
+        let rs = self.simulator().params().rs();
+        let r = self.open.map(|open| if open { OPEN_PHASE_RESISTANCE } else { rs * self.resistance_factor });
+        // The plant's own `Rs` in every phase is its path without per-phase resistances.
+        let per_phase = (r != [rs; 3]).then(|| Abc::new(r[0], r[1], r[2]));
+        self.simulator_mut().set_phase_resistances(per_phase);
     }
 
     /// The plant.

@@ -10,6 +10,11 @@
 //!
 //! The core sees only the board's measurements; the truth (angle, speed, currents, torque) is read from
 //! the plant for the records alone.
+//!
+//! A scenario's [`plant_drift`](Scenario::plant_drift) is applied at every sampling instant, before the
+//! control step: the board's phase resistances, and the magnet's flux with the currents kept
+//! ([`Simulator::set_magnet_flux`]: a temperature drift is far too slow to induce a voltage that
+//! matters).
 
 use foc_controller::{CurrentControl, CurrentController, FocController, HysteresisController, InputError};
 use pmsm_model::frames::angle_diff;
@@ -27,7 +32,7 @@ use sensorless_drive::{
 use crate::board::SimBoard;
 use crate::config::{CurrentLoop, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
-use crate::scenario::{Scenario, Start};
+use crate::scenario::{PlantFactors, Scenario, Start};
 use crate::trace::{
     CatchSummary, CommissioningSummary, DetectionSummary, Events, FaultRecord, PulseRecord, Record, Trace,
     summarise,
@@ -132,6 +137,8 @@ pub struct Runner<'a, M, E = DefaultEstimator<f64>, C = CurrentController<f64>> 
     fast_sensor: CurrentSensor<f64>,
     /// Largest plant sub-step (s), the fast loop's tick.
     substep: f64,
+    /// The scenario's drift as applied to the plant now.
+    plant: PlantFactors,
     recorder: Recorder,
 }
 
@@ -194,13 +201,19 @@ where
     /// The runner of `scenario` with `drive` on the plant of `config` with magnetics `magnetics`.
     ///
     /// # Errors
-    /// [`SimError::Config`] for the sensor, or a seeded start the drive refuses.
+    /// [`SimError::Config`] for the sensor, a seeded start the drive refuses, or a drift of `ψf` on
+    /// magnetics that cannot change their magnet (`scenario.plant_drift.psi_f`).
     pub fn new(
         config: &SimConfig,
         scenario: &'a Scenario,
         mut drive: Drive<f64, E, C>,
         magnetics: M,
     ) -> Result<Self, SimError> {
+        if scenario.plant_drift.iter().any(|(_, f)| f.psi_f != 1.0) {
+            magnetics
+                .with_magnet_flux(config.motor.psi_f())
+                .map_err(|e| ConfigError::from(e).within("scenario.plant_drift"))?;
+        }
         let mut sim = Simulator::new(config.motor, magnetics, RotorMode::Free);
         sim.set_max_substep(config.plant.max_substep);
         sim.set_angle(scenario.initial_angle);
@@ -226,6 +239,7 @@ where
             board,
             fast_sensor,
             substep: config.plant.max_substep,
+            plant: PlantFactors::NONE,
             recorder: Recorder { records: Vec::with_capacity(capacity), backward, ..Recorder::default() },
         })
     }
@@ -256,6 +270,7 @@ where
     /// One sampling instant: references, the control step, the record, the plant over `Ts`.
     pub fn period(&mut self) {
         let (speed_ref, load) = self.references();
+        self.drift();
         self.inject_due();
         // The load acts from the first control period on; the first pulse test runs unloaded, and
         // one after a fault under the load of the last period.
@@ -286,6 +301,25 @@ where
             self.board.inject(fault);
             self.recorder.injected += 1;
         }
+    }
+
+    /// Gives the plant the `Rs` and `ψf` of the scenario's drift for the time since the closed loop
+    /// started (those of `t = 0` until then).
+    fn drift(&mut self) {
+        let tr = self.recorder.run_start.map_or(0.0, |t0| self.board.simulator().time() - t0);
+        let Some(f) = self.scenario.plant_factors(tr) else { return };
+        if f == self.plant {
+            return;
+        }
+        if f.rs != self.plant.rs {
+            self.board.set_resistance_factor(f.rs);
+        }
+        if f.psi_f != self.plant.psi_f {
+            // `Scenario::validate` keeps the factor positive and `Runner::new` has checked that the
+            // magnetics can change their magnet: this cannot fail.
+            let _ = self.board.simulator_mut().set_magnet_flux(f.psi_f * self.motor.psi_f());
+        }
+        self.plant = f;
     }
 
     /// The speed reference (rpm) and the load for the time since the closed loop started (the
@@ -433,6 +467,7 @@ where
         let i_ab = sim.currents().to_alpha_beta();
         let i_dq = sim.currents_dq();
         let tel = &out.telemetry;
+        let learned = self.drive.estimator().learned_parameters();
         let v_ab = tel.v_ab.unwrap_or_default();
         let duties =
             out.command.duties().unwrap_or(pmsm_model::frames::Abc::new(f64::NAN, f64::NAN, f64::NAN));
@@ -464,6 +499,10 @@ where
             nis: tel.estimate.nis.unwrap_or(0.0),
             torque: sim.torque(),
             load_torque: load.torque(sim.speed_mech()),
+            rs: self.motor.rs() * self.plant.rs,
+            psi_f: self.motor.psi_f() * self.plant.psi_f,
+            rs_hat: learned.map_or(f64::NAN, |p| p.0),
+            psi_f_hat: learned.map_or(f64::NAN, |p| p.1),
         });
     }
 

@@ -1,6 +1,7 @@
 //! What a simulated run does: the speed-reference and load profiles, the initial rotor angle, how the
 //! EKF is started (pulse detection, or seeded at a chosen offset from the true angle), the EKF's
-//! parameter mismatch, and the window over which steady-state errors are measured.
+//! parameter mismatch, a drift of the motor's own parameters while it runs (its temperature), and the
+//! window over which steady-state errors are measured.
 //!
 //! Named presets reproduce the studies of `docs/results.md`; see [`Scenario::PRESETS`].
 
@@ -107,6 +108,28 @@ impl Default for Mismatch {
     }
 }
 
+/// The simulated motor's parameters as factors of its own (1 = as built): what its temperature does
+/// to them while it runs. Copper's resistance rises by 0.39 %/K; a NdFeB magnet loses about 0.1 % of
+/// its flux per kelvin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantFactors {
+    /// Factor on `Rs` (every phase).
+    pub rs: f64,
+    /// Factor on `ψf`.
+    pub psi_f: f64,
+}
+
+impl PlantFactors {
+    /// The motor as built.
+    pub const NONE: PlantFactors = PlantFactors { rs: 1.0, psi_f: 1.0 };
+}
+
+impl Default for PlantFactors {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// A scenario. Fields are public: start from a preset and change what you need; [`crate::run()`]
 /// validates it.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,6 +157,11 @@ pub struct Scenario {
     pub steady_window: Option<(f64, f64)>,
     /// Faults injected at `(time s, fault)`; times count from the start of the closed loop.
     pub injections: Vec<(f64, Injection)>,
+    /// The plant's `Rs` and `ψf` as `(time s, factors)` breakpoints, linear in between, the first's
+    /// factors before it and the last's after it; times count from the start of the closed loop. Empty
+    /// (the presets but [`Scenario::thermal`]): the motor as built throughout. The estimator is not
+    /// told; [`Mismatch`] is what it believes from the start.
+    pub plant_drift: Vec<(f64, PlantFactors)>,
     /// Run on the paper's drive, the EKF at every speed (no saliency tracker at low speed), whatever the
     /// drive's settings: the studies of the paper's EKF (its seeded starts).
     pub ekf_alone: bool,
@@ -141,6 +169,39 @@ pub struct Scenario {
     /// ([`Scenario::for_motor`]) to the built-in one, `(1, 1)` for a scenario written for it; above 1
     /// they widen the limits [`Scenario::validate`] checks speeds and loads against.
     pub motor_scale: (f64, f64),
+}
+
+/// The value of breakpoints `p` at `t`: linear in between (`lerp(a, b, t − ta, tb − ta)`), the first
+/// value before the first and the last after the last; `None` for no breakpoints.
+fn piecewise_linear<V: Copy>(p: &[(f64, V)], t: f64, lerp: impl Fn(V, V, f64, f64) -> V) -> Option<V> {
+    let &(t0, v0) = p.first()?;
+    if t < t0 {
+        return Some(v0);
+    }
+    // The last segment that starts at or before t: steps (equal times) resolve to the later value.
+    for w in p.windows(2).rev() {
+        let ((ta, va), (tb, vb)) = (w[0], w[1]);
+        if t >= tb {
+            return Some(vb);
+        }
+        if t >= ta {
+            return Some(lerp(va, vb, t - ta, tb - ta));
+        }
+    }
+    Some(v0)
+}
+
+/// `t`, the time of breakpoint `k` of `profile`, if it is finite, not negative and not before `last`.
+fn breakpoint_time(profile: &str, k: usize, t: f64, last: f64) -> Result<f64, ConfigError> {
+    if t.is_finite() && t >= last {
+        Ok(t)
+    } else {
+        Err(ConfigError::new(
+            format!("scenario.{profile}[{k}].time"),
+            t,
+            format!("finite, >= 0 and >= the previous time ({last} s)"),
+        ))
+    }
 }
 
 /// Rated torque of the built-in motor (N m).
@@ -188,6 +249,7 @@ impl Scenario {
             mismatch: Mismatch::NONE,
             steady_window: None,
             injections: Vec::new(),
+            plant_drift: Vec::new(),
             ekf_alone: false,
             motor_scale: (1.0, 1.0),
         }
@@ -364,6 +426,36 @@ impl Scenario {
         s
     }
 
+    /// A thermal run at rated torque: over 60 s the motor's `Rs` rises by 50 % and its `ψf` falls by 10 %
+    /// (linearly, from the start of the closed loop), while the drive works a duty cycle that lets an
+    /// estimator see each in turn: six cycles of 800 rpm for 4.5 s and 3000 rpm for 4.5 s, with 0.5 s
+    /// ramps between them (800 rpm to start, reached at 0.3 s; the rated load, an active one, from
+    /// 0.35 s). The resistance shows at low speed under current, the magnet's flux at speed
+    /// (`sensorless_drive::adaptive`). The run ends at 800 rpm, 0.2 s after the drift has ended.
+    ///
+    /// ```
+    /// use sensorless_sim::scenario::{PlantFactors, Scenario};
+    /// let s = Scenario::thermal();
+    /// assert!(s.validate().is_ok());
+    /// assert_eq!(s.plant_factors(0.0), Some(PlantFactors::NONE));
+    /// let end = s.plant_factors(60.0).unwrap();
+    /// assert!((end.rs - 1.5).abs() < 1e-12 && (end.psi_f - 0.9).abs() < 1e-12);
+    /// assert_eq!((s.speed_ref_rpm(4.0), s.speed_ref_rpm(7.0)), (800.0, 3000.0));
+    /// ```
+    pub fn thermal() -> Self {
+        let mut s = Self::base("thermal", 60.25, 800.0);
+        let (low, high) = (800.0, 3000.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.3, low)];
+        for cycle in 0..6 {
+            let t = 10.0 * f64::from(cycle);
+            s.speed_profile.extend([(t + 4.5, low), (t + 5.0, high), (t + 9.5, high), (t + 10.0, low)]);
+        }
+        s.load_profile = vec![(0.35, Load::constant(RATED_TORQUE))];
+        s.plant_drift = vec![(0.0, PlantFactors::NONE), (60.0, PlantFactors { rs: 1.5, psi_f: 0.9 })];
+        s.steady_window = Some((1.0, 60.0));
+        s
+    }
+
     /// The scenario written for the built-in motor, carried over to a motor of `rated_torque` (N m),
     /// `max_speed_rpm` and `max_phase_current` (A): every speed (profile, initial speed) scaled by the
     /// ratio of the maximum speeds, every load torque by the ratio of the rated torques (a viscous
@@ -442,22 +534,17 @@ impl Scenario {
 
     /// The speed reference (rpm) at `t` seconds after the start of the closed loop.
     pub fn speed_ref_rpm(&self, t: f64) -> f64 {
-        let p = &self.speed_profile;
-        let Some(&(t0, n0)) = p.first() else { return 0.0 };
-        if t < t0 {
-            return n0;
-        }
-        // The last segment that starts at or before t: steps (equal times) resolve to the later value.
-        for w in p.windows(2).rev() {
-            let ((ta, na), (tb, nb)) = (w[0], w[1]);
-            if t >= tb {
-                return nb;
-            }
-            if t >= ta {
-                return na + (nb - na) * (t - ta) / (tb - ta);
-            }
-        }
-        n0
+        let lerp = |a: f64, b: f64, dt: f64, span: f64| a + (b - a) * dt / span;
+        piecewise_linear(&self.speed_profile, t, lerp).unwrap_or(0.0)
+    }
+
+    /// The plant's factors at `t` seconds after the start of the closed loop; `None` without a drift.
+    pub fn plant_factors(&self, t: f64) -> Option<PlantFactors> {
+        let lerp = |a: f64, b: f64, dt: f64, span: f64| a + (b - a) * (dt / span);
+        piecewise_linear(&self.plant_drift, t, |a: PlantFactors, b: PlantFactors, dt, span| PlantFactors {
+            rs: lerp(a.rs, b.rs, dt, span),
+            psi_f: lerp(a.psi_f, b.psi_f, dt, span),
+        })
     }
 
     /// The load at `t` seconds after the start of the closed loop.
@@ -497,13 +584,7 @@ impl Scenario {
         }
         let mut last = 0.0;
         for (k, &(t, n)) in self.speed_profile.iter().enumerate() {
-            if !(t.is_finite() && t >= last) {
-                return Err(ConfigError::new(
-                    format!("scenario.speed_profile[{k}].time"),
-                    t,
-                    format!("finite, >= 0 and >= the previous time ({last} s)"),
-                ));
-            }
+            breakpoint_time("speed_profile", k, t, last)?;
             if !(n.is_finite() && n.abs() <= max_rpm) {
                 return Err(ConfigError::new(
                     format!("scenario.speed_profile[{k}].rpm"),
@@ -515,13 +596,7 @@ impl Scenario {
         }
         let mut last = 0.0;
         for (k, (t, l)) in self.load_profile.iter().enumerate() {
-            if !(t.is_finite() && *t >= last) {
-                return Err(ConfigError::new(
-                    format!("scenario.load_profile[{k}].time"),
-                    *t,
-                    format!("finite, >= 0 and >= the previous time ({last} s)"),
-                ));
-            }
+            breakpoint_time("load_profile", k, *t, last)?;
             if !(l.constant.is_finite() && l.constant.abs() <= max_torque) {
                 return Err(ConfigError::new(
                     format!("scenario.load_profile[{k}].constant"),
@@ -537,6 +612,22 @@ impl Scenario {
                 ));
             }
             last = *t;
+        }
+        let mut last = 0.0;
+        for (k, &(t, f)) in self.plant_drift.iter().enumerate() {
+            last = breakpoint_time("plant_drift", k, t, last)?;
+            // Ten times Rs is a winding far past any insulation class; twice the magnet's flux, a magnet
+            // far colder than any motor runs.
+            if !(f.rs.is_finite() && f.rs > 0.0 && f.rs <= 10.0) {
+                return Err(ConfigError::new(format!("scenario.plant_drift[{k}].rs"), f.rs, "in (0, 10]"));
+            }
+            if !(f.psi_f.is_finite() && f.psi_f > 0.0 && f.psi_f <= 2.0) {
+                return Err(ConfigError::new(
+                    format!("scenario.plant_drift[{k}].psi_f"),
+                    f.psi_f,
+                    "in (0, 2]",
+                ));
+            }
         }
         if let Start::Seeded { offset, sigma } = self.start {
             if !offset.is_finite() {

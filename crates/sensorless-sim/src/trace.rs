@@ -69,6 +69,15 @@ pub struct Record {
     pub torque: f64,
     /// Load torque applied (N m).
     pub load_torque: f64,
+    /// The plant's stator resistance (Ω): the motor's, times the scenario's drift (a phase opened by
+    /// a fault aside).
+    pub rs: f64,
+    /// The plant's magnet flux (Wb): the motor's, times the scenario's drift.
+    pub psi_f: f64,
+    /// The estimator's `Rs` (Ω), NaN for one that does not learn it.
+    pub rs_hat: f64,
+    /// The estimator's `ψf` (Wb), NaN for one that does not learn it.
+    pub psi_f_hat: f64,
 }
 
 /// A polarity verdict as every output of the project spells it (kebab-case, like

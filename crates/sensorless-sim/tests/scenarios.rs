@@ -147,6 +147,7 @@ fn rated_load_on(cfg: &SimConfig, rpm: f64, name: String) -> Summary {
         mismatch: Mismatch::NONE,
         steady_window: Some((ramp + 0.25, ramp + 0.4)),
         injections: Vec::new(),
+        plant_drift: Vec::new(),
         ekf_alone: false,
         motor_scale: (1.0, 1.0),
     };

@@ -1,0 +1,185 @@
+//! The thermal scenario (`Scenario::thermal`): over 60 s at rated torque the plant's `Rs` rises by 50 %
+//! and its `ψf` falls by 10 %, while the drive alternates 800 rpm (where the adaptive estimator learns
+//! `Rs`) and 3000 rpm (where it learns `ψf`). Switching inverter, saturating plant, 20 mA noise, 12-bit
+//! ADC, 1 µs dead time compensated. The adaptive estimator against the 4-state EKF, which keeps the
+//! nameplate values. Run with `-- --nocapture` for the figures `docs/results.md` reports.
+//!
+//! The adaptive estimator runs with `q_psi_f` 16 times its default (the random walk's step 4 times
+//! larger: `ψf` settles in about 0.25 s rather than 1 s). With the default, the angle holds as well
+//! (worst 0.74°) but `Rs` is off by up to 4.8 % at 800 rpm: `ψf` is learnt only at speed and held at
+//! 800 rpm, where the drive's voltage is still twice as much back-EMF as resistive drop, so every 1 % of
+//! `ψf` the magnet has lost since (or that the slow estimate has not yet followed) reads as about 2 % of
+//! `Rs`. The faster `ψf` follows the magnet more closely into each low-speed period.
+
+use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_sim::sweep::parallel_map_on;
+use sensorless_sim::{Record, Scenario, SimConfig, Trace, run};
+
+/// The estimator a run uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Estimator {
+    /// Adaptive, `q_psi_f` ×16 (see the module documentation).
+    Tracking,
+    /// Adaptive with the default settings.
+    Default,
+    /// The 4-state EKF.
+    FourState,
+}
+
+fn drive(estimator: Estimator, seed: u64) -> SimConfig {
+    let cfg = SimConfig { seed, ..SimConfig::chbeb2009().with_dead_time(1e-6).unwrap() };
+    let default = AdaptiveSettings::chbeb2009();
+    let adaptive = match estimator {
+        Estimator::Tracking => Some(AdaptiveSettings { q_psi_f: 16.0 * default.q_psi_f, ..default }),
+        Estimator::Default => Some(default),
+        Estimator::FourState => None,
+    };
+    SimConfig { adaptive, ..cfg }
+}
+
+/// `(from, to)`, closed-loop time (s).
+type Window = (f64, f64);
+
+/// Time since the closed loop started (s).
+fn since_start(t: &Trace, r: &Record) -> f64 {
+    r.t - t.summary.run_start.unwrap()
+}
+
+/// The records of `t` whose time since the closed-loop start lies in one of `windows`.
+fn within<'a>(t: &'a Trace, windows: &'a [(f64, f64)]) -> impl Iterator<Item = &'a Record> + 'a {
+    t.records.iter().filter(move |r| {
+        let s = since_start(t, r);
+        windows.iter().any(|&(a, b)| s >= a && s <= b)
+    })
+}
+
+/// The six periods at 800 rpm and the six at 3000 rpm (closed-loop time, s), each from `settle` s after
+/// it has begun (the first low period from 1 s, when the load has been on for 0.65 s).
+fn periods(settle: f64) -> (Vec<Window>, Vec<Window>) {
+    let low = (0..6).map(|c| 10.0 * f64::from(c)).map(|t| ((t + settle).max(1.0), t + 4.5)).collect();
+    let high = (0..6).map(|c| 10.0 * f64::from(c) + 5.0).map(|t| (t + settle, t + 4.5)).collect();
+    (low, high)
+}
+
+/// Largest relative error of `estimate` against `truth` over `records` (%).
+fn worst_relative<'a>(
+    records: impl Iterator<Item = &'a Record>,
+    estimate: impl Fn(&Record) -> f64,
+    truth: impl Fn(&Record) -> f64,
+) -> f64 {
+    records.map(|r| 100.0 * (estimate(r) / truth(r) - 1.0).abs()).fold(0.0, f64::max)
+}
+
+fn angle_stats<'a>(records: impl Iterator<Item = &'a Record>) -> (f64, f64, f64) {
+    let e: Vec<f64> = records.map(|r| r.angle_error.to_degrees()).collect();
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    (e.iter().fold(0.0, |m, x| m.max(x.abs())), mean, sd)
+}
+
+/// What the assertions look at in one adaptive run (% and degrees).
+#[derive(Debug)]
+struct Tracking {
+    /// Worst |Rs error| over the low-speed periods, from 0.5 s in to their ends.
+    rs: f64,
+    /// Worst |Rs error| over the last 10 ms of each low-speed period.
+    rs_ends: f64,
+    /// Worst |ψf error| over the high-speed periods, from 0.5 s in to their ends.
+    psi_f: f64,
+    /// Worst |ψf error| over 1-60 s.
+    psi_f_all: f64,
+    /// Angle error over 1-60 s: worst |error|, mean, standard deviation.
+    angle: (f64, f64, f64),
+    faults: usize,
+}
+
+fn tracking(t: &Trace) -> Tracking {
+    let (low, high) = periods(0.5);
+    let ends: Vec<(f64, f64)> = low.iter().map(|&(_, b)| (b - 0.01, b)).collect();
+    let rs = |w: &[(f64, f64)]| worst_relative(within(t, w), |r| r.rs_hat, |r| r.rs);
+    let psi_f = |w: &[(f64, f64)]| worst_relative(within(t, w), |r| r.psi_f_hat, |r| r.psi_f);
+    Tracking {
+        rs: rs(&low),
+        rs_ends: rs(&ends),
+        psi_f: psi_f(&high),
+        psi_f_all: psi_f(&[(1.0, 60.0)]),
+        angle: angle_stats(within(t, &[(1.0, 60.0)])),
+        faults: t.summary.faults.len(),
+    }
+}
+
+#[test]
+fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
+    let sc = Scenario::thermal();
+    let runs = [
+        (Estimator::Tracking, 1),
+        (Estimator::Tracking, 2),
+        (Estimator::Default, 1),
+        (Estimator::FourState, 1),
+    ];
+    let started = std::time::Instant::now();
+    let traces = parallel_map_on(2, &runs, |&(e, seed)| run(&drive(e, seed), &sc).unwrap());
+    println!("{} runs of 60 s in {:.1} s", runs.len(), started.elapsed().as_secs_f64());
+    for (&(e, seed), t) in runs.iter().zip(&traces).take(3) {
+        let k = tracking(t);
+        let (worst, mean, sd) = k.angle;
+        println!(
+            "{e:?} (seed {seed}): Rs worst {:.2} % (low-speed periods from 0.5 s in; {:.2} % at their ends), ψf worst \
+             {:.2} % (high-speed periods from 0.5 s in; {:.2} % over 1-60 s); angle over 1-60 s worst {worst:.2}°, \
+             mean {mean:+.3}°, sd {sd:.3}°; {} faults",
+            k.rs, k.rs_ends, k.psi_f, k.psi_f_all, k.faults
+        );
+        if e == Estimator::Tracking {
+            let (low, high) = periods(0.5);
+            for (c, (&(a, b), &(p, q))) in low.iter().zip(&high).enumerate() {
+                let rs = worst_relative(within(t, &[(a, b)]), |r| r.rs_hat, |r| r.rs);
+                let psi = worst_relative(within(t, &[(p, q)]), |r| r.psi_f_hat, |r| r.psi_f);
+                println!("  cycle {c}: Rs {rs:.2} % over {a}-{b} s, ψf {psi:.2} % over {p}-{q} s");
+            }
+            assert_eq!(k.faults, 0, "seed {seed}");
+            assert!(k.rs <= 3.0, "seed {seed}: Rs {} %", k.rs);
+            assert!(k.psi_f <= 2.0, "seed {seed}: ψf {} %", k.psi_f);
+            assert!(worst <= 1.0, "seed {seed}: angle {worst}°");
+        }
+    }
+    // The counter-case: the 4-state EKF keeps the nameplate Rs and ψf while the motor drifts.
+    let fixed = &traces[3];
+    let fs = &fixed.summary;
+    let t0 = fs.run_start.unwrap();
+    let first_fault = fs.faults.first().map(|f| f.t - t0);
+    let (worst, mean, sd) = angle_stats(within(fixed, &[(1.0, first_fault.unwrap_or(60.0))]));
+    let last_good = angle_stats(within(fixed, &[(40.5, 44.5)]));
+    println!(
+        "FourState (seed 1): {} faults ({:?}), the first after {first_fault:?} s of closed loop; angle before it worst \
+         {worst:.2}°, mean {mean:+.3}°, sd {sd:.3}°; at 800 rpm over 40.5-44.5 s (Rs ×1.35, ψf ×0.93) worst {:.2}°, \
+         mean {:+.2}°",
+        fs.faults.len(),
+        fs.faults.iter().map(|f| f.reason.name()).collect::<Vec<_>>(),
+        last_good.0,
+        last_good.1
+    );
+    assert!(!fs.faults.is_empty() && worst > 4.0, "{:?}, {worst}°", fs.faults);
+}
+
+#[test]
+fn a_drift_out_of_range_is_refused_by_name() {
+    use sensorless_sim::PlantFactors;
+    let drift = |t: f64, rs: f64, psi_f: f64| {
+        let mut s = Scenario::thermal();
+        s.plant_drift.push((t, PlantFactors { rs, psi_f }));
+        s.validate().map_err(|e| e.field)
+    };
+    assert_eq!(drift(61.0, 1.5, 0.9), Ok(()));
+    assert_eq!(drift(59.0, 1.5, 0.9).unwrap_err(), "scenario.plant_drift[2].time");
+    assert_eq!(drift(f64::NAN, 1.5, 0.9).unwrap_err(), "scenario.plant_drift[2].time");
+    assert_eq!(drift(61.0, 0.0, 0.9).unwrap_err(), "scenario.plant_drift[2].rs");
+    assert_eq!(drift(61.0, f64::INFINITY, 0.9).unwrap_err(), "scenario.plant_drift[2].rs");
+    assert_eq!(drift(61.0, 1.5, -0.1).unwrap_err(), "scenario.plant_drift[2].psi_f");
+    assert_eq!(drift(61.0, 1.5, 2.5).unwrap_err(), "scenario.plant_drift[2].psi_f");
+    // `run` validates too: no run starts on a bad drift.
+    let mut s = Scenario::thermal();
+    s.plant_drift[1].1.psi_f = 0.0;
+    let e = run(&SimConfig::chbeb2009(), &s).unwrap_err();
+    assert!(e.to_string().contains("scenario.plant_drift[1].psi_f"), "{e}");
+}
