@@ -108,7 +108,7 @@ fn the_gallery_shows_every_figure_its_command_writes() {
         .collect();
     written.sort();
     let figures = summary["figures"].as_array().unwrap();
-    assert_eq!(figures.len(), 15, "one figure per scenario preset");
+    assert_eq!(figures.len(), 17, "one figure per scenario preset");
     assert_eq!(written.len(), figures.len() + 1, "and the detector sweep's: {written:?}");
     for f in &written {
         let p = read_png(&dir.join("figures").join(f));
