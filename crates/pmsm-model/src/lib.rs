@@ -7,7 +7,8 @@
 //! - [`error`]: [`FieldError`], the one error shape for a rejected setting that every crate of the
 //!   workspace returns.
 //! - [`dq`], [`alpha_beta`], [`abc`]: the electrical model in three formulations that check each other.
-//! - [`magnetics`]: flux–current maps (linear, d-axis saturation with magnet bias, user-supplied).
+//! - [`magnetics`]: flux–current maps (linear, d-axis saturation with magnet bias, cross-saturation,
+//!   user-supplied).
 //! - [`mechanics`]: rotor dynamics and load torque.
 //! - [`inverter`]: switch states, floating-neutral phase voltages, averaged and switching PWM.
 //! - [`sensor`] and [`rng`]: current sensors with seeded noise and ADC quantization.

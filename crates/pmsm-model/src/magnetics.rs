@@ -3,13 +3,15 @@
 //! The simulator integrates flux linkages (the true state of a magnetic circuit) and asks a
 //! [`MagneticModel`] for the currents, so any monotone flux–current map can be plugged in: the
 //! [`Linear`] model (constant `Ld`, `Lq`), the [`SaturatingD`] d-axis saturation with magnet bias that the
-//! long-pulse polarity test needs, or a user-supplied one. Flux linkages include the magnet's `ψf`
+//! long-pulse polarity test needs, [`CrossSaturating`] (that saturation with the axes coupled, which
+//! turns the saliency axis under load), or a user-supplied one. Flux linkages include the magnet's `ψf`
 //! on the d axis; the frame is the amplitude-invariant dq frame.
 
 use crate::Real;
-use crate::error::{FieldError, positive};
+use crate::error::{FieldError, check, positive};
 use crate::frames::Dq;
 use crate::params::MotorParams;
+use crate::params::chbeb2009::TABLE_III;
 
 /// A flux–current map in the rotor frame. Implementations must be invertible (`current` and `flux`
 /// inverse of each other) and conservative (`id` a function of `ψd` only and `iq` of `ψq` only, or more
@@ -24,6 +26,34 @@ pub trait MagneticModel<T: Real> {
     fn energy(&self, psi: Dq<T>) -> T;
     /// Incremental inductances `(∂ψd/∂id, ∂ψq/∂iq)` at `psi` (H).
     fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T>;
+    /// Mutual incremental inductance `∂ψd/∂iq` at `psi` (H), which equals `∂ψq/∂id` for a conservative
+    /// map (Maxwell's reciprocity: both are second derivatives of one co-energy). Zero, the default,
+    /// for a map without cross-saturation.
+    fn incremental_mutual_inductance(&self, psi: Dq<T>) -> T {
+        let _ = psi;
+        T::zero()
+    }
+    /// Angle (rad, electrical, in `(−π/4, π/4]`) from the d axis to the principal axis of the incremental
+    /// inductance matrix `[[Ld, M], [M, Lq]]` nearest it: the axis a high-frequency injection locks to.
+    ///
+    /// The principal axes lie at `½ atan2(2M, Ld − Lq)` (the larger inductance's) and 90° from it; the
+    /// one nearest d is `½ atan(2M / (Ld − Lq))`. Zero without cross-saturation (`M = 0`).
+    ///
+    /// ```
+    /// use pmsm_model::frames::Dq;
+    /// use pmsm_model::magnetics::{CrossSaturating, MagneticModel, SaturatingD};
+    /// assert_eq!(SaturatingD::<f64>::chbeb2009().saliency_axis_shift(Dq::new(0.07, 0.05)), 0.0);
+    /// let m = CrossSaturating::<f64>::chbeb2009();
+    /// let loaded = m.flux(Dq::new(0.0, 7.158));
+    /// assert!((m.saliency_axis_shift(loaded).to_degrees() - 5.0).abs() < 0.1);
+    /// ```
+    fn saliency_axis_shift(&self, psi: Dq<T>) -> T {
+        let l = self.incremental_inductance(psi);
+        let (y, x) = (self.incremental_mutual_inductance(psi) * T::of(2.0), l.d - l.q);
+        // `atan2` on the right half-plane gives the axis nearest d whichever inductance is larger.
+        let (y, x) = if x < T::zero() { (-y, -x) } else { (y, x) };
+        T::of(0.5) * y.atan2(x)
+    }
 }
 
 /// Constant inductances: `ψd = Ld id + ψf`, `ψq = Lq iq`.
@@ -226,6 +256,200 @@ impl<T: Real> MagneticModel<T> for SaturatingD<T> {
     }
     fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T> {
         Dq::new(self.psi_f / self.did_du(psi.d * self.inv_psi_f), self.lq)
+    }
+}
+
+/// [`SaturatingD`] with cross-saturation: the q flux saturates the d path and the d flux the q path,
+/// from one field energy, so the map stays conservative.
+///
+/// With `u = ψd / ψf`, the base model's energy `W₀` and a dimensionless coupling `c`,
+///
+/// `W(ψd, ψq) = W₀(ψd, ψq) + 1.5 · c (u − 1) ψq² / (2 Lq)`, hence
+/// `id = id₀(u) + c ψq² / (2 Lq ψf)`, `iq = (ψq / Lq)(1 + c (u − 1))`.
+///
+/// The currents are the energy's gradient (over 1.5), so `∂id/∂ψq = ∂iq/∂ψd = c ψq / (Lq ψf)` and the
+/// incremental inductance matrix, the inverse of that Hessian, is symmetric. For `c > 0` the physics has
+/// the usual signs: q current lowers the d flux (`∂ψd/∂iq < 0` for `iq > 0`, the magnet's flux linkage
+/// drops with load), d current that adds to the magnet lowers the q axis's incremental inductance, and
+/// current that opposes it raises it. `c = 0` is the base model, to the bit in [`current`], [`flux`]
+/// and [`energy`].
+///
+/// **Magnitude.** At the flux point `ψ = (ψf, Lq I)` (about `id = 0`, `iq = I`) the principal axis of
+/// the incremental inductance nearest d turns by `δ` with
+/// `tan 2δ = 2 c I / (ψf (1/Ld − 1/Lq))` ([`MagneticModel::saliency_axis_shift`]; `Ld` is the base
+/// model's incremental d inductance at `ψd = ψf`), so [`with_axis_shift`](Self::with_axis_shift)
+/// takes `δ` at a current. Measurements on interior-PM motors put `δ` at a few electrical degrees at
+/// rated current, growing with the load (Guglielmi, Pastorelli, Vagati, "Cross-saturation effects in
+/// IPM motors and related impact on sensorless control", IEEE Trans. Ind. Appl., 2006); the preset
+/// [`chbeb2009`](Self::chbeb2009) takes 5°.
+///
+/// [`current`]: MagneticModel::current
+/// [`flux`]: MagneticModel::flux
+/// [`energy`]: MagneticModel::energy
+///
+/// ```
+/// use pmsm_model::frames::Dq;
+/// use pmsm_model::magnetics::{CrossSaturating, MagneticModel, SaturatingD};
+/// let m = CrossSaturating::new(SaturatingD::<f64>::chbeb2009(), 0.04)?;
+/// let i = Dq::new(-2.0, 7.0);
+/// let back = m.current(m.flux(i));
+/// assert!((back.d - i.d).abs() < 1e-12 && (back.q - i.q).abs() < 1e-12);
+/// assert!(m.incremental_mutual_inductance(m.flux(i)) < 0.0);
+/// assert_eq!(CrossSaturating::new(SaturatingD::<f64>::chbeb2009(), 1.5).unwrap_err().field, "c");
+/// # Ok::<(), pmsm_model::FieldError>(())
+/// ```
+///
+/// The map is strictly monotone, hence invertible, where the Hessian is positive definite:
+/// `c < 1` keeps `∂iq/∂ψq > 0` wherever the d flux has the magnet's sign (`u > 0`), and
+/// `det > 0` needs `|ψq| < √(ψf Lq (∂id₀/∂u)(1 + c(u − 1))) / c`, far beyond the current limit for a
+/// coupling of a few degrees (the preset: above 200 A). Outside, [`flux`] returns its last iterate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossSaturating<T> {
+    base: SaturatingD<T>,
+    c: T,
+    /// `c / (2 Lq ψf)`: the d current per ψq² (A/Wb²).
+    d_per_psi_q2: T,
+}
+
+/// Saliency-axis shift of the [`CrossSaturating::chbeb2009`] preset at the rated current (rad).
+pub const CHBEB2009_AXIS_SHIFT: f64 = 5.0 * core::f64::consts::PI / 180.0;
+
+impl<T: Real> CrossSaturating<T> {
+    /// `base` with the coupling `c` (dimensionless).
+    ///
+    /// # Errors
+    /// `c` not finite or outside `[0, 1)`.
+    pub fn new(base: SaturatingD<T>, c: T) -> Result<Self, FieldError> {
+        check("c", c, |c| c >= T::zero() && c < T::one(), "in [0, 1)")?;
+        Ok(Self::of(base, c))
+    }
+
+    /// `base` with the coupling that turns the saliency axis by `shift` (rad, electrical) at the flux
+    /// point `(ψf, Lq current)` (see the type's documentation).
+    ///
+    /// ```
+    /// use pmsm_model::magnetics::{CrossSaturating, SaturatingD};
+    /// let base = SaturatingD::<f64>::chbeb2009();
+    /// let m = CrossSaturating::with_axis_shift(base, 3f64.to_radians(), 7.0)?;
+    /// assert!(m.coupling() > 0.0);
+    /// assert_eq!(CrossSaturating::with_axis_shift(base, -0.1, 7.0).unwrap_err().field, "shift");
+    /// assert_eq!(CrossSaturating::with_axis_shift(base, 0.1, 0.0).unwrap_err().field, "current");
+    /// # Ok::<(), pmsm_model::FieldError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// `current` not finite and positive; `shift` not finite, or one that needs a coupling outside
+    /// `[0, 1)` (a shift of the sign of `Lq − Ld`, and small enough).
+    pub fn with_axis_shift(base: SaturatingD<T>, shift: T, current: T) -> Result<Self, FieldError> {
+        let current = positive("current", current)?;
+        let c = Self::coupling_for(&base, shift, current);
+        check(
+            "shift",
+            shift,
+            |s| s.abs() < T::FRAC_PI_4() && c >= T::zero() && c < T::one(),
+            "of the sign of Lq - Ld, for a coupling in [0, 1)",
+        )?;
+        Ok(Self::of(base, c))
+    }
+
+    /// The built-in motor's [`SaturatingD::chbeb2009`] with a shift of [`CHBEB2009_AXIS_SHIFT`] (5°) at
+    /// the rated current `Tr / Kt` (7.158 A). Table III gives no cross-saturation: this is an example of
+    /// a plausible one, for testing what it does to a drive.
+    pub fn chbeb2009() -> Self {
+        let base = SaturatingD::chbeb2009();
+        let c = Self::coupling_for(&base, T::of(CHBEB2009_AXIS_SHIFT), T::of(TABLE_III.rated_current()));
+        Self::of(base, c)
+    }
+
+    /// `tan 2δ ψf (1/Ld − 1/Lq) / (2 I)`, with `1/Ld = (∂id₀/∂u)(1) / ψf`.
+    fn coupling_for(base: &SaturatingD<T>, shift: T, current: T) -> T {
+        let gap = base.did_du(T::one()) * base.inv_psi_f - base.inv_lq;
+        (shift + shift).tan() * base.psi_f * gap / (current + current)
+    }
+
+    fn of(base: SaturatingD<T>, c: T) -> Self {
+        let d_per_psi_q2 = c * base.inv_lq * base.inv_psi_f * T::of(0.5);
+        Self { base, c, d_per_psi_q2 }
+    }
+
+    /// The model without the coupling.
+    pub fn base(&self) -> &SaturatingD<T> {
+        &self.base
+    }
+    /// The coupling `c` (dimensionless).
+    pub fn coupling(&self) -> T {
+        self.c
+    }
+
+    /// `1 + c (u − 1)`: the factor on the q axis's reciprocal inductance.
+    fn q_factor(&self, u: T) -> T {
+        T::one() + self.c * (u - T::one())
+    }
+}
+
+impl<T: Real> MagneticModel<T> for CrossSaturating<T> {
+    #[inline]
+    fn current(&self, psi: Dq<T>) -> Dq<T> {
+        let i = self.base.current(psi);
+        let u = psi.d * self.base.inv_psi_f;
+        // Written as corrections to the base's currents so that `c = 0` leaves them to the bit.
+        Dq::new(i.d + self.d_per_psi_q2 * psi.q * psi.q, i.q + i.q * self.c * (u - T::one()))
+    }
+
+    /// Newton's method on `u` alone (`ψq` follows from `iq` and `u` in closed form), seeded by the base
+    /// model's inverse at the d current less the coupling's share at `u = 1`. The seed is off by about
+    /// `c²` of that share, so two or three steps reach round-off.
+    fn flux(&self, i: Dq<T>) -> Dq<T> {
+        let b = &self.base;
+        // The coupling's d current at `u`: `share / s(u)²`, `share = c Lq iq² / (2 ψf)`.
+        let share = self.d_per_psi_q2 * b.lq * b.lq * i.q * i.q;
+        let mut u = b.u_of_id(i.d - share);
+        // Without q current (or coupling) the base's equation is the whole equation.
+        if share != T::zero() {
+            for _ in 0..8 {
+                let s = self.q_factor(u);
+                let f = b.id_of_u(u) + share / (s * s) - i.d;
+                let slope = b.did_du(u) - (share + share) * self.c / (s * s * s);
+                let step = f / slope;
+                // Also stops on a NaN, outside the invertible region.
+                if !(step.abs() > T::epsilon() * (T::one() + u.abs())) {
+                    break;
+                }
+                u = u - step;
+            }
+        }
+        Dq::new(u * b.psi_f, b.lq * i.q / self.q_factor(u))
+    }
+
+    fn energy(&self, psi: Dq<T>) -> T {
+        let u = psi.d * self.base.inv_psi_f;
+        self.base.energy(psi) + T::of(0.75) * self.c * (u - T::one()) * psi.q * psi.q * self.base.inv_lq
+    }
+
+    fn incremental_inductance(&self, psi: Dq<T>) -> Dq<T> {
+        self.inductances(psi).0
+    }
+
+    fn incremental_mutual_inductance(&self, psi: Dq<T>) -> T {
+        self.inductances(psi).1
+    }
+}
+
+impl<T: Real> CrossSaturating<T> {
+    /// The inverse of the currents' Jacobian `Γ = ∂i/∂ψ`: `(Ld, Lq)` and `M`. Each diagonal term is the
+    /// reciprocal of a Schur complement, written so that `Γdq = 0` gives the base model's own values.
+    fn inductances(&self, psi: Dq<T>) -> (Dq<T>, T) {
+        let b = &self.base;
+        let u = psi.d * b.inv_psi_f;
+        let did_du = b.did_du(u);
+        let g_dd = did_du * b.inv_psi_f;
+        let s = self.q_factor(u);
+        let g_qq = s * b.inv_lq;
+        let g_dq = (self.d_per_psi_q2 + self.d_per_psi_q2) * psi.q;
+        let ld = b.psi_f / (did_du - b.psi_f * g_dq * g_dq / g_qq);
+        let lq = b.lq / (s - b.lq * g_dq * g_dq / g_dd);
+        let m = -g_dq / (g_dd * g_qq - g_dq * g_dq);
+        (Dq::new(ld, lq), m)
     }
 }
 

@@ -2,7 +2,7 @@
 //! `∫ p_in = ∫ p_copper + ΔW_magnetic + ∫ Te Ω` over a free-rotor transient.
 
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
-use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use pmsm_model::magnetics::{CrossSaturating, Linear, MagneticModel, SaturatingD};
 use pmsm_model::mechanics::Load;
 use pmsm_model::params::MotorParams;
 use pmsm_model::sim::{RotorMode, Simulator};
@@ -66,11 +66,13 @@ fn power_balance_with<M: MagneticModel<f64> + Clone>(mag: M, r: Option<Abc<f64>>
 }
 
 #[test]
-fn power_balance_holds_for_linear_and_saturating_magnetics() {
+fn power_balance_holds_for_linear_saturating_and_cross_saturating_magnetics() {
     let p = MotorParams::<f64>::chbeb2009();
-    for (name, (input, accounted, mech)) in
-        [("linear", power_balance(Linear::new(&p))), ("saturating", power_balance(SaturatingD::chbeb2009()))]
-    {
+    for (name, (input, accounted, mech)) in [
+        ("linear", power_balance(Linear::new(&p))),
+        ("saturating", power_balance(SaturatingD::chbeb2009())),
+        ("cross-saturating", power_balance(CrossSaturating::chbeb2009())),
+    ] {
         assert!(mech.abs() > 0.5, "{name}: the transient must do mechanical work ({mech} J)");
         let rel = (input - accounted).abs() / input.abs();
         println!(
