@@ -29,14 +29,23 @@
 //! test's).
 //!
 //! **Load.** Saturation that couples the axes turns the incremental inductance's axes away from the
-//! rotor's as the current grows; [`InjectionSettings::axis_shift`] removes a shift proportional to
-//! `iq`. The simulated motor saturates its d axis alone (no cross-saturation), which shifts nothing, so
-//! the preset's shift is zero; a motor that needs one must have it measured.
+//! rotor's as the current grows, and the tracker locks on the turned axis:
+//! [`InjectionSettings::axis_shift`] removes a shift proportional to `iq`, and
+//! [`InjectionSettings::axis_shift_of`] fits it from a magnetic model of the motor at an operating point.
+//! The observer tracks the turned axis, and the wave is injected along it (not along the returned,
+//! compensated d̂ axis): there the q response vanishes whatever the inductances believed, so the lock
+//! does not depend on the error signal's gain. Injected along the compensated axis, the loop would turn
+//! the estimate back onto the saliency axis and undo the compensation.
+//! The built-in motor's model saturates its d axis alone, which shifts nothing, so the preset's shift is
+//! zero. On a cross-saturating plant (`pmsm_model::magnetics::CrossSaturating`, 5° at rated current)
+//! `sensorless-sim`'s `tests/cross_saturation.rs` measures the shift at zero speed under rated load and
+//! its removal (`docs/low-speed.md`).
 
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::{check, non_negative, positive};
 use pmsm_model::frames::{AlphaBeta, Dq, Rotation, wrap_2pi};
+use pmsm_model::magnetics::MagneticModel;
 use pmsm_model::params::MotorParams;
 
 use crate::model::Scalar;
@@ -95,6 +104,33 @@ impl<T: Scalar> InjectionSettings<T> {
         }
     }
 
+    /// The [`axis_shift`](Self::axis_shift) of a motor whose flux–current map is `magnetics`, fitted at
+    /// the rotor-frame current `at` (A; the rated operating point of the drive's current strategy): the
+    /// saliency axis's turn there ([`MagneticModel::saliency_axis_shift`]) over its `iq` (rad/A).
+    ///
+    /// ```
+    /// use pmsm_model::frames::Dq;
+    /// use pmsm_model::magnetics::{CrossSaturating, SaturatingD};
+    /// use sensorless_drive::InjectionSettings;
+    /// let rated = Dq::new(-1.0, 7.2);
+    /// let k = InjectionSettings::axis_shift_of(&CrossSaturating::<f64>::chbeb2009(), rated)?;
+    /// assert!((k * rated.q).to_degrees() > 5.0); // 5° at (0, 7.158 A), more with id < 0
+    /// assert_eq!(InjectionSettings::axis_shift_of(&SaturatingD::<f64>::chbeb2009(), rated)?, 0.0);
+    /// let zero = InjectionSettings::axis_shift_of(&SaturatingD::<f64>::chbeb2009(), Dq::new(0.0, 0.0));
+    /// assert_eq!(zero.unwrap_err().field, "iq");
+    /// # Ok::<(), pmsm_model::FieldError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// `id` not finite, `iq` not finite or zero (no load, no slope), or a model that gives no finite
+    /// shift there (`axis_shift`).
+    pub fn axis_shift_of<M: MagneticModel<T>>(magnetics: &M, at: Dq<T>) -> Result<T, FieldError> {
+        check("id", at.d, |_| true, "finite")?;
+        let iq = check("iq", at.q, |v| v != T::zero(), "finite and != 0")?;
+        let shift = magnetics.saliency_axis_shift(magnetics.flux(at));
+        check("axis_shift", shift / iq, |_| true, "finite")
+    }
+
     /// Checks the settings against the sample time `ts`; the error names the field.
     ///
     /// # Errors
@@ -121,10 +157,11 @@ impl<T: Scalar> InjectionSettings<T> {
 
 /// The injection and its tracking observer, one [`update`](Self::update) per control sample.
 ///
-/// The injection is applied in the frame the current controller modulates in: the returned angle
-/// advanced by `advance` samples of the returned speed (the controller's `angle_advance`, half a sample
-/// when the duties apply from the sampling instant). The tracker reads each period's response in the
-/// frame of its own injection, so the rotor turning between samples does not bias it.
+/// The injection is applied along the tracked saliency axis as the current controller modulates it: the
+/// returned angle plus the axis shift, advanced by `advance` samples of the returned speed (the
+/// controller's `angle_advance`, half a sample when the duties apply from the sampling instant);
+/// [`injection`](Self::injection) gives it in the controller's frame. The tracker reads each period's
+/// response in the frame of its own injection, so the rotor turning between samples does not bias it.
 ///
 /// ```
 /// use pmsm_model::frames::AlphaBeta;
@@ -148,6 +185,9 @@ pub struct SaliencyTracker<T> {
     /// Sign of the injection over the coming sample, and the angle of its frame.
     sign: T,
     frame: T,
+    /// The axis shift subtracted from the tracked angle for the coming sample (rad): the angle of the
+    /// injection's frame in the controller's.
+    shift: T,
     /// The last sample's current, and the q̂ part of the change into it, in the frame of the injection
     /// that caused it.
     last: Option<AlphaBeta<T>>,
@@ -193,6 +233,7 @@ impl<T: Scalar> SaliencyTracker<T> {
             omega,
             sign: T::one(),
             frame: theta,
+            shift: T::zero(),
             last: None,
             last_q: None,
             inv_lq: T::one() / motor.lq(),
@@ -213,12 +254,17 @@ impl<T: Scalar> SaliencyTracker<T> {
     /// Tells the tracker the controller's rotor-frame voltage over the coming period, the injection not
     /// included (V): its change from one period to the next is removed from the error signal.
     pub fn applied(&mut self, v_dq: Dq<T>) {
-        self.next_vq = Some(v_dq.q);
+        // Its q part in the injection's frame, where the error signal is read.
+        let (sin, cos) = Float::sin_cos(self.shift);
+        self.next_vq = Some(v_dq.q * cos - v_dq.d * sin);
     }
 
-    /// The voltage to add over the coming sample (V, in the controller's rotor frame).
+    /// The voltage to add over the coming sample (V, in the controller's rotor frame: along its d axis
+    /// turned by the axis shift).
     pub fn injection(&self) -> Dq<T> {
-        Dq::new(self.sign * self.settings.voltage, T::zero())
+        let (sin, cos) = Float::sin_cos(self.shift);
+        let v = self.sign * self.settings.voltage;
+        Dq::new(v * cos, v * sin)
     }
 
     /// The current the loops should see: the mean of this sample's and the last, in which the
@@ -274,9 +320,10 @@ impl<T: Scalar> SaliencyTracker<T> {
         self.last = Some(i_ab);
         self.last_q = q;
         self.last_vq = vq;
-        let theta = wrap_2pi(self.theta - self.settings.axis_shift * i_ref.q);
+        self.shift = self.settings.axis_shift * i_ref.q;
+        let theta = wrap_2pi(self.theta - self.shift);
         self.sign = -self.sign;
-        self.frame = theta + self.advance * dt * self.omega;
+        self.frame = self.theta + self.advance * dt * self.omega;
         (theta, self.omega)
     }
 }
