@@ -11,6 +11,10 @@ use foc_controller::{
     LowSpeedCurrent, Machine, Tuning,
 };
 use pmsm_model::inverter::PwmMode;
+use pmsm_model::magnetics::{
+    CHBEB2009_AXIS_SHIFT, CHBEB2009_B, CrossSaturating, SATURATION_EXPONENT, SaturatingD,
+};
+use pmsm_model::params::chbeb2009::TABLE_III;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, Saliency};
@@ -44,6 +48,46 @@ pub enum Magnetics {
     /// the long-pulse polarity test).
     #[default]
     Saturating,
+    /// [`Saturating`](Self::Saturating) with cross-saturation (`pmsm_model::magnetics::CrossSaturating`):
+    /// the saliency axis turns by 5° (`CHBEB2009_AXIS_SHIFT`) at the built-in motor's rated current, and
+    /// in proportion to `iq` about it. Table III gives no cross-saturation; this plant shows what one does
+    /// to the saliency tracker and its `axis_shift`.
+    CrossSaturating,
+}
+
+impl Magnetics {
+    /// The [`Saturating`](Self::Saturating) plant's map for `motor`: its `Ld` at the magnet flux, the
+    /// built-in calibration's `B` and exponent.
+    ///
+    /// # Errors
+    /// `motor.a` when the motor's `ψf / Ld` is too small for that `B`.
+    pub fn saturating(motor: &MotorParams<f64>) -> Result<SaturatingD<f64>, ConfigError> {
+        SaturatingD::with_ld_and_b(motor, CHBEB2009_B, SATURATION_EXPONENT)
+            .map_err(|e| ConfigError::from(e).within("motor"))
+    }
+
+    /// The [`CrossSaturating`](Self::CrossSaturating) plant's map for `motor`: [`Magnetics::saturating`]
+    /// with the coupling that turns the saliency axis by `CHBEB2009_AXIS_SHIFT` at Table III's rated
+    /// current (for the built-in motor, `CrossSaturating::chbeb2009()`).
+    ///
+    /// ```
+    /// use pmsm_model::magnetics::CrossSaturating;
+    /// use sensorless_sim::Magnetics;
+    /// let m = Magnetics::cross_saturating(&pmsm_model::params::MotorParams::chbeb2009())?;
+    /// assert_eq!(m, CrossSaturating::chbeb2009());
+    /// # Ok::<(), sensorless_sim::ConfigError>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Magnetics::saturating`], or `motor.shift` for a motor whose `Ld` is not below its `Lq`.
+    pub fn cross_saturating(motor: &MotorParams<f64>) -> Result<CrossSaturating<f64>, ConfigError> {
+        CrossSaturating::with_axis_shift(
+            Self::saturating(motor)?,
+            CHBEB2009_AXIS_SHIFT,
+            TABLE_III.rated_current(),
+        )
+        .map_err(|e| ConfigError::from(e).within("motor"))
+    }
 }
 
 /// The drive's current controller.

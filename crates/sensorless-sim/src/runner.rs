@@ -13,7 +13,7 @@
 
 use foc_controller::{CurrentControl, CurrentController, FocController, HysteresisController, InputError};
 use pmsm_model::frames::angle_diff;
-use pmsm_model::magnetics::{Linear, MagneticModel, SaturatingD};
+use pmsm_model::magnetics::{Linear, MagneticModel};
 use pmsm_model::mechanics::{Load, electrical_to_rpm, rpm_to_electrical};
 use pmsm_model::params::MotorParams;
 use pmsm_model::sensor::CurrentSensor;
@@ -109,13 +109,10 @@ where
     match config.plant.magnetics {
         Magnetics::Linear => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
         Magnetics::Saturating => {
-            let m = SaturatingD::with_ld_and_b(
-                &config.motor,
-                pmsm_model::magnetics::CHBEB2009_B,
-                pmsm_model::magnetics::SATURATION_EXPONENT,
-            )
-            .map_err(|e| ConfigError::from(e).within("motor"))?;
-            Ok(Runner::new(config, scenario, drive, m)?.run())
+            Ok(Runner::new(config, scenario, drive, Magnetics::saturating(&config.motor)?)?.run())
+        }
+        Magnetics::CrossSaturating => {
+            Ok(Runner::new(config, scenario, drive, Magnetics::cross_saturating(&config.motor)?)?.run())
         }
     }
 }
