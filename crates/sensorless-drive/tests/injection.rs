@@ -3,10 +3,11 @@
 //! sample, plus a DC current the loops would hold. The tracker alone, without the drive's loops, must
 //! lock onto the rotor's angle from a wrong start, follow a turning rotor and its speed, hold its lock
 //! under a steady current, and lock where the rotor is when its inductances are 10 % wrong (they scale
-//! its gain only). It reads neither the resistance nor the magnet.
+//! its gain only). It reads neither the resistance nor the magnet. On a cross-saturating plant it locks
+//! on the turned saliency axis, and its axis shift, fitted from the plant's model, returns the rotor's.
 
 use pmsm_model::frames::{AlphaBeta, Dq, Rotation, wrap_pi};
-use pmsm_model::magnetics::SaturatingD;
+use pmsm_model::magnetics::{CrossSaturating, MagneticModel, SaturatingD};
 use pmsm_model::params::MotorParams;
 use pmsm_model::sim::{RotorMode, Simulator};
 use sensorless_drive::{InjectionSettings, SaliencyTracker};
@@ -29,19 +30,44 @@ fn track_believing(
     v_dc: Dq<f64>,
     seconds: f64,
 ) -> (f64, f64) {
+    let setup = Setup {
+        magnetics: SaturatingD::chbeb2009(),
+        settings: InjectionSettings::chbeb2009(),
+        believed,
+        i_ref: Dq::default(),
+    };
+    track_on(setup, theta0, omega, offset, v_dc, seconds)
+}
+
+/// The plant's magnetics, and the tracker's settings, motor and current reference.
+struct Setup<M> {
+    magnetics: M,
+    settings: InjectionSettings<f64>,
+    believed: MotorParams<f64>,
+    i_ref: Dq<f64>,
+}
+
+/// [`track`] with `setup`.
+fn track_on<M: MagneticModel<f64>>(
+    setup: Setup<M>,
+    theta0: f64,
+    omega: f64,
+    offset: f64,
+    v_dc: Dq<f64>,
+    seconds: f64,
+) -> (f64, f64) {
     let p = MotorParams::chbeb2009();
     let mode = if omega == 0.0 { RotorMode::Locked } else { RotorMode::FixedSpeed };
-    let mut sim = Simulator::new(p, SaturatingD::chbeb2009(), mode);
+    let mut sim = Simulator::new(p, setup.magnetics, mode);
     sim.set_angle(theta0);
     sim.set_speed(omega);
-    let mut tracker =
-        SaliencyTracker::new(InjectionSettings::chbeb2009(), &believed, 0.5, theta0 + offset, 0.0);
+    let mut tracker = SaliencyTracker::new(setup.settings, &setup.believed, 0.5, theta0 + offset, 0.0);
     let n = (seconds / TS) as usize;
     let mut worst = 0.0f64;
     let mut speed = 0.0;
     for k in 0..n {
         let i_ab: AlphaBeta<f64> = sim.currents_alpha_beta();
-        let (theta, omega_hat) = tracker.update(i_ab, TS, Dq::default());
+        let (theta, omega_hat) = tracker.update(i_ab, TS, setup.i_ref);
         if k as f64 * TS > seconds - 0.1 {
             worst = worst.max(wrap_pi(theta - sim.angle()).abs());
         }
@@ -93,4 +119,25 @@ fn wrong_inductances_change_the_gain_not_the_lock() {
         let (worst, _) = track_believing(believed, 0.7, 20.0, -0.5, Dq::default(), 0.5);
         assert!(worst < 0.3, "Ld ×{fd}, Lq ×{fq}: {worst}°");
     }
+}
+
+#[test]
+fn on_a_cross_saturating_plant_the_axis_shift_returns_the_rotor_angle() {
+    // 9.8 V along q holds 7 A, at which the plant's saliency axis has turned by about 5°.
+    let model = CrossSaturating::<f64>::chbeb2009();
+    let i_ref = Dq::new(0.0, 9.8 / MotorParams::<f64>::chbeb2009().rs());
+    let shift = model.saliency_axis_shift(model.flux(i_ref)).to_degrees();
+    let settings = |axis_shift| InjectionSettings { axis_shift, ..InjectionSettings::chbeb2009() };
+    let worst = |axis_shift| {
+        let believed = MotorParams::chbeb2009();
+        let setup = Setup { magnetics: model, settings: settings(axis_shift), believed, i_ref };
+        track_on(setup, 2.0, 0.0, 0.4, Dq::new(0.0, 9.8), 0.4).0
+    };
+    let k = InjectionSettings::axis_shift_of(&model, i_ref).unwrap();
+    let (without, with) = (worst(0.0), worst(k));
+    println!(
+        "7 A on the cross-saturating plant: {shift:.2}° predicted, {without:.2}° without the shift, {with:.2}° with it"
+    );
+    assert!((without - shift).abs() < 0.3, "{without}° against {shift}°");
+    assert!(with < 0.3, "{with}°");
 }
