@@ -30,7 +30,7 @@ use sensorless_drive::{
 };
 
 use crate::board::SimBoard;
-use crate::config::{CurrentLoop, SimConfig};
+use crate::config::{CurrentLoop, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
 use crate::scenario::{PlantFactors, Scenario, Start};
 use crate::trace::{
@@ -111,9 +111,14 @@ where
     C::Error: From<InputError>,
 {
     scenario.validate()?;
-    match config.plant_d_axis_flux()? {
-        None => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
-        Some(m) => Ok(Runner::new(config, scenario, drive, m)?.run()),
+    match config.plant.magnetics {
+        Magnetics::Linear => Ok(Runner::new(config, scenario, drive, Linear::new(&config.motor))?.run()),
+        Magnetics::Saturating => {
+            Ok(Runner::new(config, scenario, drive, Magnetics::saturating(&config.motor)?)?.run())
+        }
+        Magnetics::CrossSaturating => {
+            Ok(Runner::new(config, scenario, drive, Magnetics::cross_saturating(&config.motor)?)?.run())
+        }
     }
 }
 
