@@ -17,7 +17,8 @@
 //!
 //! [`Drive::with_parts`]: crate::Drive::with_parts
 
-use ekf::{Ekf, MeasurementModel, ProcessModel};
+use ekf::Entry::{Any, One, Zero};
+use ekf::{Ekf, MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{SMatrix, SVector};
 use num_traits::Float;
 use pmsm_model::FieldError;
@@ -25,7 +26,7 @@ use pmsm_model::params::MotorParams;
 
 use crate::DriveError;
 use crate::estimator::{self, EkfEstimatorError, Estimate, Estimator, EstimatorInput, Seed};
-use crate::model::{EkfTuning, PmsmModel, Scalar};
+use crate::model::{EkfTuning, PmsmModel, Scalar, advanced};
 
 /// How the parameters adapt (variances per sample, speeds electrical).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -117,6 +118,17 @@ fn head<T: Scalar>(x: &SVector<T, 6>) -> SVector<T, 4> {
 }
 
 impl<T: Scalar> ProcessModel<T, 6, 2> for AdaptiveModel<T> {
+    /// The 4-state model's structure, with `Rs` and `ψf` random walks (identity rows) that reach only
+    /// the currents.
+    const PROCESS_PATTERN: Pattern<6, 6> = Pattern::from_rows([
+        [Any, Any, Any, Any, Any, Any],
+        [Any, Any, Any, Any, Any, Any],
+        [Zero, Zero, One, Zero, Zero, Zero],
+        [Zero, Zero, Any, One, Zero, Zero],
+        [Zero, Zero, Zero, Zero, One, Zero],
+        [Zero, Zero, Zero, Zero, Zero, One],
+    ]);
+
     fn predict(&self, x: &SVector<T, 6>, u: &SVector<T, 2>, dt: T) -> SVector<T, 6> {
         let y = self.at(x).predict(&head(x), u, dt);
         SVector::<T, 6>::new(y[0], y[1], y[2], y[3], x[4], x[5])
@@ -126,36 +138,29 @@ impl<T: Scalar> ProcessModel<T, 6, 2> for AdaptiveModel<T> {
         self.predict_with_jacobian(x, u, dt).1
     }
 
-    /// The 4-state block is the model's exact Jacobian; the columns of `Rs` and `ψf` are central
-    /// differences of the map (steps of 1e-6 relative, where the map's round-off is far below them).
+    /// The 4-state block is the model's exact Jacobian, and so are the columns of `Rs` and `ψf` for
+    /// [`Discretisation::Exact`](crate::Discretisation::Exact) (central differences for the others):
+    /// see `PmsmModel::propagate_with_parameters`.
+    #[inline]
     fn predict_with_jacobian(
         &self,
         x: &SVector<T, 6>,
         u: &SVector<T, 2>,
         dt: T,
     ) -> (SVector<T, 6>, SMatrix<T, 6, 6>) {
-        let h4 = head(x);
-        let (y, f) = self.at(x).predict_with_jacobian(&h4, u, dt);
-        let mut jac = SMatrix::<T, 6, 6>::identity();
-        jac.fixed_view_mut::<4, 4>(0, 0).copy_from(&f);
-        for k in 4..6 {
-            let step = T::of(1e-6) * Float::max(Float::abs(x[k]), T::of(1e-3));
-            let (mut up, mut down) = (*x, *x);
-            up[k] += step;
-            down[k] -= step;
-            let (yu, yd) = (self.at(&up).predict(&h4, u, dt), self.at(&down).predict(&h4, u, dt));
-            for r in 0..4 {
-                // The angle wraps at 2π: the difference of the two predictions is taken on the circle.
-                let d = if r == 3 { pmsm_model::frames::wrap_pi(yu[r] - yd[r]) } else { yu[r] - yd[r] };
-                jac[(r, k)] = d / (step + step);
-            }
-        }
-        (SVector::<T, 6>::new(y[0], y[1], y[2], y[3], x[4], x[5]), jac)
+        let (y, f, p) = self.at(x).propagate_with_parameters([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt);
+        let jac = SMatrix::<T, 6, 6>::from_fn(|r, c| match (r, c) {
+            (0..4, 0..4) => f[r][c],
+            (0..2, 4..6) => p[r][c - 4],
+            _ if r == c => T::one(),
+            _ => T::zero(),
+        });
+        (SVector::<T, 6>::new(y[0], y[1], y[2], advanced(y[3]), x[4], x[5]), jac)
     }
 }
 
 impl<T: Scalar> MeasurementModel<T, 6, 2> for AdaptiveModel<T> {
-    const MEASUREMENT_PATTERN: ekf::Pattern<2, 6> = ekf::Pattern::selection(0);
+    const MEASUREMENT_PATTERN: Pattern<2, 6> = Pattern::selection(0);
 
     fn measure(&self, x: &SVector<T, 6>) -> SVector<T, 2> {
         SVector::<T, 2>::new(x[0], x[1])
@@ -368,15 +373,79 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
 mod tests {
     use super::*;
 
+    fn model(d: crate::Discretisation) -> AdaptiveModel<f64> {
+        AdaptiveModel { nominal: PmsmModel::new(&MotorParams::chbeb2009(), d).unwrap() }
+    }
+
+    /// The Jacobian as the filter reads it (through the declared structure) against the `ekf` crate's
+    /// central differences of the 6-state map, from standstill to 4000 rpm, for every discretisation.
     #[test]
     fn the_jacobian_is_the_derivative_of_the_map() {
-        let p = MotorParams::<f64>::chbeb2009();
-        let m = AdaptiveModel { nominal: PmsmModel::new(&p, crate::Discretisation::Exact).unwrap() };
-        for (w, theta) in [(0.0, 0.3), (523.6, 2.0), (-1047.0, 6.1), (2094.4, 4.0)] {
-            let x = SVector::<f64, 6>::new(-1.0, 6.0, w, theta, 1.7, 0.058);
-            let c = ekf::check_process_jacobian(&m, &x, &SVector::<f64, 2>::new(40.0, -120.0), 500e-6);
-            assert!(c.max_rel_error < 1e-5, "{w} rad/s: {c:?}");
+        use crate::Discretisation::{Exact, ForwardEuler, Rk4};
+        for d in [Exact, Rk4 { substeps: 2 }, ForwardEuler] {
+            let m = model(d);
+            for (w, theta) in [(0.0, 0.3), (523.6, 2.0), (-1047.0, 6.1), (2094.4, 4.0), (-2094.4, 1.0)] {
+                for (rs, psi_f) in [(1.7, 0.058), (0.8, 0.12), (2.8, 0.031)] {
+                    let x = SVector::<f64, 6>::new(-1.0, 6.0, w, theta, rs, psi_f);
+                    let u = SVector::<f64, 2>::new(40.0, -120.0);
+                    let c = ekf::check_process_jacobian(&m, &x, &u, 500e-6);
+                    assert!(c.max_rel_error < 1e-7, "{d:?}, {w} rad/s, Rs {rs}, ψf {psi_f}: {c:?}");
+                }
+            }
         }
+    }
+
+    /// The model through the filter against its naive twin: the same map with the `ekf` crate's
+    /// central-difference Jacobian and no declared structure (the general path), on measurements of a
+    /// motor whose `Rs` and `ψf` are 30 % and 10 % off the nameplate, with both parameters adapting.
+    #[test]
+    fn the_filter_follows_its_central_difference_twin() {
+        struct Twin(AdaptiveModel<f64>);
+        impl ProcessModel<f64, 6, 2> for Twin {
+            fn predict(&self, x: &SVector<f64, 6>, u: &SVector<f64, 2>, dt: f64) -> SVector<f64, 6> {
+                self.0.predict(x, u, dt)
+            }
+        }
+        impl MeasurementModel<f64, 6, 2> for Twin {
+            fn measure(&self, x: &SVector<f64, 6>) -> SVector<f64, 2> {
+                self.0.measure(x)
+            }
+        }
+        let p = MotorParams::<f64>::chbeb2009();
+        let m = model(crate::Discretisation::Exact);
+        let twin = Twin(m.clone());
+        let q =
+            SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::new(4e-4, 4e-4, 4.0, 1e-6, 1e-5, 1e-8));
+        let p0 =
+            SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::new(1e-2, 1e-2, 1.0, 1e-4, 0.25, 1e-4));
+        let r = SMatrix::<f64, 2, 2>::from_diagonal_element(2.7e-4);
+        let x0 = SVector::<f64, 6>::new(0.0, 0.0, 1000.0, 0.5, p.rs(), p.psi_f());
+        let mut fast = Ekf::new(x0, p0, q, r).unwrap().with_pattern_check(false);
+        let mut naive = fast;
+        let mut truth = SVector::<f64, 6>::new(0.0, 0.0, 1000.0, 0.5, 1.3 * p.rs(), 0.9 * p.psi_f());
+        let mut rng = pmsm_model::rng::SplitMix64::new(7);
+        for k in 0..400 {
+            let phase = 1000.0 * 500e-6 * f64::from(k) + 0.5 + 1.2;
+            let u = SVector::<f64, 2>::new(-60.0 * phase.sin(), 60.0 * phase.cos());
+            truth = m.predict(&truth, &u, 500e-6);
+            let z = SVector::<f64, 2>::new(truth[0], truth[1])
+                + SVector::<f64, 2>::new(rng.gaussian::<f64>(), rng.gaussian::<f64>()) * 0.016;
+            fast.step(&m, &u, 500e-6, &m, &z).unwrap();
+            naive.step(&twin, &u, 500e-6, &twin, &z).unwrap();
+        }
+        let (x, y) = (fast.state(), naive.state());
+        for i in 0..6 {
+            assert!(
+                (x[i] - y[i]).abs() <= 1e-8 * x[i].abs().max(1.0),
+                "state {i}: {} against {}",
+                x[i],
+                y[i]
+            );
+        }
+        let (pf, pn) = (fast.covariance(), naive.covariance());
+        assert!((pf - pn).amax() <= 1e-8 * pn.amax(), "{pf} against {pn}");
+        // The resistance was learnt (the motor's is 1.82 Ω): the filters did work.
+        assert!(x[4] > 1.05 * p.rs(), "Rs {}", x[4]);
     }
 
     #[test]

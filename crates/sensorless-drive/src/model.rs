@@ -25,7 +25,9 @@
 //! **Jacobian.** [`ProcessModel::process_jacobian`] is the exact derivative of the discrete map actually
 //! used, not of the continuous model: in closed form for the exact map (`θ` turns both frames, `ω` the
 //! end frame, `M`, `k` and `e^{At}`), by forward-mode differentiation through the stages for RK4. The
-//! tests check it against the `ekf` crate's central differences. The filter gets the prediction and the
+//! exact map also gives the currents' derivatives with respect to `Rs` and `ψf` in closed form, for the
+//! adaptive estimator that holds them as states (`Rs` moves `M`, `k` and `e^{At}`, `ψf` only `k`). The
+//! tests check them against central differences. The filter gets the prediction and the
 //! Jacobian from one call, [`ProcessModel::predict_with_jacobian`], and reads them through the declared
 //! structure: the speed row `[0 0 1 0]`, the angle row `[0 0 dt 1]`, and `H = [I 0]`.
 //!
@@ -195,6 +197,12 @@ struct RotorFrame<T> {
     /// `ψf/Ld`, `a ψf/Lq`: of the short-circuit current `k`.
     psi_ld: T,
     a_psi_lq: T,
+    /// `1/Ld` and `1/(Ld Lq)`: of the derivatives with respect to `ψf` and `Rs`.
+    inv_ld: T,
+    inv_ldlq: T,
+    /// `dμ/dRs = −(1/Ld + 1/Lq)/2` and `dh/dRs = (1/Lq − 1/Ld)/2`.
+    mu_rs: T,
+    h_rs: T,
 }
 
 impl<T: Real> RotorFrame<T> {
@@ -219,6 +227,10 @@ impl<T: Real> RotorFrame<T> {
             kappa_q: a * (a - e) / lq,
             psi_ld: psi_f / ld,
             a_psi_lq: a * psi_f / lq,
+            inv_ld: T::one() / ld,
+            inv_ldlq: T::one() / (ld * lq),
+            mu_rs: -(T::one() / ld + T::one() / lq) * half,
+            h_rs: (T::one() / lq - T::one() / ld) * half,
         }
     }
 }
@@ -550,9 +562,18 @@ impl<T: Real> PmsmModel<T> {
         f
     }
 
-    /// [`Discretisation::Exact`]: the map and, with `jac`, its Jacobian (see the module documentation).
+    /// [`Discretisation::Exact`]: the map and, with `jac`, its Jacobian (see the module documentation);
+    /// with `params`, the derivatives of the currents with respect to `Rs` and `ψf` (rows `iα`, `iβ`,
+    /// columns `Rs`, `ψf`).
     #[inline(always)]
-    fn exact(&self, x: [T; 4], v: [T; 2], dt: T, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
+    fn exact(
+        &self,
+        x: [T; 4],
+        v: [T; 2],
+        dt: T,
+        jac: Option<&mut [[T; 4]; 4]>,
+        params: Option<&mut [[T; 2]; 2]>,
+    ) -> [T; 4] {
         let k = &self.rotor;
         let (w, theta) = (x[2], x[3]);
         let two = T::of(2.0);
@@ -596,6 +617,15 @@ impl<T: Real> PmsmModel<T> {
         let z1 = [mv1[0] + ksc[0] + fu0[0], mv1[1] + ksc[1] + fu0[1]];
         let out = |z: [T; 2]| [c1 * z[0] - s1 * z[1], s1 * z[0] + c1 * z[1]];
         let i1 = out(z1);
+        // What a change of M, k_sc and Φ (by dm, dk, dΦ) does to z₁, added to `base`: every constant of
+        // the motor, and the speed, reach the currents only through them.
+        let response = |base: [T; 2], dm: &[[T; 2]; 2], dk: [T; 2], dphi: &[[T; 2]; 2]| {
+            let dmv = |v: [T; 2]| [dm[0][0] * v[0] + dm[0][1] * v[1], dm[1][0] * v[0] + dm[1][1] * v[1]];
+            let (dmv0, dmv1) = (dmv(v0), dmv(v1));
+            let fd = fv([dmv0[0] + dk[0], dmv0[1] + dk[1]]);
+            let dfu0 = [dphi[0][0] * u0[0] + dphi[0][1] * u0[1], dphi[1][0] * u0[0] + dphi[1][1] * u0[1]];
+            [base[0] + dmv1[0] + dk[0] + dfu0[0] - fd[0], base[1] + dmv1[1] + dk[1] + dfu0[1] - fd[1]]
+        };
 
         if let Some(j) = jac {
             // d/dθ of a rotor-frame vector P(θ) v is G P(θ) v, G v = (v_q, −v_d).
@@ -616,7 +646,6 @@ impl<T: Real> PmsmModel<T> {
             // dM/dω = [Re m', Im m'] with m' = (a − e)/D² (j e/Ld, a/Lq),
             let (sd, si) = (rd * rd - ri * ri, two * rd * ri);
             let dm = [[-k.kappa_d * si, k.kappa_d * sd], [k.kappa_q * sd, k.kappa_q * si]];
-            let dmv = |v: [T; 2]| [dm[0][0] * v[0] + dm[0][1] * v[1], dm[1][0] * v[0] + dm[1][1] * v[1]];
             // dk/dω = −(ψf/Ld · 2ω ae, a ψf/Lq · (ae − ω²)) / (ae + ω²)²,
             let inv_g2 = inv_g * inv_g;
             let dk = [-k.psi_ld * two * w * k.ae * inv_g2, -k.a_psi_lq * (k.ae - w * w) * inv_g2];
@@ -627,13 +656,7 @@ impl<T: Real> PmsmModel<T> {
                 [decay * (dc + ds * k.h), decay * (ds * w + sn) * k.b],
                 [-decay * (ds * w + sn) * k.d, decay * (dc - ds * k.h)],
             ];
-            let (dmv0, dmv1) = (dmv(v0), dmv(v1));
-            let fd = fv([dmv0[0] + dk[0], dmv0[1] + dk[1]]);
-            let dfu0 = [dphi[0][0] * u0[0] + dphi[0][1] * u0[1], dphi[1][0] * u0[0] + dphi[1][1] * u0[1]];
-            let domega = out([
-                dt * turned[0] + dmv1[0] + dk[0] + dfu0[0] - fd[0],
-                dt * turned[1] + dmv1[1] + dk[1] + dfu0[1] - fd[1],
-            ]);
+            let domega = out(response([dt * turned[0], dt * turned[1]], &dm, dk, &dphi));
             let (o, z) = (T::one(), T::zero());
             *j = [
                 [di[0][0], di[1][0], domega[0], dtheta[0]],
@@ -642,6 +665,47 @@ impl<T: Real> PmsmModel<T> {
                 [z, z, dt, o],
             ];
         }
+
+        if let Some(pj) = params {
+            // Rs moves a = Rs/Ld and e = Rs/Lq, so every constant but b and d. With D' = dD/dRs =
+            // 2 Rs/(Ld Lq) + jω (1/Ld + 1/Lq) and the numerators n₀ = (e + 2jω)/Ld, n₁ = (ja − 2ω)/Lq of
+            // m = n/D: m' = (n' − m D')/D, n₀' = 1/(Ld Lq), n₁' = j/(Ld Lq).
+            let dae = two * self.rs * k.inv_ldlq;
+            let dq = -two * w * k.mu_rs;
+            let slope = |re: T, im: T, n_re: T, n_im: T| {
+                let (p_re, p_im) = (n_re - (re * dae - im * dq), n_im - (re * dq + im * dae));
+                [p_re * rd - p_im * ri, p_re * ri + p_im * rd]
+            };
+            let z = T::zero();
+            let dm = [slope(m[0][0], m[0][1], k.inv_ldlq, z), slope(m[1][0], m[1][1], z, k.inv_ldlq)];
+            // dk/dRs from g = ae + ω², g' = 2 Rs/(Ld Lq): k₀ = −(ψf/Ld) ω²/g, k₁ = −(a ψf/Lq) ω/g.
+            let inv_g2 = inv_g * inv_g;
+            let dk = [
+                k.psi_ld * w * w * dae * inv_g2,
+                (k.a_psi_lq * dae * inv_g2 - self.psi_f * k.inv_ldlq * inv_g) * w,
+            ];
+            // dΦ/dRs = μ' dt Φ + e^{μ dt} (C' I + S' N + S dN/dRs), dN/dRs = h' diag(1, −1),
+            // y' = −2 h h' dt².
+            let dy = -two * k.h * k.h_rs * dt * dt;
+            let (dc, ds) = (-sy * dy / two, dt * dsy * dy);
+            let turn = k.mu_rs * dt;
+            let dphi = [
+                [
+                    decay * (dc + ds * k.h + sn * k.h_rs) + turn * phi[0][0],
+                    decay * ds * w * k.b + turn * phi[0][1],
+                ],
+                [
+                    -decay * ds * w * k.d + turn * phi[1][0],
+                    decay * (dc - ds * k.h - sn * k.h_rs) + turn * phi[1][1],
+                ],
+            ];
+            let drs = out(response([-z, -z], &dm, dk, &dphi));
+            // ψf reaches only k_sc, linearly: (I − Φ) ∂k_sc/∂ψf.
+            let k_psi = [-k.inv_ld * w * w * inv_g, -k.a_lq * w * inv_g];
+            let f_psi = fv(k_psi);
+            let dpsi = out([k_psi[0] - f_psi[0], k_psi[1] - f_psi[1]]);
+            *pj = [[drs[0], dpsi[0]], [drs[1], dpsi[1]]];
+        }
         [i1[0], i1[1], w, theta + w * dt]
     }
 
@@ -649,10 +713,45 @@ impl<T: Real> PmsmModel<T> {
     /// Jacobian `∂f/∂x`. The returned angle is not wrapped.
     pub fn propagate(&self, x: [T; 4], v: [T; 2], dt: T, jac: Option<&mut [[T; 4]; 4]>) -> [T; 4] {
         match self.discretisation {
-            Discretisation::Exact => self.exact(x, v, dt, jac),
+            Discretisation::Exact => self.exact(x, v, dt, jac, None),
             Discretisation::ForwardEuler => self.stepped(x, v, dt, 0, jac),
             Discretisation::Rk4 { substeps } => self.stepped(x, v, dt, substeps.max(1), jac),
         }
+    }
+
+    /// [`propagate`](Self::propagate) with its Jacobian, and the derivatives of the predicted currents
+    /// with respect to `Rs` and `ψf` (rows `iα`, `iβ`; columns `Rs`, `ψf`): for the exact map in closed
+    /// form from the same pass, for the time-stepping ones by central differences of the map through
+    /// [`with_resistance_and_flux`](Self::with_resistance_and_flux) (steps of 10⁻⁶ relative, where
+    /// the map's round-off is far below them).
+    #[inline]
+    pub(crate) fn propagate_with_parameters(
+        &self,
+        x: [T; 4],
+        v: [T; 2],
+        dt: T,
+    ) -> ([T; 4], [[T; 4]; 4], [[T; 2]; 2]) {
+        let mut j = [[T::zero(); 4]; 4];
+        let mut pj = [[T::zero(); 2]; 2];
+        let y = match self.discretisation {
+            Discretisation::Exact => self.exact(x, v, dt, Some(&mut j), Some(&mut pj)),
+            _ => {
+                let y = self.propagate(x, v, dt, Some(&mut j));
+                for (c, value) in [self.rs, self.psi_f].into_iter().enumerate() {
+                    let step = T::of(1e-6) * value.abs().max(T::of(1e-3));
+                    let at = |p: T| {
+                        let (rs, psi_f) = if c == 0 { (p, self.psi_f) } else { (self.rs, p) };
+                        self.with_resistance_and_flux(rs, psi_f).propagate(x, v, dt, None)
+                    };
+                    let (up, down) = (at(value + step), at(value - step));
+                    for r in 0..2 {
+                        pj[r][c] = (up[r] - down[r]) / (step + step);
+                    }
+                }
+                y
+            }
+        };
+        (y, j, pj)
     }
 
     /// The map of a time-stepping discretisation: forward Euler for `substeps == 0`, else RK4 with
@@ -750,7 +849,7 @@ impl<T: Real> PmsmModel<T> {
 /// update moved it out: one comparison and a subtraction (the same one `wrap_2pi` makes) instead of
 /// its `floor`, a library call on x86-64 without SSE4.1.
 #[inline(always)]
-fn advanced<T: Real>(theta: T) -> T {
+pub(crate) fn advanced<T: Real>(theta: T) -> T {
     let tau = T::TAU();
     let r = if theta >= tau { theta - tau } else { theta };
     if r >= T::zero() && r < tau { r } else { wrap_2pi(theta) }
@@ -1042,6 +1141,56 @@ mod tests {
             }
         }
         assert_eq!(oscillation(0.0), (1.0, 1.0, -1.0 / 6.0));
+    }
+
+    /// The closed-form derivatives with respect to `Rs` and `ψf` against central differences of the
+    /// map, from standstill (where the rotor-frame currents are overdamped) through the split speed to
+    /// 4000 rpm and beyond, on resistances and fluxes from half to twice the nameplate's.
+    #[test]
+    fn parameter_columns_are_the_derivatives_of_the_exact_map() {
+        let p = MotorParams::<f64>::chbeb2009();
+        let nominal = model(Discretisation::Exact);
+        for (k, w) in
+            [0.0, 1e-3, 30.0, -300.0, 628.3, 1047.0, -2094.4, 2094.4, 3141.6].into_iter().enumerate()
+        {
+            for (rs, psi_f) in [(1.0, 1.0), (0.5, 2.0), (2.0, 0.5), (1.3, 0.9)] {
+                let m = nominal.with_resistance_and_flux(rs * p.rs(), psi_f * p.psi_f());
+                let theta = 0.37 + 1.9 * k as f64;
+                let x = [-7.0 + k as f64, 3.0 - 0.5 * k as f64, w, theta % core::f64::consts::TAU];
+                let v = [40.0 - 30.0 * k as f64, 190.0 - 20.0 * k as f64];
+                let (y, _, pj) = m.propagate_with_parameters(x, v, 500e-6);
+                assert_eq!(y, m.propagate(x, v, 500e-6, None), "the same map at {w} rad/s");
+                let (mrs, mpsi) = (m.rs, m.psi_f);
+                for (c, value) in [mrs, mpsi].into_iter().enumerate() {
+                    let at = |q: f64| {
+                        let (r, f) = if c == 0 { (q, mpsi) } else { (mrs, q) };
+                        m.with_resistance_and_flux(r, f).propagate(x, v, 500e-6, None)
+                    };
+                    // Wide steps, so that the map's round-off stays far below the differences: the map
+                    // is affine in ψf (no truncation error), and in Rs Richardson's extrapolation of two
+                    // central differences leaves an error of the fourth order in the step.
+                    let central = |h: f64| {
+                        let (up, down) = (at(value + h), at(value - h));
+                        [(up[0] - down[0]) / (2.0 * h), (up[1] - down[1]) / (2.0 * h)]
+                    };
+                    let h = if c == 0 { 1e-2 } else { 1.0 } * value;
+                    let (d1, d2) = (central(h), central(2.0 * h));
+                    let fd =
+                        if c == 0 { [(4.0 * d1[0] - d2[0]) / 3.0, (4.0 * d1[1] - d2[1]) / 3.0] } else { d1 };
+                    // At standstill the flux has no effect: both zero, exactly.
+                    let scale = fd[0].abs().max(fd[1].abs()).max(f64::MIN_POSITIVE);
+                    for r in 0..2 {
+                        let err = (pj[r][c] - fd[r]).abs() / scale;
+                        assert!(
+                            err < 1e-8,
+                            "{w} rad/s, Rs ×{rs}, ψf ×{psi_f}, row {r}, col {c}: {} against {}",
+                            pj[r][c],
+                            fd[r]
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
