@@ -312,7 +312,8 @@ fn multiplier<T: RealField + Copy>(e: Entry, v: T) -> Option<T> {
 /// pattern: column by column as a sum of scaled columns of `A`. nalgebra's product is the same
 /// arithmetic, but it is not inlined at the filter's sizes, and at `N = 4` the call and the round trip
 /// of the operands and the result through memory cost a good part of the product itself. The pattern is
-/// a constant, so the unrolled loops keep only the declared products.
+/// a constant, so the unrolled loops keep only the declared products; beyond [`UNROLLED`] multiply-adds
+/// (a 6-state `F (P Fᵀ)`) the loops stay loops and the product goes row by row instead.
 #[inline(always)]
 pub(crate) fn add_ab_rows<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
     c: &mut SMatrix<T, R, C>,
@@ -321,17 +322,38 @@ pub(crate) fn add_ab_rows<T: RealField + Copy, const R: usize, const K: usize, c
     b: &SMatrix<T, K, C>,
     first: impl Fn(usize) -> usize,
 ) {
-    for j in 0..C {
+    if R * K * C <= UNROLLED {
+        for j in 0..C {
+            for k in 0..K {
+                let bkj = b[(k, j)];
+                for i in first(j)..R {
+                    if let Some(aik) = multiplier(pattern.entry(i, k), a[(i, k)]) {
+                        c[(i, j)] += aik * bkj;
+                    }
+                }
+            }
+        }
+        return;
+    }
+    // Too large for the compiler to unroll: each declaration is then read at run time, so it is read
+    // once per entry of `A` (row by row, scaling a row of `B`), not once per product. Each entry of
+    // `C` sums the same products in the same order.
+    for i in 0..R {
+        // `first` rises with `j`: the columns whose rows from `first(j)` on include `i`.
+        let end = (0..C).take_while(|&j| first(j) <= i).count();
         for k in 0..K {
-            let bkj = b[(k, j)];
-            for i in first(j)..R {
-                if let Some(aik) = multiplier(pattern.entry(i, k), a[(i, k)]) {
-                    c[(i, j)] += aik * bkj;
+            if let Some(aik) = multiplier(pattern.entry(i, k), a[(i, k)]) {
+                for j in 0..end {
+                    c[(i, j)] += aik * b[(k, j)];
                 }
             }
         }
     }
 }
+
+/// The largest product (`R·K·C` multiply-adds) whose loops [`add_ab_rows`] leaves for the compiler to
+/// unroll whole, declarations and all: that of a 4-state filter's `F (P Fᵀ)`.
+const UNROLLED: usize = 64;
 
 /// `A B` with `A` read through its declared pattern.
 #[inline(always)]
