@@ -394,14 +394,24 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         P: ProcessModel<T, N, U> + ?Sized,
         H: MeasurementModel<T, N, M> + ?Sized,
     {
-        let before = (self.x, self.p, self.innovation);
-        let innovation = self.step(process, u, dt, measurement, z)?;
-        if innovation.nis <= max_nis {
-            return Ok(Gated::Accepted(innovation));
+        // The step is committed only when it passes the gate, so that nothing needs saving to undo it.
+        let declared = P::PROCESS_PATTERN != Pattern::DENSE || H::MEASUREMENT_PATTERN != Pattern::DENSE;
+        let gated = self.run(
+            self.check_patterns && declared,
+            |f| f.stepped::<P, H, U, FAST>(process, u, dt, measurement, z),
+            |f| f.stepped::<P, H, U, DIAGNOSE>(process, u, dt, measurement, z),
+            |f, posterior| {
+                if posterior.2.nis <= max_nis {
+                    Gated::Accepted(f.commit(posterior))
+                } else {
+                    Gated::Rejected(posterior.2)
+                }
+            },
+        )?;
+        if let Gated::Rejected(_) = gated {
+            self.predict(process, u, dt)?;
         }
-        (self.x, self.p, self.innovation) = before;
-        self.predict(process, u, dt)?;
-        Ok(Gated::Rejected(innovation))
+        Ok(gated)
     }
 
     /// Commits an update of the main measurement.
