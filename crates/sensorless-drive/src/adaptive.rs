@@ -295,7 +295,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let band = T::of(0.1) * s.split_speed;
         let low = if self.gate.rs { w < s.split_speed + band } else { w < s.split_speed - band };
         let high = if self.gate.psi_f { w > s.split_speed - band } else { w > s.split_speed + band };
-        let current = Float::hypot(x[0], x[1]) > s.min_current;
+        // Squares rather than `hypot`, a library call: the same decision but for rounding at the limit.
+        let current = x[0] * x[0] + x[1] * x[1] > s.min_current * s.min_current;
         Gate { rs: low && current, psi_f: high }
     }
 

@@ -197,8 +197,9 @@ struct RotorFrame<T> {
     /// `ψf/Ld`, `a ψf/Lq`: of the short-circuit current `k`.
     psi_ld: T,
     a_psi_lq: T,
-    /// `1/Ld` and `1/(Ld Lq)`: of the derivatives with respect to `ψf` and `Rs`.
+    /// `1/Ld`, `1/Lq` and `1/(Ld Lq)`: of the derivatives with respect to `ψf` and `Rs`.
     inv_ld: T,
+    inv_lq: T,
     inv_ldlq: T,
     /// `dμ/dRs = −(1/Ld + 1/Lq)/2` and `dh/dRs = (1/Lq − 1/Ld)/2`.
     mu_rs: T,
@@ -207,30 +208,41 @@ struct RotorFrame<T> {
 
 impl<T: Real> RotorFrame<T> {
     fn new(rs: T, ld: T, lq: T, psi_f: T) -> Self {
-        let (a, e) = (rs / ld, rs / lq);
+        Self::with(rs, psi_f, (ld, lq), |v| v / ld, |v| v / lq)
+    }
+
+    /// The constants with the divisions by `Ld` and `Lq` made by `over_ld` and `over_lq`: exact
+    /// divisions for a model built once, multiplications by the reciprocals for the adaptive
+    /// estimator's model of every sample (a division costs as much as several dependent
+    /// multiplications).
+    #[inline(always)]
+    fn with(rs: T, psi_f: T, (ld, lq): (T, T), over_ld: impl Fn(T) -> T, over_lq: impl Fn(T) -> T) -> Self {
+        let (a, e) = (over_ld(rs), over_lq(rs));
         let half = T::of(0.5);
         let h = (e - a) * half;
         let two = T::of(2.0);
+        let (inv_ld, inv_lq) = (over_ld(T::one()), over_lq(T::one()));
         Self {
             ae: a * e,
             a_plus_e: a + e,
             mu: -(a + e) * half,
             h,
             h2: h * h,
-            b: lq / ld,
-            d: ld / lq,
-            e_ld: e / ld,
-            two_ld: two / ld,
-            a_lq: a / lq,
-            two_lq: two / lq,
-            kappa_d: e * (a - e) / ld,
-            kappa_q: a * (a - e) / lq,
-            psi_ld: psi_f / ld,
-            a_psi_lq: a * psi_f / lq,
-            inv_ld: T::one() / ld,
-            inv_ldlq: T::one() / (ld * lq),
-            mu_rs: -(T::one() / ld + T::one() / lq) * half,
-            h_rs: (T::one() / lq - T::one() / ld) * half,
+            b: over_ld(lq),
+            d: over_lq(ld),
+            e_ld: over_ld(e),
+            two_ld: over_ld(two),
+            a_lq: over_lq(a),
+            two_lq: over_lq(two),
+            kappa_d: over_ld(e * (a - e)),
+            kappa_q: over_lq(a * (a - e)),
+            psi_ld: over_ld(psi_f),
+            a_psi_lq: over_lq(a * psi_f),
+            inv_ld,
+            inv_lq,
+            inv_ldlq: inv_ld * inv_lq,
+            mu_rs: -(inv_ld + inv_lq) * half,
+            h_rs: (inv_lq - inv_ld) * half,
         }
     }
 }
@@ -439,7 +451,11 @@ impl<T: Real> PmsmModel<T> {
     /// estimator's per-sample model; a d-axis curve is not carried over).
     #[inline]
     pub(crate) fn with_resistance_and_flux(&self, rs: T, psi_f: T) -> Self {
-        Self::of(rs, self.ld, self.lq, psi_f, self.discretisation, None)
+        let (inv_ld, inv_lq) = (self.rotor.inv_ld, self.rotor.inv_lq);
+        let over_ld = |v: T| v * inv_ld;
+        let over_lq = |v: T| v * inv_lq;
+        let rotor = RotorFrame::with(rs, psi_f, (self.ld, self.lq), over_ld, over_lq);
+        Self { rs, psi_f, rotor, d_axis: None, ..*self }
     }
 
     /// The model with the d-axis flux `ψd(id)` of `curve` in place of `Ld id + ψf`: before each
