@@ -63,12 +63,34 @@ fn steady_angle_within_one_degree_at_rated_load_with_wrong_rs_and_psi_f() {
         }
     }
     println!("adaptive: worst |mean| + 2σ {worst:.2}° over the grid");
-    // With the right parameters it gives up little against the 4-state filter that is told them.
-    for k in (0..items.len()).step_by(2 * CELLS.len()) {
-        let (adaptive, told) = (results[k].0, results[k + 1].0);
-        assert!(adaptive <= told + 0.1, "{} rpm: {adaptive}° against {told}°", items[k].0);
+    // With the right parameters it gives up little against the 4-state filter that is told them, on
+    // average over the sensor's noise: the figure of one run is one draw, whose spread (±0.2° at
+    // 250 rpm over seeds, and as much for a change of the estimator's round-off: a Jacobian entry
+    // scaled by 1 + 10⁻⁹) exceeds the margin.
+    let mut runs = Vec::new();
+    for rpm in [250.0, 1000.0, 4000.0] {
+        for seed in 1..=SEEDS {
+            for adaptive in [true, false] {
+                runs.push((rpm, seed, adaptive));
+            }
+        }
+    }
+    let told = parallel_map_on(threads(), &runs, |&(rpm, seed, adaptive)| {
+        accuracy(&run(&SimConfig { seed, ..drive(adaptive) }, &Scenario::low_speed(rpm)).unwrap())
+    });
+    for (k, chunk) in told.chunks(2 * SEEDS as usize).enumerate() {
+        let mean = |adaptive: usize| chunk.iter().skip(adaptive).step_by(2).sum::<f64>() / SEEDS as f64;
+        let (adaptive, told) = (mean(0), mean(1));
+        let rpm = runs[k * 2 * SEEDS as usize].0;
+        println!(
+            "{rpm:4} rpm, right parameters, mean over {SEEDS} seeds: adaptive {adaptive:.2}°, 4-state {told:.2}°"
+        );
+        assert!(adaptive <= told + 0.1, "{rpm} rpm: {adaptive}° against {told}°");
     }
 }
+
+/// Seeds of the sensor noise the comparison with the right parameters is averaged over.
+const SEEDS: u64 = 12;
 
 #[test]
 fn starts_from_72_rotor_angles_with_wrong_rs_and_psi_f() {
