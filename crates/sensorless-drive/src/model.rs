@@ -633,8 +633,8 @@ impl<T: Real> PmsmModel<T> {
         let z1 = [mv1[0] + ksc[0] + fu0[0], mv1[1] + ksc[1] + fu0[1]];
         let out = |z: [T; 2]| [c1 * z[0] - s1 * z[1], s1 * z[0] + c1 * z[1]];
         let i1 = out(z1);
-        // What a change of M, k_sc and Φ (by dm, dk, dΦ) does to z₁, added to `base`: every constant of
-        // the motor, and the speed, reach the currents only through them.
+        // What a change of M, k_sc and Φ (by dm, dk, dΦ) does to z₁, added to `base`: Rs and ψf reach the
+        // currents only through them, and ω through them and the turn of the end frame (its `base`).
         let response = |base: [T; 2], dm: &[[T; 2]; 2], dk: [T; 2], dphi: &[[T; 2]; 2]| {
             let dmv = |v: [T; 2]| [dm[0][0] * v[0] + dm[0][1] * v[1], dm[1][0] * v[0] + dm[1][1] * v[1]];
             let (dmv0, dmv1) = (dmv(v0), dmv(v1));
