@@ -237,8 +237,24 @@ impl<T: Real> SaturatingD<T> {
 /// `powi` calls for an exponent known only at run time (`__powidf2`), so the values are the same.
 /// Inlined, it saves the simulator's stages that call and the spills of every vector register around
 /// it; starting from the lowest power used rather than from 1 saves a multiplication (`1 · x` is `x`).
+///
+/// The built-in exponent and its derivative's (every plant the harness builds uses them) are written
+/// out, in the loop's order: the simulator asks for them four times per sub-step, and the loop's
+/// counting was 7 % of the plant's instructions.
 #[inline]
 fn powi<T: Real>(mut u: T, n: i32) -> T {
+    const _: () = assert!(SATURATION_EXPONENT == 5);
+    match n {
+        5 => {
+            let u2 = u * u;
+            return u * (u2 * u2);
+        }
+        4 => {
+            let u2 = u * u;
+            return u2 * u2;
+        }
+        _ => {}
+    }
     let mut e = n.unsigned_abs();
     if e == 0 {
         return T::one();

@@ -819,6 +819,7 @@ impl Config {
         drive.injection = injection;
         drive.adaptive = self.ekf.adaptive.unwrap_or(false).then(|| {
             AdaptiveSettings::fitted(&drive.motor, self.motor.max_speed_rpm, self.motor.max_phase_current)
+                .resampled(TABLE_III.sampling_period, self.control.sampling_period)
         });
         if self.ekf.d_axis_flux.unwrap_or(false) {
             drive = drive.with_d_axis_flux().map_err(|e| self.rejected(e))?;
@@ -845,11 +846,8 @@ impl Config {
     fn ekf_tuning(&self, sensor: &CurrentSensorSpec<f64>) -> EkfTuning<f64> {
         let e = &self.ekf;
         // The built-in noises are per 500 µs sample; the file's own values are per sample as it samples.
-        let mut t = sensorless_sim::resample_process_noise(
-            EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
-            TABLE_III.sampling_period,
-            self.control.sampling_period,
-        );
+        let mut t = EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb())
+            .resampled(TABLE_III.sampling_period, self.control.sampling_period);
         // `rk4_substeps` alone chooses RK4 (0: forward Euler), as before there was a choice.
         t.discretisation = match (e.discretisation, e.rk4_substeps) {
             (None, None) => t.discretisation,

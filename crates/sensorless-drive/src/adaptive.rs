@@ -69,6 +69,25 @@ impl<T: Scalar> AdaptiveSettings<T> {
         }
     }
 
+    /// These settings, whose random walks are per sample of `from` seconds ([`AdaptiveSettings::fitted`]:
+    /// 500 µs), for samples of `to` seconds, as `EkfTuning::resampled` does the filter's: the same
+    /// settling times at another sampling period.
+    ///
+    /// ```
+    /// use sensorless_drive::adaptive::AdaptiveSettings;
+    /// let s = AdaptiveSettings::<f64>::chbeb2009();
+    /// let fast = s.resampled(500e-6, 100e-6);
+    /// assert!((fast.q_rs - s.q_rs / 5.0).abs() < 1e-12 * s.q_rs);
+    /// assert_eq!((fast.p0_rs, fast.split_speed), (s.p0_rs, s.split_speed));
+    /// ```
+    #[must_use]
+    pub fn resampled(mut self, from: T, to: T) -> Self {
+        let r = to / from;
+        self.q_rs = self.q_rs * r;
+        self.q_psi_f = self.q_psi_f * r;
+        self
+    }
+
     /// [`AdaptiveSettings::fitted`] to the built-in motor (4000 rpm, 15 A): `Rs` within 0.5 Ω, `ψf`
     /// within 10 mWb, the split at 628 rad/s, `Rs` held below 1 A.
     pub fn chbeb2009() -> Self {
@@ -106,10 +125,19 @@ pub struct AdaptiveModel<T: Copy> {
 }
 
 impl<T: Scalar> AdaptiveModel<T> {
-    /// The 4-state model at the state's `Rs` and `ψf`.
+    /// The 4-state model at the state's `Rs` and `ψf`. On the d-axis flux curve
+    /// (`EkfTuning::d_axis_flux`) the state's `ψf` is the magnet's, and the curve's tangent adds the
+    /// iron's share at the estimated d current: the learned magnet moves the curve, and the curve
+    /// gives the incremental `Ld` the field weakening needs.
     #[inline]
     fn at(&self, x: &SVector<T, 6>) -> PmsmModel<T> {
-        self.nominal.with_resistance_and_flux(x[4], x[5])
+        self.nominal.with_resistance_and_flux(x[4], x[5] + self.nominal.d_axis_offset())
+    }
+
+    /// Takes the d-axis curve's tangent at the d current of `x` (nothing without a curve).
+    #[inline]
+    fn schedule(&mut self, x: &SVector<T, 6>) {
+        self.nominal.follow_d_axis(&head(x));
     }
 }
 
@@ -217,10 +245,11 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     ) -> Result<Self, DriveError> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
         settings.validate().map_err(|e| e.within("adaptive"))?;
-        let nominal = PmsmModel::new(motor, tuning.discretisation).map_err(|e| e.within("ekf"))?;
+        let nominal = PmsmModel::tuned(motor, &tuning).map_err(|e| e.within("ekf"))?;
         let model = AdaptiveModel { nominal };
         let gate = Gate { rs: false, psi_f: false };
         let x0 = SVector::<T, 6>::new(T::zero(), T::zero(), T::zero(), T::zero(), motor.rs(), motor.psi_f());
+        let nominal = (motor.rs(), motor.psi_f());
         let p0 = Self::covariance(
             &tuning,
             &settings,
@@ -230,16 +259,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         );
         let filter =
             Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
-        Ok(Self {
-            model,
-            tuning,
-            settings,
-            nominal: (motor.rs(), motor.psi_f()),
-            filter,
-            gate,
-            nis: None,
-            rejected: 0,
-        })
+        Ok(Self { model, tuning, settings, nominal, filter, gate, nis: None, rejected: 0 })
     }
 
     /// The estimates `(Rs, ψf)` now.
@@ -343,6 +363,9 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
             self.filter.set_process_noise(Self::process_noise(&self.tuning, &self.settings, gate))?;
             self.gate = gate;
         }
+        if input.v_ab.is_some() {
+            self.model.schedule(self.filter.state());
+        }
         let innovation =
             estimator::filter_sample(&mut self.filter, &self.model, input, &self.tuning, &mut self.rejected)?;
         self.bound()?;
@@ -357,8 +380,8 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
 
     /// A commissioned motor: its `Rs` and `ψf` become the nameplate the estimates start from again.
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), Self::Error> {
-        let nominal = PmsmModel::new(motor, self.tuning.discretisation)
-            .map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
+        let nominal =
+            PmsmModel::tuned(motor, &self.tuning).map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
         let mut x = *self.filter.state();
         x[4] = motor.rs();
         x[5] = motor.psi_f();

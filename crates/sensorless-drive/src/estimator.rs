@@ -354,11 +354,7 @@ impl<T: Scalar> EkfEstimator<T, PmsmModel<T>, 4> {
     /// matrices are rejected.
     pub fn pmsm(motor: &MotorParams<T>, tuning: EkfTuning<T>) -> Result<Self, DriveError> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
-        let model = PmsmModel::new(motor, tuning.discretisation).map_err(|e| e.within("ekf"))?;
-        let model = match tuning.d_axis_flux {
-            Some(curve) => model.with_d_axis_flux(curve),
-            None => model,
-        };
+        let model = PmsmModel::tuned(motor, &tuning).map_err(|e| e.within("ekf"))?;
         Self::new(model, tuning)
     }
 }

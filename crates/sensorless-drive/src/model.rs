@@ -163,6 +163,8 @@ pub const D_AXIS_SCHEDULE_STEP: f64 = 0.2;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct DAxisSchedule<T> {
     curve: SaturatingD<T>,
+    /// The curve's d flux at no current: its magnet's.
+    magnet: T,
     /// The d current of the tangent in use (NaN before the first).
     at: T,
 }
@@ -491,12 +493,37 @@ impl<T: Real> PmsmModel<T> {
     /// ```
     #[must_use]
     pub fn with_d_axis_flux(mut self, curve: SaturatingD<T>) -> Self {
-        self.d_axis = Some(DAxisSchedule { curve, at: T::nan() });
+        let magnet = curve.flux(Dq::new(T::zero(), T::zero())).d;
+        self.d_axis = Some(DAxisSchedule { curve, magnet, at: T::nan() });
         self
     }
 
+    /// The model of motor `p` as `tuning` asks for it: its discretisation, and the d-axis flux curve
+    /// when the tuning has one.
+    ///
+    /// # Errors
+    /// As [`PmsmModel::new`].
+    pub(crate) fn tuned(p: &MotorParams<T>, tuning: &EkfTuning<T>) -> Result<Self, FieldError> {
+        let model = Self::new(p, tuning.discretisation)?;
+        Ok(match tuning.d_axis_flux {
+            Some(curve) => model.with_d_axis_flux(curve),
+            None => model,
+        })
+    }
+
+    /// What the d-axis curve's tangent in use adds to the magnet's flux (its intercept less the
+    /// curve's flux at no current): the iron's share, to which an estimator that learns the magnet
+    /// adds its own estimate. Zero without a curve, and before the first tangent.
+    #[inline]
+    pub(crate) fn d_axis_offset(&self) -> T {
+        match self.d_axis {
+            Some(d) if !d.at.is_nan() => self.psi_f - d.magnet,
+            _ => T::zero(),
+        }
+    }
+
     /// The tangent of the d-axis curve at the d current of `x`, if it has moved far enough.
-    fn follow_d_axis(&mut self, x: &SVector<T, 4>) {
+    pub(crate) fn follow_d_axis(&mut self, x: &SVector<T, 4>) {
         let Some(d) = self.d_axis else { return };
         let (s, c) = sin_cos(x[3]);
         let id = c * x[0] + s * x[1];
@@ -994,6 +1021,27 @@ pub struct EkfTuning<T> {
 }
 
 impl<T: Scalar> EkfTuning<T> {
+    /// This tuning, whose process noises are per sample of `from` seconds, for samples of `to` seconds:
+    /// each is the variance of a random walk, which grows with the time it covers. The measurement
+    /// noise and the initial variances are per sample or absolute, and stay.
+    ///
+    /// ```
+    /// use sensorless_drive::EkfTuning;
+    /// let t = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
+    /// let fast = t.resampled(500e-6, 100e-6);
+    /// assert!((fast.q_speed - t.q_speed / 5.0).abs() < 1e-12 * t.q_speed);
+    /// assert_eq!(fast.r_current, t.r_current);
+    /// assert_eq!(t.resampled(500e-6, 500e-6), t);
+    /// ```
+    #[must_use]
+    pub fn resampled(mut self, from: T, to: T) -> Self {
+        let r = to / from;
+        self.q_current = self.q_current * r;
+        self.q_speed = self.q_speed * r;
+        self.q_angle = self.q_angle * r;
+        self
+    }
+
     /// The tuning used throughout the project for the built-in motor, with measurement noise for a sensor
     /// of `noise_rms` amperes rms per phase and ADC step `lsb` amperes. The Clarke transform of three
     /// independent phase errors gives iα and iβ a variance of 2/3 of the phase variance each.

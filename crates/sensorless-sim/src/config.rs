@@ -39,26 +39,6 @@ use crate::scenario::Mismatch;
 /// the angle error at 10 rpm grows to −11° (0.2 A) and −22° (0.5 A).
 pub const DEAD_TIME_BAND: f64 = 0.05;
 
-/// `tuning`'s process noises, given per sample of `from` seconds, per sample of `to` seconds: each is
-/// the variance of a random walk, which grows with the time it covers. The measurement noise and the
-/// initial variances are per sample or absolute, and stay.
-///
-/// ```
-/// use sensorless_drive::EkfTuning;
-/// let t = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
-/// let fast = sensorless_sim::resample_process_noise(t, 500e-6, 100e-6);
-/// assert!((fast.q_speed - t.q_speed / 5.0).abs() < 1e-12 * t.q_speed);
-/// assert_eq!(fast.r_current, t.r_current);
-/// ```
-#[must_use]
-pub fn resample_process_noise(mut tuning: EkfTuning<f64>, from: f64, to: f64) -> EkfTuning<f64> {
-    let r = to / from;
-    tuning.q_current *= r;
-    tuning.q_speed *= r;
-    tuning.q_angle *= r;
-    tuning
-}
-
 /// The plant's flux–current map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Magnetics {
@@ -311,7 +291,8 @@ impl SimConfig {
                 .with_field_weakening(old.field_weakening);
         self.foc.angle_advance = old.angle_advance;
         self.foc.modulation_limit = old.modulation_limit;
-        self.ekf = resample_process_noise(self.ekf, old.sample_time, sample_time);
+        self.ekf = self.ekf.resampled(old.sample_time, sample_time);
+        self.adaptive = self.adaptive.map(|a| a.resampled(old.sample_time, sample_time));
         Ok(self)
     }
 
