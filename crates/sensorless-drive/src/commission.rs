@@ -16,6 +16,11 @@
 //! winding discharge, since the EKF is seeded at zero current. The commanded voltage is what the EKF uses
 //! as its input too; with dead-time compensation on, it is also the voltage the inverter applies.
 //!
+//! The full commissioning sequence, which identifies every parameter from the nameplate alone, is in
+//! the submodules: [`sequence`] ([`Commissioning`]) runs [`staircase`] (`Rs` and the inverter's voltage
+//! error), the pulse test's inductances, [`flux`] (`ψf` from shorts after an I–f start) and
+//! [`mechanics`] (`J` and `B`), with the fits of [`lsq`].
+//!
 //! [`ResistanceMeasurement`] is driven one control period at a time with the drive's own controller, so it
 //! runs the same on hardware; the drive runs it as its commission phase when
 //! [`DriveSettings::commission`](crate::DriveSettings::commission) is set, and hands the result to its
@@ -31,6 +36,17 @@ use pmsm_model::frames::{Abc, Dq, Rotation};
 use crate::fault::FaultReason;
 use crate::model::Scalar;
 use crate::protection::current_fault;
+
+pub mod flux;
+pub mod lsq;
+pub mod mechanics;
+pub mod sequence;
+pub mod staircase;
+
+pub use flux::{FluxEstimate, FluxFromShorts, OpenLoopStart, ShortReading};
+pub use mechanics::{MechanicsEstimate, MechanicsFit};
+pub use sequence::{CommissionFailure, CommissionReport, CommissionStage, Commissioning, Nameplate};
+pub use staircase::{Level, StaircaseEstimate, StaircaseMeasurement, StaircaseSettings};
 
 /// How the resistance is measured.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,6 +8,8 @@
 //! - [`runner`]: [`Runner`], the co-simulation loop, and [`run()`] for the default drive.
 //! - [`trace`]: per-period [`Record`]s, every pulse and short ([`PulseRecord`]), events and the
 //!   [`Summary`].
+//! - [`commission`]: the drive core's commissioning sequence run on a configured motor, against its
+//!   truth.
 //! - [`sweep`]: Monte Carlo runs on all cores and their statistics.
 //!
 //! Every figure that compares against the truth reads it here, from the plant; the core only ever sees
@@ -25,6 +27,7 @@
 //! ```
 
 pub mod board;
+pub mod commission;
 pub mod config;
 mod error;
 pub mod runner;

@@ -1,0 +1,306 @@
+//! The stator resistance and the inverter's voltage error from a staircase of d currents at standstill.
+//!
+//! Why: the dead time (and any device drop) makes the inverter apply less than the command, by an amount
+//! that follows the sign of each phase current. At standstill that error is of the order of the resistive
+//! drop itself (1 µs at 5 kHz on 316 V is 1.6 V per leg against `Rs·I` = 2.8 V at 2 A on the built-in
+//! motor), so an uncompensated two-level measurement mistakes it for resistance, and the EKF and the
+//! dead-time compensation both need it.
+//!
+//! How: the current loop, at the detected d-axis angle and zero speed, holds the d currents
+//! `LEVELS × I` (with `iq = 0`), positive and negative in turn, with the dead-time compensation off. After
+//! each level has settled, the commanded d voltage and the measured d current are averaged. The level
+//! means from half of `I` up (see [`FITTED_FROM`]) are fitted by least squares to
+//!
+//! ```text
+//! v̄d = Rs·īd + Ve·sgn(īd) + v0
+//! ```
+//!
+//! `Rs` is the slope, `Ve` the sign-dependent voltage error along this axis and `v0` what does not depend
+//! on the current (nothing, on a sound board: it absorbs a current-sensor offset's share). Each
+//! coefficient's uncertainty is the residual scatter of the level means about the fit; the curve
+//! `v̄d − Rs·īd` per level is kept ([`StaircaseEstimate::levels`]) to show what the fit left.
+//!
+//! A dead time `td` on a carrier of `fc` errs each leg by `Vdc·td·fc` against its current's sign; along a
+//! current vector at electrical angle `θ` that is `Ve = Vdc·td·fc·g(θ)` with `g(θ) = (2/3)·Σ|cos(θ − φk)|`
+//! over the phase axes `φk` (between 1.155 and 4/3). [`StaircaseEstimate::dead_time`] inverts it: the
+//! equivalent dead time that the existing compensation (`foc_controller::deadtime`) is then given, which
+//! covers the device drops too, as far as they follow the current's sign.
+//!
+//! Rotor movement: positive levels pull the magnet towards the current, negative levels push it away,
+//! and reluctance torque (for `Ld < Lq`) turns the rotor away from the d axis at either sign, at a rate
+//! that grows with the detection's angle error. The levels alternate in sign and rise in size so that
+//! each positive level realigns the rotor before the next negative one, and the levels are short.
+
+use foc_controller::seams::CurrentControlError;
+use foc_controller::{CurrentControl, CurrentInput, FocController, FocOutput, InputError};
+use num_traits::Float;
+use pmsm_model::FieldError;
+use pmsm_model::error::check;
+use pmsm_model::frames::{Abc, Dq, Rotation};
+
+use super::lsq::{Mean, Normal};
+use crate::fault::FaultReason;
+use crate::model::Scalar;
+use crate::protection::current_fault;
+
+/// The levels as fractions of [`StaircaseSettings::current`], in the order they are held.
+pub const LEVELS: [f64; 8] = [0.4, -0.4, 0.6, -0.6, 0.8, -0.8, 1.0, -1.0];
+
+/// Levels below this fraction of [`StaircaseSettings::current`] are kept on the curve but left out of the
+/// fit: there the current's ripple crosses zero within a carrier period and the dead-time error fades
+/// (on the built-in motor by 5 % at 0.7 A), which a sign cannot model.
+pub const FITTED_FROM: f64 = 0.5;
+
+/// How the staircase is run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaircaseSettings<T> {
+    /// The largest level `I` (A).
+    pub current: T,
+    /// Time each level is held before averaging starts, and the discharge time at the end (s).
+    pub settle: T,
+    /// Averaging time of each level (s).
+    pub average: T,
+}
+
+impl<T: Scalar> StaircaseSettings<T> {
+    /// Levels up to 25 % of the current limit `max_current` (A), 6 ms to settle and 8 ms averaged each:
+    /// 118 ms at `Ts` = 500 µs. The current loop settles in about 4 ms at its 1000 rad/s.
+    pub fn fitted(max_current: T) -> Self {
+        Self { current: T::of(0.25) * max_current, settle: T::of(6e-3), average: T::of(8e-3) }
+    }
+
+    fn samples(&self, ts: T) -> (usize, usize) {
+        let n = |t: T| Float::ceil(t / ts - T::of(1e-9)).to_f64().max(0.0) as usize;
+        (n(self.settle), n(self.average).max(2))
+    }
+
+    /// The time the staircase takes at control period `ts` (s).
+    ///
+    /// ```
+    /// let s = sensorless_drive::commission::StaircaseSettings::<f64>::fitted(15.0);
+    /// assert!((s.duration(500e-6) - 0.118).abs() < 1e-12);
+    /// ```
+    pub fn duration(&self, ts: T) -> T {
+        let (settle, average) = self.samples(ts);
+        T::of(((LEVELS.len() + 1) * settle + LEVELS.len() * average) as f64) * ts
+    }
+
+    /// Checks the settings against the current limit `max_current` (A); the error names the field.
+    ///
+    /// # Errors
+    /// `current` outside `(0, max_current]`, `settle` outside `[0, 1]` s, `average` outside `(0, 1]` s.
+    pub fn validate(&self, max_current: T) -> Result<(), FieldError> {
+        check("current", self.current, |i| i > T::zero() && i <= max_current, "in (0, max_current] A")?;
+        check("settle", self.settle, |s| s >= T::zero() && s <= T::one(), "in [0, 1] s")?;
+        check("average", self.average, |a| a > T::zero() && a <= T::one(), "in (0, 1] s")?;
+        Ok(())
+    }
+}
+
+/// One level's averages.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Level<T> {
+    /// Mean measured d current (A).
+    pub i_d: T,
+    /// Mean commanded d voltage (V).
+    pub v_d: T,
+    /// Standard error of the mean d voltage (V), from the scatter of its samples.
+    pub v_sigma: T,
+}
+
+/// The result of a staircase.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaircaseEstimate<T> {
+    /// Stator resistance (Ω).
+    pub rs: T,
+    /// Its standard deviation (Ω).
+    pub rs_sigma: T,
+    /// Sign-dependent voltage error along the measured axis (V): the inverter applies
+    /// `v_cmd − Ve·sgn(i)`.
+    pub voltage_error: T,
+    /// Its standard deviation (V).
+    pub voltage_error_sigma: T,
+    /// The current-independent term `v0` (V).
+    pub offset: T,
+    /// The electrical angle the current was held along (rad).
+    pub angle: T,
+    /// The level means, in the order of [`LEVELS`].
+    pub levels: [Level<T>; 8],
+}
+
+impl<T: Scalar> StaircaseEstimate<T> {
+    /// The geometry factor `g(θ) = (2/3)·Σ|cos(θ − φk)|` of a current vector at electrical angle `angle`
+    /// (see the module documentation).
+    ///
+    /// ```
+    /// use sensorless_drive::commission::StaircaseEstimate;
+    /// assert!((StaircaseEstimate::<f64>::geometry(0.0) - 4.0 / 3.0).abs() < 1e-12);
+    /// assert!((StaircaseEstimate::<f64>::geometry(core::f64::consts::FRAC_PI_6) - 1.1547).abs() < 1e-4);
+    /// ```
+    pub fn geometry(angle: T) -> T {
+        let third = T::of(2.0 * core::f64::consts::FRAC_PI_3);
+        let s = (0..3).fold(T::zero(), |s, k| s + Float::abs(Float::cos(angle - third * T::of(k as f64))));
+        T::of(2.0 / 3.0) * s
+    }
+
+    /// The equivalent dead time (s) and its standard deviation on a link of `dc_voltage` (V) with a
+    /// carrier of `pwm_frequency` (Hz), never negative.
+    pub fn dead_time(&self, dc_voltage: T, pwm_frequency: T) -> (T, T) {
+        let per_second = dc_voltage * pwm_frequency * Self::geometry(self.angle);
+        (Float::max(self.voltage_error / per_second, T::zero()), self.voltage_error_sigma / per_second)
+    }
+}
+
+/// A staircase in progress (see the module documentation): call [`step`](Self::step) once per control
+/// period with a controller whose dead-time compensation is off, until it
+/// [`is_complete`](Self::is_complete), then read the [`estimate`](Self::estimate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaircaseMeasurement<T: Scalar> {
+    angle: T,
+    current: T,
+    overcurrent: T,
+    settle: usize,
+    average: usize,
+    k: usize,
+    voltage: [Mean<T>; 8],
+    measured: [Mean<T>; 8],
+    estimate: Option<StaircaseEstimate<T>>,
+}
+
+impl<T: Scalar> StaircaseMeasurement<T> {
+    /// A staircase along the electrical angle `angle` (rad) at control period `sample_time` (s),
+    /// tripping above `overcurrent` amperes of phase current.
+    ///
+    /// # Errors
+    /// `settings.*` (against `overcurrent` as the limit), `angle` not finite, `sample_time` or
+    /// `overcurrent` not finite and positive.
+    pub fn new(
+        angle: T,
+        settings: StaircaseSettings<T>,
+        sample_time: T,
+        overcurrent: T,
+    ) -> Result<Self, FieldError> {
+        check("angle", angle, |_| true, "finite (rad)")?;
+        check("sample_time", sample_time, |t| t > T::zero(), "finite and > 0 s")?;
+        check("overcurrent", overcurrent, |i| i > T::zero(), "finite and > 0 A")?;
+        settings.validate(overcurrent).map_err(|e| e.within("settings"))?;
+        let (settle, average) = settings.samples(sample_time);
+        Ok(Self {
+            angle,
+            current: settings.current,
+            overcurrent,
+            settle,
+            average,
+            k: 0,
+            voltage: [Mean::new(); 8],
+            measured: [Mean::new(); 8],
+            estimate: None,
+        })
+    }
+
+    fn level_len(&self) -> usize {
+        self.settle + self.average
+    }
+
+    /// Whether the staircase is over (every level and the discharge).
+    pub fn is_complete(&self) -> bool {
+        self.k >= LEVELS.len() * self.level_len() + self.settle
+    }
+
+    /// The result, available from the end of the last level on.
+    pub fn estimate(&self) -> Option<&StaircaseEstimate<T>> {
+        self.estimate.as_ref()
+    }
+
+    /// One control period with the measured phase currents `i_abc` (A) and DC-link voltage `dc_voltage`
+    /// (V) through the current loop of `foc`: the controller's output for the coming period, or `None`
+    /// once the staircase is complete (hold zero voltage).
+    ///
+    /// # Errors
+    /// [`FaultReason::Overcurrent`] or [`FaultReason::InvalidSample`] for the measured currents,
+    /// [`FaultReason::Controller`] for an input the controller refuses, and
+    /// [`FaultReason::ResistanceMeasurement`] after the last level when the current did not follow the
+    /// command (less than half the commanded span) or the fit gives no positive resistance.
+    pub fn step<C>(
+        &mut self,
+        foc: &mut FocController<T, C>,
+        i_abc: Abc<T>,
+        dc_voltage: T,
+    ) -> Result<Option<FocOutput<T>>, FaultReason<T>>
+    where
+        C: CurrentControl<T>,
+        C::Error: From<InputError>,
+    {
+        if self.is_complete() {
+            return Ok(None);
+        }
+        if let Some(reason) = current_fault(i_abc, self.overcurrent) {
+            return Err(reason);
+        }
+        let level = self.k / self.level_len();
+        let i_d_ref = LEVELS.get(level).map_or(T::zero(), |f| T::of(*f) * self.current);
+        let applied_before = foc.current_controller().applied_voltage();
+        let input = CurrentInput {
+            i_ab: i_abc.to_alpha_beta(),
+            theta: self.angle,
+            omega: T::zero(),
+            i_dq_ref: Dq::new(i_d_ref, T::zero()),
+            dc_voltage,
+            v_injection: Default::default(),
+        };
+        let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
+        if level < LEVELS.len() && self.k % self.level_len() >= self.settle {
+            let v_d = match (out.v_dq, applied_before) {
+                (Some(v), _) => v.d,
+                (None, Some(v)) => Rotation::new(self.angle).park(v).d,
+                (None, None) => T::nan(),
+            };
+            self.voltage[level].push(v_d);
+            self.measured[level].push(out.i_dq.d);
+        }
+        self.k += 1;
+        if self.k == LEVELS.len() * self.level_len() {
+            self.estimate = Some(self.finish()?);
+        }
+        Ok(Some(out))
+    }
+
+    fn finish(&self) -> Result<StaircaseEstimate<T>, FaultReason<T>> {
+        let levels: [Level<T>; 8] = core::array::from_fn(|k| Level {
+            i_d: self.measured[k].mean(),
+            v_d: self.voltage[k].mean(),
+            v_sigma: self.voltage[k].std_error(),
+        });
+        let mut normal = Normal::<T, 3>::new();
+        for l in levels.iter().filter(|l| Float::abs(l.i_d) >= T::of(FITTED_FROM) * self.current) {
+            let sign = if l.i_d >= T::zero() { T::one() } else { -T::one() };
+            normal.push([l.i_d, sign, T::one()], l.v_d, T::one());
+        }
+        let (lo, hi) = levels.iter().fold((T::infinity(), -T::infinity()), |(lo, hi), l| {
+            (Float::min(lo, l.i_d), Float::max(hi, l.i_d))
+        });
+        let span = hi - lo;
+        let commanded = T::of(2.0) * self.current;
+        let fit = normal.solve();
+        let rs = fit.map_or(T::nan(), |f| f.beta[0]);
+        let Some(fit) = fit.filter(|_| span > T::of(0.5) * commanded && rs > T::zero()) else {
+            return Err(FaultReason::ResistanceMeasurement {
+                rs,
+                current_span: span,
+                commanded_span: commanded,
+            });
+        };
+        let rs_sigma = fit.sigma[0];
+        let rs_sigma =
+            Float::max(rs_sigma, levels.iter().fold(T::zero(), |s, l| Float::max(s, l.v_sigma)) / span);
+        Ok(StaircaseEstimate {
+            rs,
+            rs_sigma,
+            voltage_error: fit.beta[1],
+            voltage_error_sigma: fit.sigma[1],
+            offset: fit.beta[2],
+            angle: self.angle,
+            levels,
+        })
+    }
+}

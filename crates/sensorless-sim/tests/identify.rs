@@ -1,0 +1,85 @@
+//! The commissioning sequence on every salient preset of `data/` (switching inverter, saturating plant,
+//! 20 mA rms noise, 12-bit ADC, 1 µs dead time): accuracy of each identified value against the plant's
+//! truth, motor time and rotor movement during the standstill tests. Run with `-- --nocapture` for the
+//! figures.
+
+mod common;
+
+use common::parallel_map;
+use sensorless_drive::commission::CommissionFailure;
+use sensorless_sim::SimConfig;
+use sensorless_sim::commission::{CommissionRun, commission};
+
+fn show(name: &str, run: &CommissionRun) {
+    let Some(r) = &run.report else {
+        println!("{name}: failed {:?}", run.failure);
+        return;
+    };
+    let t = &run.truth;
+    let e = |x: f64, truth: f64| 100.0 * (x / truth - 1.0);
+    println!(
+        "{name}: Rs {:+.2} % (±{:.2}), Ld {:+.2} % (±{:.2}), Lq {:+.2} % (±{:.2}), ψf {:+.2} % (±{:.2}), J {:+.2} % \
+         (±{:.2}), B {:.3e} ({:.3e} true, ±{:.1e}), dead time {:.3} µs ({:.3} true), {:.3} s, {:.3}° mech at \
+         standstill; stages {:?}",
+        e(r.staircase.rs, t.rs()),
+        100.0 * r.staircase.rs_sigma / t.rs(),
+        e(r.ld.0, t.ld()),
+        100.0 * r.ld.1 / t.ld(),
+        e(r.lq.0, t.lq()),
+        100.0 * r.lq.1 / t.lq(),
+        e(r.flux.psi_f, t.psi_f()),
+        100.0 * r.flux.psi_f_sigma / t.psi_f(),
+        e(r.mechanics.inertia, t.inertia()),
+        100.0 * r.mechanics.inertia_sigma / t.inertia(),
+        r.mechanics.friction,
+        t.friction(),
+        r.mechanics.friction_sigma,
+        1e6 * r.dead_time.0,
+        1e6 * run.dead_time,
+        run.duration,
+        run.standstill_movement_mech_deg,
+        run.stage_times.iter().map(|(s, t)| format!("{} {:.3}", s.name(), t)).collect::<Vec<_>>(),
+    );
+}
+
+#[test]
+fn the_built_in_motor_is_identified_from_its_nameplate() {
+    // Four rotor angles, each with its own noise seed, off the switch vectors' axes.
+    let angles: Vec<(u64, f64)> = (0..4).map(|k| (k + 1, 0.7 + 1.6 * k as f64)).collect();
+    let runs = parallel_map(&angles, |&(seed, angle)| {
+        let mut cfg = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+        cfg.seed = seed;
+        commission(&cfg, 4000.0, angle).unwrap()
+    });
+    for (&(_, angle), run) in angles.iter().zip(&runs) {
+        show(&format!("chbeb2009 at {:.0}°", angle.to_degrees()), run);
+        let r = run.report.as_ref().expect("commissioned");
+        let t = &run.truth;
+        let err = |x: f64, truth: f64| (x / truth - 1.0).abs();
+        assert!(err(r.staircase.rs, t.rs()) < 0.01, "Rs");
+        assert!(err(r.ld.0, t.ld()) < 0.03 && err(r.lq.0, t.lq()) < 0.03, "Ld, Lq");
+        assert!(err(r.flux.psi_f, t.psi_f()) < 0.02, "psi_f");
+        assert!(err(r.mechanics.inertia, t.inertia()) < 0.05, "J");
+        assert!(err(r.dead_time.0, run.dead_time) < 0.2, "dead time");
+        assert!(run.duration < 3.0, "{} s", run.duration);
+        assert!(run.standstill_movement_mech_deg < 1.0, "{}°", run.standstill_movement_mech_deg);
+    }
+}
+
+#[test]
+fn a_surface_magnet_rotor_is_refused_for_want_of_saliency() {
+    let mut cfg = SimConfig::chbeb2009();
+    let spec = pmsm_model::params::MotorSpec { lq: cfg.motor.ld() * 1.01, ..cfg.motor.spec() };
+    cfg.motor = pmsm_model::params::MotorParams::new(spec).unwrap();
+    let run = commission(&cfg, 4000.0, 0.7).unwrap();
+    println!("Ld ≈ Lq: {:?}", run.failure);
+    assert!(run.report.is_none());
+    assert!(
+        matches!(
+            run.failure,
+            Some(CommissionFailure::Detection(pulse_position::Error::InsufficientSaliency { .. }))
+        ),
+        "{:?}",
+        run.failure
+    );
+}
