@@ -9,6 +9,7 @@
 //! the runs of `montecarlo`), or a detection failed (`detect`); 1: bad input, configuration or I/O, and
 //! nothing is written.
 
+mod commission;
 mod config;
 mod detect;
 mod figures;
@@ -98,6 +99,14 @@ enum Command {
     /// the estimator's Rs and ψf errors) on all cores. Prints the JSON summary; exit code 2 when some
     /// run does not end in closed-loop control.
     Montecarlo(montecarlo::Args),
+    /// Commission the configured motor in simulation from its nameplate (pole pairs, current and speed
+    /// limits, inverter, sensor): writes identified.toml, commission.json and figure.png. Prints the JSON
+    /// summary; exit code 2 when the sequence does not finish.
+    Commission {
+        /// Output directory (replaced whole by the new outputs).
+        #[arg(long, default_value = "out/commission")]
+        out: PathBuf,
+    },
     /// Print the verified detection table (θ modulo 180° in 15° sectors).
     Tables,
     /// Print the effective configuration as TOML: every key with the value in force, the `[derived]`
@@ -208,6 +217,21 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Montecarlo(args) => montecarlo::main(path, args),
+        Command::Commission { out } => {
+            let v = load(path, |_, _| {})?;
+            let staging = Staging::new(&out, commission::FILES)?;
+            let run = commission::run(&v)?;
+            let text = json(&commission::summary(&run))?;
+            commission::write_outputs(&staging, &v, &run, &text)?;
+            staging.commit()?;
+            println!("{text}");
+            eprintln!("wrote {} into {}", commission::FILES.join(", "), out.display());
+            if run.report.is_some() {
+                return Ok(ExitCode::SUCCESS);
+            }
+            eprintln!("commissioning failed: {:?}", run.failure);
+            Ok(ExitCode::from(2))
+        }
         Command::Tables => {
             print!("{}", detect::table_markdown());
             Ok(ExitCode::SUCCESS)

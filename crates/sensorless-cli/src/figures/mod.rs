@@ -13,6 +13,7 @@
 //! Legends sit in a column of their own to the right of each panel, never on the data, and long series
 //! are decimated to a few thousand points per line by keeping each bucket's extremes, so spikes survive.
 
+pub(crate) mod commission;
 pub(crate) mod detect;
 pub(crate) mod montecarlo;
 pub(crate) mod run;
