@@ -83,8 +83,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
     #[must_use]
     pub fn resampled(mut self, from: T, to: T) -> Self {
         let r = to / from;
-        self.q_rs = self.q_rs * r;
-        self.q_psi_f = self.q_psi_f * r;
+        self.q_rs *= r;
+        self.q_psi_f *= r;
         self
     }
 

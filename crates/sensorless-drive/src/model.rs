@@ -1036,9 +1036,9 @@ impl<T: Scalar> EkfTuning<T> {
     #[must_use]
     pub fn resampled(mut self, from: T, to: T) -> Self {
         let r = to / from;
-        self.q_current = self.q_current * r;
-        self.q_speed = self.q_speed * r;
-        self.q_angle = self.q_angle * r;
+        self.q_current *= r;
+        self.q_speed *= r;
+        self.q_angle *= r;
         self
     }
 
