@@ -1027,7 +1027,7 @@ impl<T: Scalar> EkfTuning<T> {
     ///
     /// ```
     /// use sensorless_drive::EkfTuning;
-    /// let t = EkfTuning::chbeb2009(0.02, 40.0 / 4096.0);
+    /// let t = EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0);
     /// let fast = t.resampled(500e-6, 100e-6);
     /// assert!((fast.q_speed - t.q_speed / 5.0).abs() < 1e-12 * t.q_speed);
     /// assert_eq!(fast.r_current, t.r_current);
