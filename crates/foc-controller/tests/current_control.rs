@@ -43,8 +43,10 @@ where
     .unwrap_or_else(|_| panic!("sample {k} is valid"))
 }
 
-/// At the configured 316 V the controller is the fixed-link one to the last bit: these duties and
-/// voltages were produced by it.
+/// At the configured 316 V the controller is the fixed-link one: these duties and voltages were
+/// produced by it, to the last bit with the library's `sin_cos`; the series one (`Rotation::new`)
+/// moves them by an ulp or two, hence the tolerances, a few hundred times smaller than anything a
+/// change of the controller would show.
 #[test]
 fn configured_dc_voltage_gives_the_fixed_link_numbers() {
     let pinned = [
@@ -68,8 +70,9 @@ fn configured_dc_voltage_gives_the_fixed_link_numbers() {
     let mut foc = FocController::new(FocConfig::chbeb2009()).unwrap();
     for (k, (duties, v)) in (0..).zip(pinned) {
         let out = pinned_sample(&mut foc, k);
-        assert_eq!(out.duties().unwrap().to_array(), duties, "sample {k}");
-        assert_eq!(out.v_ab.unwrap(), AlphaBeta::new(v[0], v[1]), "sample {k}");
+        let (d, v_ab) = (out.duties().unwrap().to_array(), out.v_ab.unwrap());
+        assert!(d.iter().zip(duties).all(|(a, b)| (a - b).abs() < 1e-13), "sample {k}: {d:?}");
+        assert!((v_ab - AlphaBeta::new(v[0], v[1])).norm() < 1e-10, "sample {k}: {v_ab:?}");
     }
 }
 

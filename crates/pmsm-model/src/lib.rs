@@ -31,6 +31,7 @@ pub mod params;
 mod real;
 pub mod rng;
 pub mod sensor;
+pub mod series;
 pub mod sim;
 
 pub use error::{FieldError, FieldPath};
