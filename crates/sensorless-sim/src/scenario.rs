@@ -429,18 +429,18 @@ impl Scenario {
         s
     }
 
-    /// A DC-link sag at speed: 4000 rpm at rated torque, the link steps from 316 V to 250 V at 0.6 s
-    /// of closed loop. Above base speed at 250 V, the drive must weaken the field to keep the current.
+    /// A DC-link sag at speed: 4000 rpm at rated torque (a 0.6 s ramp, rated load from 0.65 s), the
+    /// link steps from 316 V to 250 V at 0.9 s of closed loop. Above base speed at 250 V, the drive must weaken the field to keep the current.
     /// Written for `Ts` = 100 µs with a 10 kHz carrier (`SimConfig::with_sample_time`), the EKF following
     /// the d-axis flux curve (`SimConfig::with_d_axis_flux`), as `sensorless run --scenario dc-sag`
     /// sets up.
     pub fn dc_sag() -> Self {
-        let mut s = Self::base("dc_sag", 0.9, 4000.0);
-        s.speed_profile = vec![(0.0, 0.0), (0.3, 4000.0)];
-        s.load_profile = vec![(0.35, load_for_torque(RATED_TORQUE, 4000.0))];
+        let mut s = Self::base("dc_sag", 1.2, 4000.0);
+        s.speed_profile = vec![(0.0, 0.0), (0.6, 4000.0)];
+        s.load_profile = vec![(0.65, load_for_torque(RATED_TORQUE, 4000.0))];
         let link = TABLE_III.dc_voltage;
-        s.dc_link_profile = vec![(0.0, link), (0.6, link), (0.6, 250.0)];
-        s.steady_window = Some((0.7, 0.88));
+        s.dc_link_profile = vec![(0.0, link), (0.9, link), (0.9, 250.0)];
+        s.steady_window = Some((1.0, 1.18));
         s
     }
 

@@ -4,7 +4,8 @@
 //! (`EkfTuning::d_axis_flux`); with the constant `Ld` it loses the rotor on the way to 8000 rpm, which
 //! the last test shows. Run with `-- --nocapture` for the figures `docs/control.md` reports.
 
-use sensorless_sim::{Record, Scenario, SimConfig, Trace, run};
+use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_sim::{Mismatch, Record, Scenario, SimConfig, Trace, run};
 
 fn drive(curve: bool) -> SimConfig {
     let cfg = SimConfig::chbeb2009().with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
@@ -22,10 +23,10 @@ fn to_twice_base_speed(share: f64) -> Scenario {
     s
 }
 
-#[test]
-fn reaches_twice_base_speed_at_rated_power_and_back() {
-    let cfg = drive(true);
-    let t = run(&cfg, &to_twice_base_speed(1.0)).unwrap();
+/// `scenario` (a run to 8000 rpm) on `cfg`: no fault, 8000 rpm held with `|mean| + 2σ ≤ 2°`, the
+/// current and the voltage within their limits, back to standstill.
+fn holds_twice_base_speed(cfg: &SimConfig, scenario: &Scenario, label: &str) {
+    let t = run(cfg, scenario).unwrap();
     let s = &t.summary;
     let t0 = s.run_start.unwrap();
     let im = cfg.foc.max_current;
@@ -39,7 +40,7 @@ fn reaches_twice_base_speed_at_rated_power_and_back() {
         .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
     let end = t.records.last().unwrap();
     println!(
-        "0 → 8000 → 0 rpm at rated power: {:.1} rpm held, angle {mean:.3}° ± {sd:.3}° (worst {worst:.2}° at {worst_at:.3} s of \
+        "{label}: {:.1} rpm held, angle {mean:.3}° ± {sd:.3}° (worst {worst:.2}° at {worst_at:.3} s of \
          closed loop), sampled |i| ≤ {sampled:.2} A, plant peak {:.2} A, voltage ≤ {voltage:.1} V of {circle:.1} V, \
          end {:.1} rpm, faults {:?}",
         s.speed_mean_rpm.unwrap_or(f64::NAN),
@@ -47,12 +48,32 @@ fn reaches_twice_base_speed_at_rated_power_and_back() {
         end.speed_rpm,
         s.faults
     );
-    assert!(s.faults.is_empty(), "{:?}", s.faults);
-    assert!((s.speed_mean_rpm.unwrap() - 8000.0).abs() < 5.0);
-    assert!(mean.abs() + 2.0 * sd <= 2.0, "{mean}° ± {sd}°");
-    assert!(sampled <= im + 0.1 && s.peak_current <= im + 0.5, "{sampled} A, {} A", s.peak_current);
-    assert!(voltage <= circle * (1.0 + 1e-9), "{voltage} V");
-    assert!(end.speed_rpm.abs() < 20.0, "{} rpm", end.speed_rpm);
+    assert!(s.faults.is_empty(), "{label}: {:?}", s.faults);
+    assert!((s.speed_mean_rpm.unwrap() - 8000.0).abs() < 5.0, "{label}");
+    assert!(mean.abs() + 2.0 * sd <= 2.0, "{label}: {mean}° ± {sd}°");
+    assert!(sampled <= im + 0.1 && s.peak_current <= im + 0.5, "{label}: {sampled} A, {} A", s.peak_current);
+    assert!(voltage <= circle * (1.0 + 1e-9), "{label}: {voltage} V");
+    assert!(end.speed_rpm.abs() < 20.0, "{label}: {} rpm", end.speed_rpm);
+}
+
+#[test]
+fn reaches_twice_base_speed_at_rated_power_and_back() {
+    holds_twice_base_speed(&drive(true), &to_twice_base_speed(1.0), "0 → 8000 → 0 rpm at rated power");
+}
+
+/// The estimator's `Rs` 30 % high and `ψf` 10 % low (the low-speed issue's mismatch).
+const WRONG: Mismatch = Mismatch { rs: 1.3, psi_f: 0.9, ..Mismatch::NONE };
+
+/// With `Rs` and `ψf` wrong the drive runs on the adaptive estimator, which learns the magnet at speed
+/// (on the d-axis curve the learned magnet moves the curve); the 4-state EKF on the same run reaches
+/// 8000 rpm but trips its divergence monitor on the way back down near standstill.
+#[test]
+fn reaches_twice_base_speed_with_wrong_rs_and_psi_f_on_the_adaptive_estimator() {
+    let cfg = SimConfig { adaptive: Some(AdaptiveSettings::chbeb2009()), ..SimConfig::chbeb2009() };
+    let cfg = cfg.with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
+    let cfg = cfg.with_d_axis_flux().unwrap();
+    let s = Scenario { mismatch: WRONG, ..to_twice_base_speed(1.0) };
+    holds_twice_base_speed(&cfg, &s, "0 → 8000 → 0 rpm, Rs ×1.3, ψf ×0.9, adaptive");
 }
 
 /// The largest relative error of the currents against their references, each averaged over `window`
@@ -68,16 +89,22 @@ fn averaged_error(records: &[&Record], k: usize, n: usize) -> f64 {
 }
 
 fn dc_sag(curve: bool) -> (Trace, f64) {
-    let t = run(&drive(curve), &Scenario::dc_sag()).unwrap();
-    let sag = t.summary.run_start.unwrap() + 0.6;
+    sag_run(&drive(curve), Mismatch::NONE)
+}
+
+/// The `dc_sag` preset on `cfg` with the estimator's `mismatch`, and the time of the sag (s).
+fn sag_run(cfg: &SimConfig, mismatch: Mismatch) -> (Trace, f64) {
+    let s = Scenario { mismatch, ..Scenario::dc_sag() };
+    let t = run(cfg, &s).unwrap();
+    let sag = t.summary.run_start.unwrap() + s.dc_link_profile[2].0;
     (t, sag)
 }
 
-#[test]
-fn dc_link_sag_at_4000_rpm_under_rated_load() {
-    let (t, sag) = dc_sag(true);
+/// After the sag of `t` at `sag` (s): no fault, the currents' 5 ms means within 5 % of their references
+/// 20 ms after it (and before it); returns the speed held and the worst angle error after it.
+fn recovers_from_the_sag(t: &Trace, sag: f64, label: &str) -> (f64, f64) {
     let s = &t.summary;
-    assert!(s.faults.is_empty(), "{:?}", s.faults);
+    assert!(s.faults.is_empty(), "{label}: {:?}", s.faults);
     let records: Vec<&Record> = between(&t.records, sag - 0.1, f64::INFINITY).collect();
     // 5 ms means: a quarter of the 20 ms allowed for the recovery.
     let n = 50;
@@ -95,16 +122,45 @@ fn dc_link_sag_at_4000_rpm_under_rated_load() {
     let angle =
         records.iter().filter(|r| r.t >= sag).map(|r| r.angle_error.abs().to_degrees()).fold(0.0, f64::max);
     println!(
-        "dc sag: 5 ms means within 5 % again {:.1} ms after the sag (worst before it {:.1} %), single samples \
-         up to {:.0} % off from 20 ms on; speed after {speed:.1} rpm, worst angle error after {angle:.2}°",
+        "{label}: 5 ms means within 5 % again {:.1} ms after the sag (worst before it {:.1} %), single \
+         samples up to {:.0} % off from 20 ms on; speed after {speed:.1} rpm, worst angle error after {angle:.2}°",
         last_out * 1e3,
         before * 100.0,
         sampled_after * 100.0
     );
-    assert!(before < 0.05, "{before}");
-    assert!(last_out <= 0.02, "{} ms", last_out * 1e3);
+    assert!(before < 0.05, "{label}: {before}");
+    assert!(last_out <= 0.02, "{label}: {} ms", last_out * 1e3);
+    (speed, angle)
+}
+
+#[test]
+fn dc_link_sag_at_4000_rpm_under_rated_load() {
+    let (t, sag) = dc_sag(true);
+    let (speed, angle) = recovers_from_the_sag(&t, sag, "dc sag");
     assert!((speed - 4000.0).abs() < 5.0, "{speed} rpm");
     assert!(angle < 1.0, "{angle}°");
+}
+
+/// With `Rs` and `ψf` wrong, on the adaptive estimator: the currents recover as with the right
+/// parameters. On the 4-state EKF the wrong magnet, which the d-axis curve then carries, keeps the d
+/// reference swinging after the sag (the currents are 5 % off for 270 ms) and biases the speed held by
+/// 26 rpm; with the steeper start of 0 → 4000 rpm in 0.3 s the adaptive estimator trips its divergence
+/// monitor at the hand-over from the injection (a limit of this estimator, `docs/control.md`).
+#[test]
+fn dc_link_sag_with_wrong_rs_and_psi_f_on_the_adaptive_estimator() {
+    let cfg = SimConfig { adaptive: Some(AdaptiveSettings::chbeb2009()), ..SimConfig::chbeb2009() };
+    let cfg = cfg.with_sample_time(100e-6, 10e3).unwrap().with_dead_time(1e-6).unwrap();
+    let (t, sag) = sag_run(&cfg.with_d_axis_flux().unwrap(), WRONG);
+    let (speed, angle) = recovers_from_the_sag(&t, sag, "dc sag, Rs ×1.3, ψf ×0.9, adaptive");
+    let (mean, sd) = (t.summary.angle_error_mean_deg.unwrap(), t.summary.angle_error_std_deg.unwrap());
+    println!("dc sag, Rs ×1.3, ψf ×0.9, adaptive: steady {mean:.3}° ± {sd:.3}°");
+    assert!((speed - 4000.0).abs() < 5.0, "{speed} rpm");
+    assert!(angle < 1.0 && mean.abs() + 2.0 * sd <= 2.0, "{angle}°, {mean}° ± {sd}°");
+    let (t, sag) = sag_run(&drive(true), WRONG);
+    let late: Vec<&Record> = between(&t.records, sag + 0.02, sag + 0.3).collect();
+    let swing = late.iter().map(|r| r.i_d_ref).fold(f64::NEG_INFINITY, f64::max)
+        - late.iter().map(|r| r.i_d_ref).fold(f64::INFINITY, f64::min);
+    println!("dc sag, Rs ×1.3, ψf ×0.9, 4-state: the d reference swings over {swing:.2} A 20–300 ms after");
 }
 
 /// The same runs with the constant `Ld` of the nameplate: the estimator reads the rise of the
