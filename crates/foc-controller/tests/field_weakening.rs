@@ -691,9 +691,9 @@ fn dc_link_sag_at_4000_rpm_under_rated_torque() {
 
 /// Duties of the controller before field weakening existed, as bits: built from the parent commit of
 /// field weakening, and rebuilt (`SENSORLESS_BLESS=1` prints them) each time the plant or the rotations
-/// changed by ulps since (the plant's angle-sum steps, the series `sin_cos` of `Rotation::new`), since
-/// the anti-windup at the voltage limit turns one ulp into 7e-5 of duty within 1200 samples; that such
-/// a change is one of ulps shows in the open-loop pins of `tests/current_control.rs`:
+/// changed by ulps since (the plant's angle-sum steps and mechanics by reciprocals, the series `sin_cos`
+/// of `Rotation::new`): the anti-windup at the voltage limit turns one ulp into 7e-5 of duty within 1200
+/// samples. That such a change is one of ulps shows in the open-loop pins of `tests/current_control.rs`.
 /// (sample, duties a, b, c, voltage limited), for the run of [`pinned_run`].
 type Pinned = (usize, [u64; 3], bool);
 
@@ -741,7 +741,7 @@ fn without_field_weakening_the_outputs_are_those_of_the_earlier_controller() {
         (0, [0x3f997be86455ceb0, 0x3fef3420bcdd518a, 0x3fcd7694617e93e0], true),
         (1, [0x3fc8d8119253b0fa, 0x3fe9c9fb9b6b13c2, 0x3fd3fa70697836fd], false),
         (100, [0x3fdc38838ff10f67, 0x3fe1e3be3807784d, 0x3fdd146ec7aa0a56], false),
-        (2000, [0x3fe357d763d42888, 0x3fefcc4bd304a3f6, 0x3f79da167dae0500], false),
+        (2000, [0x3fe357d763d42889, 0x3fefcc4bd304a3f6, 0x3f79da167dae0500], false),
         (5999, [0x3fe59e90c353873e, 0x3fefaae8c00ab7f0, 0x3f8545cffd520420], true),
         (6000, [0x3fe16f28273748a1, 0x3feffa82d93dca3a, 0x3f45f49b08d71800], true),
         (6001, [0x3fd94c8e61a73f48, 0x3fefe1f462888478, 0x3f6e0b9d777b8800], true),

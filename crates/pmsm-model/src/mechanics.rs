@@ -39,9 +39,44 @@ impl<T: Real> Load<T> {
 /// `dω/dt` of the electrical speed for electromagnetic torque `te` and load `load`.
 #[inline]
 pub fn speed_derivative<T: Real>(p: &MotorParams<T>, te: T, omega: T, load: &Load<T>) -> T {
-    let np = p.np();
-    let omega_mech = omega / np;
-    np * (te - load.torque(omega_mech) - p.friction() * omega_mech) / p.inertia()
+    Rotor::of(p).speed_derivative(te, omega, load)
+}
+
+/// The rotor's mechanical constants as [`speed_derivative`] uses them, kept as reciprocals: a
+/// simulator that evaluates the derivative four times per sub-step, each waiting for the torque, then
+/// multiplies where it would divide twice.
+///
+/// ```
+/// use pmsm_model::mechanics::{Load, Rotor, speed_derivative};
+/// use pmsm_model::params::MotorParams;
+/// let p = MotorParams::<f64>::chbeb2009();
+/// let load = Load::proportional(3.3, 1000.0);
+/// assert_eq!(Rotor::of(&p).speed_derivative(2.0, 300.0, &load), speed_derivative(&p, 2.0, 300.0, &load));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotor<T> {
+    /// `1 / np`.
+    inv_np: T,
+    /// `np / J` (1/(kg m²)).
+    np_over_inertia: T,
+    /// Viscous friction `f` (N m s/rad).
+    friction: T,
+}
+
+impl<T: Real> Rotor<T> {
+    /// The constants of motor `p`.
+    #[inline]
+    pub fn of(p: &MotorParams<T>) -> Self {
+        Self { inv_np: T::one() / p.np(), np_over_inertia: p.np() / p.inertia(), friction: p.friction() }
+    }
+
+    /// `dω/dt` (electrical rad/s²) for electromagnetic torque `te` (N m) at electrical speed `omega`
+    /// under `load`: `np (Te − TL(Ω) − f Ω) / J` with `Ω = ω / np`.
+    #[inline]
+    pub fn speed_derivative(&self, te: T, omega: T, load: &Load<T>) -> T {
+        let omega_mech = omega * self.inv_np;
+        (te - load.torque(omega_mech) - self.friction * omega_mech) * self.np_over_inertia
+    }
 }
 
 /// Electrical rad/s from mechanical rpm.

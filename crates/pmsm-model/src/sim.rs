@@ -14,7 +14,7 @@ use crate::frames::{Abc, AlphaBeta, Dq, Rotation, wrap_2pi};
 use crate::integrate::{Rate, rk4_step_from, substeps};
 use crate::inverter::{Carrier, PwmMode, SwitchState, averaged_phase_voltages};
 use crate::magnetics::MagneticModel;
-use crate::mechanics::{Load, speed_derivative};
+use crate::mechanics::{Load, Rotor};
 use crate::params::{InverterParams, MotorParams};
 
 /// How the rotor moves.
@@ -99,6 +99,8 @@ impl<T: Real, M: MagneticModel<T>> Rate<T, 4> for Stages<'_, T, M> {
 #[derive(Debug, Clone)]
 pub struct Simulator<T, M> {
     params: MotorParams<T>,
+    /// The mechanical constants of `params`.
+    rotor: Rotor<T>,
     magnetics: M,
     mode: RotorMode,
     load: Load<T>,
@@ -133,6 +135,7 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
         let at = Evaluated::at(&magnetics, AlphaBeta::new(psi0.d, psi0.q), Rotation::new(T::zero()));
         Self {
             params,
+            rotor: Rotor::of(&params),
             magnetics,
             mode,
             load: Load::none(),
@@ -380,7 +383,7 @@ impl<T: Real, M: MagneticModel<T>> Simulator<T, M> {
     fn derivative(&self, x: &[T; 4], e: &Evaluated<T>, v: AlphaBeta<T>) -> [T; 4] {
         let domega = match self.mode {
             RotorMode::Free => {
-                speed_derivative(&self.params, dq::torque(&self.params, e.psi, e.i), x[2], &self.load)
+                self.rotor.speed_derivative(dq::torque(&self.params, e.psi, e.i), x[2], &self.load)
             }
             RotorMode::Locked | RotorMode::FixedSpeed => T::zero(),
         };
