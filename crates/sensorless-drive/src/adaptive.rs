@@ -50,8 +50,10 @@ pub struct AdaptiveSettings<T> {
 impl<T: Scalar> AdaptiveSettings<T> {
     /// Settings for a motor of nameplate `motor`, maximum speed `max_speed_rpm` and current limit
     /// `max_current` (A), sampled at 500 µs: `Rs` known to ±35 %, `ψf` to ±16 % (one standard
-    /// deviation); random walks of 0.36 % of `Rs` and 0.016 % of `ψf` per sample, which let `Rs` settle
-    /// in some 0.1 s and `ψf` in about 1 s; the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
+    /// deviation); random walks of 0.36 % of `Rs` and 0.065 % of `ψf` per sample, which let `Rs` settle
+    /// in some 0.1 s and `ψf` in about 0.25 s (fast enough for a magnet that loses 10 % in a minute,
+    /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
+    /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
     /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
     /// within ×0.5…×2.
     pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T) -> Self {
@@ -60,7 +62,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         let omega_max = max_speed_rpm * T::of(core::f64::consts::PI / 30.0) * motor.np();
         Self {
             q_rs: sq(T::of(0.005 / 1.4) * rs),
-            q_psi_f: sq(T::of(1e-5 / 0.061_466_666_666_666_67) * psi),
+            q_psi_f: sq(T::of(4e-5 / 0.061_466_666_666_666_67) * psi),
             p0_rs: sq(T::of(0.5 / 1.4) * rs),
             p0_psi_f: sq(T::of(0.01 / 0.061_466_666_666_666_67) * psi),
             split_speed: T::of(0.3) * omega_max,

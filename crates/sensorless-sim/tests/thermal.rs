@@ -4,12 +4,12 @@
 //! ADC, 1 µs dead time compensated. The adaptive estimator against the 4-state EKF, which keeps the
 //! nameplate values. Run with `-- --nocapture` for the figures `docs/results.md` reports.
 //!
-//! The adaptive estimator runs with `q_psi_f` 16 times its default (the random walk's step 4 times
-//! larger: `ψf` settles in about 0.25 s rather than 1 s). With the default, the angle holds as well
-//! (worst 0.74°) but `Rs` is off by up to 4.8 % at 800 rpm: `ψf` is learnt only at speed and held at
-//! 800 rpm, where the drive's voltage is still twice as much back-EMF as resistive drop, so every 1 % of
-//! `ψf` the magnet has lost since (or that the slow estimate has not yet followed) reads as about 2 % of
-//! `Rs`. The faster `ψf` follows the magnet more closely into each low-speed period.
+//! The adaptive estimator runs with its default settings, whose `q_psi_f` was raised 16 times for this
+//! drift (the random walk's step 4 times larger: `ψf` settles in about 0.25 s rather than 1 s). With
+//! the former `q_psi_f`, run as the `Slow` case, the angle holds as well but `Rs` is off by up to 4.8 %
+//! at 800 rpm: `ψf` is learnt only at speed and held at 800 rpm, where the drive's voltage is still twice
+//! as much back-EMF as resistive drop, so every 1 % of `ψf` the magnet has lost since (or that the slow
+//! estimate has not yet followed) reads as about 2 % of `Rs`.
 
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_sim::sweep::parallel_map_on;
@@ -18,10 +18,10 @@ use sensorless_sim::{Record, Scenario, SimConfig, Trace, run};
 /// The estimator a run uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Estimator {
-    /// Adaptive, `q_psi_f` ×16 (see the module documentation).
-    Tracking,
     /// Adaptive with the default settings.
     Default,
+    /// Adaptive with the former `q_psi_f`, a sixteenth of the default's (see the module documentation).
+    Slow,
     /// The 4-state EKF.
     FourState,
 }
@@ -30,8 +30,8 @@ fn drive(estimator: Estimator, seed: u64) -> SimConfig {
     let cfg = SimConfig { seed, ..SimConfig::chbeb2009().with_dead_time(1e-6).unwrap() };
     let default = AdaptiveSettings::chbeb2009();
     let adaptive = match estimator {
-        Estimator::Tracking => Some(AdaptiveSettings { q_psi_f: 16.0 * default.q_psi_f, ..default }),
         Estimator::Default => Some(default),
+        Estimator::Slow => Some(AdaptiveSettings { q_psi_f: default.q_psi_f / 16.0, ..default }),
         Estimator::FourState => None,
     };
     SimConfig { adaptive, ..cfg }
@@ -112,12 +112,8 @@ fn tracking(t: &Trace) -> Tracking {
 #[test]
 fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
     let sc = Scenario::thermal();
-    let runs = [
-        (Estimator::Tracking, 1),
-        (Estimator::Tracking, 2),
-        (Estimator::Default, 1),
-        (Estimator::FourState, 1),
-    ];
+    let runs =
+        [(Estimator::Default, 1), (Estimator::Default, 2), (Estimator::Slow, 1), (Estimator::FourState, 1)];
     let started = std::time::Instant::now();
     let traces = parallel_map_on(2, &runs, |&(e, seed)| run(&drive(e, seed), &sc).unwrap());
     println!("{} runs of 60 s in {:.1} s", runs.len(), started.elapsed().as_secs_f64());
@@ -130,7 +126,7 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
              mean {mean:+.3}°, sd {sd:.3}°; {} faults",
             k.rs, k.rs_ends, k.psi_f, k.psi_f_all, k.faults
         );
-        if e == Estimator::Tracking {
+        if e == Estimator::Default {
             let (low, high) = periods(0.5);
             for (c, (&(a, b), &(p, q))) in low.iter().zip(&high).enumerate() {
                 let rs = worst_relative(within(t, &[(a, b)]), |r| r.rs_hat, |r| r.rs);
