@@ -244,6 +244,12 @@ impl<T: Scalar> CommissionReport<T> {
 const SIZE_PEAK: f64 = 0.05;
 /// The first sizing pulse (s) and the longest (s).
 const SIZE_PULSES: (f64, f64) = (10e-6, 2e-3);
+/// Long-pulse sets of the pulse test. Each set of opposite pulses leaves the rotor turned by the same
+/// amount in the same direction (a pulse's torque impulse coasts until its opposite arrives), so the
+/// movement grows with their number: with the drive's three sets the 2.2 kW motor turned 1.15°
+/// mechanical in the pulse test alone, with one 0.40°. At 60 to 75 % of the limit against 20 mA of
+/// noise, one set decides the polarity with a wide margin.
+const LONG_SETS: u16 = 1;
 /// The I–f current (of the limit), speed (of the speed limit), ramp and hold (s).
 const SPIN: (f64, f64, f64, f64) = (0.3, 0.15, 0.5, 0.15);
 /// Shorts of the flux stage, and the current each aims at (of the limit).
@@ -508,7 +514,7 @@ impl<T: Scalar> Commissioning<T> {
                 self.foc = Some(self.controller(guess, ld, lq, T::of(1e-6), None, s.dc_voltage)?);
                 let m = StaircaseMeasurement::new(
                     angle,
-                    StaircaseSettings::fitted(n.max_current),
+                    StaircaseSettings::fitted(n.max_current, ld),
                     n.sample_time,
                     n.overcurrent(),
                 )
@@ -822,7 +828,7 @@ impl<T: Scalar> Commissioning<T> {
             max_current: n.max_current,
             rated_current: T::of(0.35) * n.max_current,
         });
-        Ok(config)
+        Ok(DetectorConfig { long_repeats: LONG_SETS, ..config })
     }
 
     fn first_inductances(

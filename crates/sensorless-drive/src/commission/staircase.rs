@@ -15,6 +15,16 @@
 //! v̄d = Rs·īd + Ve·sgn(īd) + v0
 //! ```
 //!
+//! where each level's `v̄d` has its inductive part `Ld·Δi/Δt` taken off: the current's slope over the
+//! averaging window (the difference of its two halves' means over their spacing) times the pulse
+//! test's `Ld`. That part does not fade within the level: the current loop is tuned on a guessed
+//! resistance before `Rs` is known, so its PI zero misses the winding's pole `Rs/Ld` and the step
+//! response keeps a slow tail of that time constant (4.8 ms on the 48 V motor, 12 ms on the 2.2 kW
+//! one), whose size grows with the step. The levels alternate in sign and grow, so the steps grow
+//! with the level, and the tail's voltage grows with the current just as a resistance would: it was
+//! the +1.5 % and +2.7 % that the 2.2 kW and 48 V motors read before (+0.6 % and +0.2 % with the
+//! correction, at 40°), and it inflated the dead time by 6 to 10 %.
+//!
 //! `Rs` is the slope, `Ve` the sign-dependent voltage error along this axis and `v0` what does not depend
 //! on the current (nothing, on a sound board: it absorbs a current-sensor offset's share). Each
 //! coefficient's uncertainty is the residual scatter of the level means about the fit; the curve
@@ -60,13 +70,19 @@ pub struct StaircaseSettings<T> {
     pub settle: T,
     /// Averaging time of each level (s).
     pub average: T,
+    /// The d-axis inductance (H) the current's slope over each averaging window is multiplied by to
+    /// remove the inductive voltage from the level's mean (0: no correction).
+    pub inductance: T,
 }
 
 impl<T: Scalar> StaircaseSettings<T> {
     /// Levels up to 25 % of the current limit `max_current` (A), 6 ms to settle and 8 ms averaged each:
-    /// 118 ms at `Ts` = 500 µs. The current loop settles in about 4 ms at its 1000 rad/s.
-    pub fn fitted(max_current: T) -> Self {
-        Self { current: T::of(0.25) * max_current, settle: T::of(6e-3), average: T::of(8e-3) }
+    /// 118 ms at `Ts` = 500 µs, the inductive voltage removed with the d-axis inductance `inductance`
+    /// (H, from the pulse test). The current loop's fast pole settles in about 4 ms at its 1000 rad/s;
+    /// its slow one, where the loop's guessed resistance misses the winding's, does not (see the module
+    /// documentation).
+    pub fn fitted(max_current: T, inductance: T) -> Self {
+        Self { current: T::of(0.25) * max_current, settle: T::of(6e-3), average: T::of(8e-3), inductance }
     }
 
     fn samples(&self, ts: T) -> (usize, usize) {
@@ -77,7 +93,7 @@ impl<T: Scalar> StaircaseSettings<T> {
     /// The time the staircase takes at control period `ts` (s).
     ///
     /// ```
-    /// let s = sensorless_drive::commission::StaircaseSettings::<f64>::fitted(15.0);
+    /// let s = sensorless_drive::commission::StaircaseSettings::<f64>::fitted(15.0, 5e-3);
     /// assert!((s.duration(500e-6) - 0.118).abs() < 1e-12);
     /// ```
     pub fn duration(&self, ts: T) -> T {
@@ -88,11 +104,13 @@ impl<T: Scalar> StaircaseSettings<T> {
     /// Checks the settings against the current limit `max_current` (A); the error names the field.
     ///
     /// # Errors
-    /// `current` outside `(0, max_current]`, `settle` outside `[0, 1]` s, `average` outside `(0, 1]` s.
+    /// `current` outside `(0, max_current]`, `settle` outside `[0, 1]` s, `average` outside `(0, 1]` s,
+    /// `inductance` negative or above 10 H.
     pub fn validate(&self, max_current: T) -> Result<(), FieldError> {
         check("current", self.current, |i| i > T::zero() && i <= max_current, "in (0, max_current] A")?;
         check("settle", self.settle, |s| s >= T::zero() && s <= T::one(), "in [0, 1] s")?;
         check("average", self.average, |a| a > T::zero() && a <= T::one(), "in (0, 1] s")?;
+        check("inductance", self.inductance, |l| l >= T::zero() && l <= T::of(10.0), "in [0, 10] H")?;
         Ok(())
     }
 }
@@ -102,7 +120,7 @@ impl<T: Scalar> StaircaseSettings<T> {
 pub struct Level<T> {
     /// Mean measured d current (A).
     pub i_d: T,
-    /// Mean commanded d voltage (V).
+    /// Mean commanded d voltage (V), less the inductive voltage of the current's slope over the window.
     pub v_d: T,
     /// Standard error of the mean d voltage (V), from the scatter of its samples.
     pub v_sigma: T,
@@ -159,11 +177,16 @@ pub struct StaircaseMeasurement<T: Scalar> {
     angle: T,
     current: T,
     overcurrent: T,
+    ts: T,
     settle: usize,
     average: usize,
     k: usize,
     voltage: [Mean<T>; 8],
     measured: [Mean<T>; 8],
+    /// The sum of the measured current over the first half of each averaging window (the second
+    /// half's follows from the whole window's mean).
+    first_half: [T; 8],
+    inductance: T,
     estimate: Option<StaircaseEstimate<T>>,
 }
 
@@ -189,11 +212,14 @@ impl<T: Scalar> StaircaseMeasurement<T> {
             angle,
             current: settings.current,
             overcurrent,
+            ts: sample_time,
             settle,
             average,
             k: 0,
             voltage: [Mean::new(); 8],
             measured: [Mean::new(); 8],
+            first_half: [T::zero(); 8],
+            inductance: settings.inductance,
             estimate: None,
         })
     }
@@ -257,6 +283,9 @@ impl<T: Scalar> StaircaseMeasurement<T> {
             };
             self.voltage[level].push(v_d);
             self.measured[level].push(out.i_dq.d);
+            if self.k % self.level_len() - self.settle < self.average / 2 {
+                self.first_half[level] += out.i_dq.d;
+            }
         }
         self.k += 1;
         if self.k == LEVELS.len() * self.level_len() {
@@ -266,10 +295,18 @@ impl<T: Scalar> StaircaseMeasurement<T> {
     }
 
     fn finish(&self) -> Result<StaircaseEstimate<T>, FaultReason<T>> {
-        let levels: [Level<T>; 8] = core::array::from_fn(|k| Level {
-            i_d: self.measured[k].mean(),
-            v_d: self.voltage[k].mean(),
-            v_sigma: self.voltage[k].std_error(),
+        // The halves' centres lie half a window apart, whether the window's length is even or odd.
+        let spacing = T::of(self.average as f64 / 2.0) * self.ts;
+        let (n, h) = (self.average, self.average / 2);
+        let levels: [Level<T>; 8] = core::array::from_fn(|k| {
+            let total = self.measured[k].mean() * T::of(n as f64);
+            let first = self.first_half[k] / T::of(h as f64);
+            let second = (total - self.first_half[k]) / T::of((n - h) as f64);
+            Level {
+                i_d: self.measured[k].mean(),
+                v_d: self.voltage[k].mean() - self.inductance * (second - first) / spacing,
+                v_sigma: self.voltage[k].std_error(),
+            }
         });
         let mut normal = Normal::<T, 3>::new();
         for l in levels.iter().filter(|l| Float::abs(l.i_d) >= T::of(FITTED_FROM) * self.current) {
