@@ -80,15 +80,14 @@ fn every_salient_preset_is_commissioned_and_starts_from_bad_nameplate_values() {
             err("friction"),
             err("dead_time"),
         );
-        // The target is 1 %: met on the built-in motor; on the 2.2 kW and 48 V motors the staircase reads
-        // 1.5 % and 2.7 % high (the dead-time error is not yet flat in the current over its levels).
-        check(err("stator_resistance").abs() < 3.0, format!("{name}: Rs"));
+        // At this angle and seed; over 24 angles the noise spreads the 2.2 kW motor's Rs to ±4.4 %
+        // (sensorless-sim's tests/identify.rs).
+        check(err("stator_resistance").abs() < 1.0, format!("{name}: Rs"));
         check(err("ld").abs() < 3.0 && err("lq").abs() < 3.0, format!("{name}: Ld, Lq"));
         check(err("magnet_flux").abs() < 2.0, format!("{name}: psi_f"));
         check(err("inertia").abs() < 5.0, format!("{name}: J"));
         check(duration < 3.0, format!("{name}: {duration} s"));
-        // The target is 1°: the 2.2 kW motor's large Lq − Ld turns it by 1.17° in the staircase.
-        check(moved < 1.5, format!("{name}: {moved}°"));
+        check(moved < 1.0, format!("{name}: {moved}°"));
 
         // identified.toml is a configuration `run` accepts.
         let identified = out.join("identified.toml");

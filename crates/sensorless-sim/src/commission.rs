@@ -1,5 +1,5 @@
 //! Commissioning of a configured motor in simulation: the drive core's
-//! [`Commissioning`](sensorless_drive::commission::Commissioning) sequence run against the plant.
+//! [`Commissioning`] sequence run against the plant.
 //!
 //! The configured motor and inverter are the plant's truth; the sequence is told only what a user knows
 //! ([`Nameplate`]: pole pairs, current limit — the controller's `max_current` —, speed limit, control and
@@ -20,7 +20,7 @@ use sensorless_drive::commission::{
 use sensorless_drive::{Command, PowerStage, PulseResponse, Sample};
 
 use crate::board::SimBoard;
-use crate::config::{Magnetics, SimConfig};
+use crate::config::{Identified, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
 
 /// The longest a commissioning may take before the harness gives up (s of motor time).
@@ -59,6 +59,15 @@ pub struct CommissionRun {
     pub dead_time: f64,
     /// One sample per control period (pulses and shorts are inside a period).
     pub trace: Vec<CommissionSample>,
+}
+
+impl CommissionRun {
+    /// What the drive is told after this commissioning ([`SimConfig::with_identified`]): the
+    /// identified motor and dead time, when the sequence finished with values the motor model accepts.
+    pub fn identified(&self) -> Option<Identified> {
+        let r = self.report.as_ref()?;
+        Some(Identified { motor: r.motor().ok()?, dead_time: r.dead_time.0 })
+    }
 }
 
 /// The nameplate of `config`'s motor with speed limit `max_speed_rpm`: what [`commission`] tells the

@@ -17,7 +17,7 @@ use pmsm_model::magnetics::{
 use pmsm_model::params::chbeb2009::TABLE_III;
 use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
-use pulse_position::{DetectorConfig, Saliency};
+use pulse_position::{DetectorConfig, PulseFit, Saliency};
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::{
     CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig,
@@ -176,6 +176,20 @@ pub struct SimConfig {
     pub max_restarts: u32,
     /// Time spent in the fault state, at zero voltage, before a restart (s).
     pub restart_delay: f64,
+    /// The motor and dead time as commissioning identified them, which the drive is told instead of
+    /// the plant's [`motor`](Self::motor) and [`inverter`](Self::inverter) (those stay the truth);
+    /// set by [`SimConfig::with_identified`]. `None`: the drive is told the plant's own values.
+    pub identified: Option<Identified>,
+}
+
+/// What commissioning identified and the drive is then told: the motor (every parameter) and the
+/// inverter's equivalent dead time, which its compensation is given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Identified {
+    /// The identified motor.
+    pub motor: MotorParams<f64>,
+    /// The identified equivalent dead time (s).
+    pub dead_time: f64,
 }
 
 impl SimConfig {
@@ -211,6 +225,7 @@ impl SimConfig {
             adaptive: None,
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
+            identified: None,
         }
     }
 
@@ -247,10 +262,11 @@ impl SimConfig {
     /// ```
     pub fn foc_config(&self) -> FocConfig<f64> {
         let i = &self.inverter;
+        let dead_time = self.identified.map_or(i.dead_time(), |id| id.dead_time);
         match self.dead_time_compensation {
-            Some(band) if i.dead_time() > 0.0 => {
+            Some(band) if dead_time > 0.0 => {
                 self.foc.with_dead_time_compensation(Some(DeadTimeCompensation {
-                    dead_time: i.dead_time(),
+                    dead_time,
                     pwm_frequency: i.pwm_frequency(),
                     current_band: band,
                 }))
@@ -282,15 +298,7 @@ impl SimConfig {
         self.inverter = InverterParams::new(i.dc_voltage(), pwm_frequency, i.dead_time())
             .map_err(|e| ConfigError::from(e).within("inverter"))?;
         let old = self.foc;
-        let machine = Machine::from_params(&self.motor);
-        self.foc =
-            FocConfig::tuned(machine, i.dc_voltage(), sample_time, old.max_current, Tuning::chbeb2009())
-                .map_err(|e| ConfigError::from(e).within("foc"))?
-                .with_strategy(old.strategy)
-                .with_low_speed_current(old.low_speed_current)
-                .with_field_weakening(old.field_weakening);
-        self.foc.angle_advance = old.angle_advance;
-        self.foc.modulation_limit = old.modulation_limit;
+        self.foc = retuned(&old, &self.drive_motor(), i.dc_voltage(), sample_time)?;
         self.ekf = self.ekf.resampled(old.sample_time, sample_time);
         self.adaptive = self.adaptive.map(|a| a.resampled(old.sample_time, sample_time));
         Ok(self)
@@ -325,6 +333,55 @@ impl SimConfig {
     /// As [`SimConfig::plant_d_axis_flux`].
     pub fn with_d_axis_flux(mut self) -> Result<Self, ConfigError> {
         self.ekf.d_axis_flux = self.plant_d_axis_flux()?;
+        Ok(self)
+    }
+
+    /// The motor the drive is told: the [identified](Self::identified) one, else the plant's.
+    pub fn drive_motor(&self) -> MotorParams<f64> {
+        self.identified.map_or(self.motor, |id| id.motor)
+    }
+
+    /// The same plant with the drive told the identified motor and dead time instead of the truth, and
+    /// everything the drive derives from the motor scaled from the identified one (the rules of
+    /// `docs/commissioning.md`): the current and speed loops retuned by `foc_controller::tuning` on the
+    /// identified `Rs`, `Ld`, `Lq`, `ψf` and `J` (the built-in bandwidth and spacing, the strategy,
+    /// low-speed current, field weakening, advance and modulation limit kept); the pulse test refitted
+    /// (`DetectorConfig::fitted`: its pulses and decay timeout) to the identified winding with the
+    /// rated current `rated_torque / (1.5·np·ψf)`; the dead-time compensation given the identified dead
+    /// time. The current limit, the overcurrent trip and the filter's noise settings do not depend on
+    /// the motor's parameters (the limit and the trip are the user's, the noises the sensor's and the
+    /// sample's) and are kept.
+    ///
+    /// # Errors
+    /// `identified.dead_time` outside `[0, 1/(2 fc))`, `rated_torque` not finite and positive, or a
+    /// setting the tuning or the pulse-test fit refuses (`foc.*`).
+    pub fn with_identified(mut self, identified: Identified, rated_torque: f64) -> Result<Self, ConfigError> {
+        let td = identified.dead_time;
+        if !(td.is_finite() && td >= 0.0 && td * self.inverter.pwm_frequency() < 0.5) {
+            return Err(ConfigError::new("identified.dead_time", td, "in [0, 1/(2 fc)) s"));
+        }
+        if !(rated_torque.is_finite() && rated_torque > 0.0) {
+            return Err(ConfigError::new("rated_torque", rated_torque, "finite and > 0 N m"));
+        }
+        let m = identified.motor;
+        let old = self.foc;
+        let vdc = self.inverter.dc_voltage();
+        self.foc = retuned(&old, &m, vdc, old.sample_time)?;
+        let fitted = DetectorConfig::fitted(&PulseFit {
+            ld: m.ld(),
+            lq: m.lq(),
+            rs: m.rs(),
+            dc_voltage: vdc,
+            max_current: old.max_current,
+            rated_current: rated_torque / (1.5 * m.np() * m.psi_f()),
+        });
+        self.detector = DetectorConfig {
+            short_pulse: fitted.short_pulse,
+            long_pulse: fitted.long_pulse,
+            decay_timeout: fitted.decay_timeout,
+            ..self.detector
+        };
+        self.identified = Some(identified);
         Ok(self)
     }
 
@@ -373,7 +430,7 @@ impl SimConfig {
     /// # Errors
     /// `scenario.mismatch.*` when a scaled parameter is invalid, or the setting the core rejects.
     pub fn drive_settings(&self, mismatch: &Mismatch) -> Result<DriveSettings<f64>, ConfigError> {
-        let motor = mismatch.apply(&self.motor)?;
+        let motor = mismatch.apply(&self.drive_motor())?;
         let settings = DriveSettings {
             motor,
             ekf: self.ekf,
@@ -408,4 +465,24 @@ impl SimConfig {
         })?;
         Ok(settings)
     }
+}
+
+/// `old` retuned by the rules of `foc_controller::tuning` on `motor` at `dc_voltage` (V) and
+/// `sample_time` (s): the built-in bandwidth and spacing, `old`'s limit, strategy, low-speed current,
+/// field weakening, advance and modulation limit kept.
+fn retuned(
+    old: &FocConfig<f64>,
+    motor: &MotorParams<f64>,
+    dc_voltage: f64,
+    sample_time: f64,
+) -> Result<FocConfig<f64>, ConfigError> {
+    let machine = Machine::from_params(motor);
+    let mut foc = FocConfig::tuned(machine, dc_voltage, sample_time, old.max_current, Tuning::chbeb2009())
+        .map_err(|e| ConfigError::from(e).within("foc"))?
+        .with_strategy(old.strategy)
+        .with_low_speed_current(old.low_speed_current)
+        .with_field_weakening(old.field_weakening);
+    foc.angle_advance = old.angle_advance;
+    foc.modulation_limit = old.modulation_limit;
+    Ok(foc)
 }

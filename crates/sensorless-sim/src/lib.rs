@@ -36,7 +36,7 @@ pub mod sweep;
 pub mod trace;
 
 pub use board::SimBoard;
-pub use config::{CurrentLoop, DEAD_TIME_BAND, Magnetics, PlantOptions, SimConfig};
+pub use config::{CurrentLoop, DEAD_TIME_BAND, Identified, Magnetics, PlantOptions, SimConfig};
 pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};
 pub use scenario::{Injection, Mismatch, PlantFactors, Scenario, Start};

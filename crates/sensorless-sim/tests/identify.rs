@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::parallel_map;
+use common::{parallel_map, salient_presets};
 use sensorless_drive::commission::CommissionFailure;
 use sensorless_sim::SimConfig;
 use sensorless_sim::commission::{CommissionRun, commission};
@@ -82,4 +82,72 @@ fn a_surface_magnet_rotor_is_refused_for_want_of_saliency() {
         "{:?}",
         run.failure
     );
+}
+
+/// Worst relative errors (%) of Rs, Ld, Lq, ψf and J, the worst standstill movement (° mechanical) and
+/// the longest time (s) of `runs`.
+fn worst(runs: &[CommissionRun]) -> [f64; 7] {
+    let mut w = [0.0f64; 7];
+    for run in runs {
+        let r = run.report.as_ref().expect("commissioned");
+        let t = &run.truth;
+        let e = [
+            r.staircase.rs / t.rs(),
+            r.ld.0 / t.ld(),
+            r.lq.0 / t.lq(),
+            r.flux.psi_f / t.psi_f(),
+            r.mechanics.inertia / t.inertia(),
+        ];
+        for (w, e) in w.iter_mut().zip(e) {
+            *w = w.max(100.0 * (e - 1.0).abs());
+        }
+        w[5] = w[5].max(run.standstill_movement_mech_deg);
+        w[6] = w[6].max(run.duration);
+    }
+    w
+}
+
+#[test]
+fn every_salient_preset_is_identified_at_the_papers_angle() {
+    let presets = salient_presets();
+    let runs = parallel_map(&presets, |(_, cfg, _, rpm)| commission(cfg, *rpm, 40f64.to_radians()).unwrap());
+    for ((name, ..), run) in presets.iter().zip(&runs) {
+        show(&format!("{name} at 40°"), run);
+        let [rs, ld, lq, psi_f, j, moved, time] = worst(std::slice::from_ref(run));
+        assert!(rs < 1.0, "{name}: Rs {rs} %");
+        assert!(ld < 3.0 && lq < 3.0, "{name}: Ld {ld} %, Lq {lq} %");
+        assert!(psi_f < 2.0, "{name}: psi_f {psi_f} %");
+        assert!(j < 5.0, "{name}: J {j} %");
+        assert!(time < 3.0, "{name}: {time} s");
+        assert!(moved < 1.0, "{name}: {moved}°");
+    }
+}
+
+/// Over 24 rotor angles, each with its own noise seed, the spread the sensor's noise leaves: what
+/// `docs/commissioning.md` reports, bounded here at the measured worst.
+#[test]
+fn every_salient_preset_over_24_angles() {
+    // Rs, Ld, Lq, ψf, J (%), movement (°), time (s).
+    let bounds = [
+        ("motor-chbeb2009", [2.0, 2.0, 2.0, 2.0, 3.5, 1.0, 2.2]),
+        ("motor-ipm-2200w", [5.0, 2.0, 4.0, 4.0, 6.0, 1.0, 1.6]),
+        ("motor-48v-lowl", [2.0, 2.0, 2.5, 2.5, 4.0, 2.0, 1.4]),
+    ];
+    for ((name, cfg, _, rpm), (bounded, bound)) in salient_presets().into_iter().zip(bounds) {
+        assert_eq!(name, bounded);
+        let angles: Vec<u64> = (0..24).collect();
+        let runs = parallel_map(&angles, |&k| {
+            let mut cfg = cfg.clone();
+            cfg.seed = k + 1;
+            commission(&cfg, rpm, (7.0 + 15.0 * k as f64).to_radians()).unwrap()
+        });
+        let w = worst(&runs);
+        println!(
+            "{name}, worst over 24 angles: Rs {:.2} %, Ld {:.2} %, Lq {:.2} %, ψf {:.2} %, J {:.2} %, {:.3}° mech, {:.3} s",
+            w[0], w[1], w[2], w[3], w[4], w[5], w[6]
+        );
+        for (k, (w, b)) in w.iter().zip(bound).enumerate() {
+            assert!(w < &b, "{name}: figure {k}: {w} against {b}");
+        }
+    }
 }

@@ -1,0 +1,84 @@
+//! A start from the nameplate alone on every salient preset of `data/` (switching inverter, saturating
+//! plant, 20 mA rms noise, 12-bit ADC, 1 µs dead time): the motor commissioned at rest at each of 72
+//! rotor angles (each with its own noise seed), then the paper scenario scaled to the motor
+//! (`Scenario::paper().for_motor(..)`) run from the same angle with the drive told the identified
+//! values, its loops, pulse test and dead-time compensation scaled from them
+//! (`SimConfig::with_identified`), while the plant stays the true motor. The counter-case: the drive
+//! told every parameter 30 % high. Run with `-- --nocapture` for the figures.
+
+mod common;
+
+use common::{parallel_map, salient_presets};
+use pmsm_model::params::{MotorParams, MotorSpec};
+use sensorless_drive::PhaseKind;
+use sensorless_sim::commission::commission;
+use sensorless_sim::{Identified, Scenario, run};
+
+const ANGLES: usize = 72;
+
+#[test]
+fn every_salient_preset_starts_from_72_angles_after_commissioning() {
+    for (name, cfg, torque, rpm) in salient_presets() {
+        let scenario =
+            Scenario::paper().for_motor(torque, rpm, cfg.foc.max_current).for_link(cfg.inverter.dc_voltage());
+        let reference = scenario.speed_profile.last().unwrap().1;
+        let angles: Vec<usize> = (0..ANGLES).collect();
+        let results = parallel_map(&angles, |&k| {
+            let angle = (2.0 + 5.0 * k as f64).to_radians();
+            let mut cfg = cfg.clone();
+            cfg.seed = 100 + k as u64;
+            let c = commission(&cfg, rpm, angle).unwrap();
+            let identified = c.identified().expect("commissioned");
+            let drive = cfg.with_identified(identified, torque).unwrap();
+            let s = run(&drive, &Scenario { initial_angle: angle, ..scenario.clone() }).unwrap().summary;
+            (c.duration, s)
+        });
+        let mut worst: f64 = 0.0;
+        let mut failures = Vec::new();
+        for (k, (_, s)) in angles.iter().zip(&results) {
+            let err = (s.final_speed_rpm / reference - 1.0).abs();
+            worst = worst.max(err);
+            if !(s.final_phase == PhaseKind::Run && s.faults.is_empty() && err < 0.02) {
+                failures.push(format!(
+                    "{}°: {:?} {} faults {:.1} rpm",
+                    2 + 5 * k,
+                    s.final_phase,
+                    s.faults.len(),
+                    s.final_speed_rpm
+                ));
+            }
+        }
+        println!(
+            "{name}: {ANGLES} starts after commissioning, worst final speed error {:.2} % of {reference:.0} rpm, {} failed {failures:?}",
+            100.0 * worst,
+            failures.len()
+        );
+        assert!(failures.is_empty(), "{name}: {failures:?}");
+
+        // The counter-case: every parameter 30 % high, at four angles.
+        let t = cfg.motor.spec();
+        let bad = MotorParams::new(MotorSpec {
+            rs: 1.3 * t.rs,
+            ld: 1.3 * t.ld,
+            lq: 1.3 * t.lq,
+            psi_f: 1.3 * t.psi_f,
+            inertia: 1.3 * t.inertia,
+            friction: 1.3 * t.friction,
+            ..t
+        })
+        .unwrap();
+        let drive =
+            cfg.clone().with_identified(Identified { motor: bad, dead_time: 1.3e-6 }, torque).unwrap();
+        let bad_runs = parallel_map(&[7.0, 97.0, 187.0, 277.0], |&a: &f64| {
+            run(&drive, &Scenario { initial_angle: a.to_radians(), ..scenario.clone() }).unwrap().summary
+        });
+        for s in &bad_runs {
+            println!(
+                "  30 % off: {:?}, {} faults, {:.1} rpm",
+                s.final_phase,
+                s.faults.len(),
+                s.final_speed_rpm
+            );
+        }
+    }
+}
