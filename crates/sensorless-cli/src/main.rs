@@ -95,8 +95,8 @@ enum Command {
         #[arg(long, default_value = "docs/gallery.md")]
         out: PathBuf,
     },
-    /// Run a scenario over many seeds of the sensor noise (and, with `--grid mismatch`, over a grid of
-    /// the estimator's Rs and ψf errors) on all cores. Prints the JSON summary; exit code 2 when some
+    /// Run a scenario over many seeds of the sensor noise (and, with `--grid mismatch` or
+    /// `--grid inductance`, over a grid of the estimator's Rs and ψf or Ld and Lq errors) on all cores. Prints the JSON summary; exit code 2 when some
     /// run does not end in closed-loop control.
     Montecarlo(montecarlo::Args),
     /// Commission the configured motor in simulation from its nameplate (pole pairs, current and speed

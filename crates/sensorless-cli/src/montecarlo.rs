@@ -1,7 +1,7 @@
 //! `montecarlo`: one scenario run over many seeds of the sensor noise, and optionally over a grid of the
-//! estimator's parameter errors (factors on its `Rs` and `ψf`), on all cores; written out as one CSV row
-//! per run, one CSV row per grid cell with the statistics over its seeds, a figure (the seeds, or a heat
-//! map of the grid) and a JSON summary.
+//! estimator's parameter errors (factors on its `Rs` and `ψf`, or on its `Ld` and `Lq`), on all cores;
+//! written out as one CSV row per run, one CSV row per grid cell with the statistics over its seeds, a
+//! figure (the seeds, or a heat map of the grid) and a JSON summary.
 //!
 //! The runs are independent, so they are the items of one parallel map over (cell, seed) pairs: a grid
 //! of 30 cells of 20 seeds keeps every core busy to the end, where one item per cell would leave cores
@@ -19,6 +19,7 @@ use sensorless_drive::PhaseKind;
 use sensorless_sim::sweep::{Statistics, parallel_map_on};
 use sensorless_sim::{Mismatch, Trace};
 use serde::Serialize;
+use serde::ser::{SerializeMap, Serializer};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -31,12 +32,87 @@ pub(crate) const FILES: &[&str] =
 pub(crate) const GRID_RS: &[f64] = &[0.7, 0.85, 1.0, 1.15, 1.3, 1.5];
 /// The grid's factors on the estimator's `ψf` unless `--psi-f` gives others.
 pub(crate) const GRID_PSI_F: &[f64] = &[0.9, 0.95, 1.0, 1.05, 1.1];
+/// The grid's factors on the estimator's `Ld` unless `--ld` gives others.
+pub(crate) const GRID_LD: &[f64] = &[0.9, 0.95, 1.0, 1.05, 1.1];
+/// The grid's factors on the estimator's `Lq` unless `--lq` gives others.
+pub(crate) const GRID_LQ: &[f64] = &[0.9, 0.95, 1.0, 1.05, 1.1];
 
 /// What `--grid` sweeps besides the seeds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub(crate) enum GridKind {
     /// The estimator's `Rs` and `ψf` factors (`--rs`, `--psi-f`).
     Mismatch,
+    /// The estimator's `Ld` and `Lq` factors (`--ld`, `--lq`).
+    Inductance,
+}
+
+/// One parameter of the estimator a grid axis scales.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Parameter {
+    Rs,
+    PsiF,
+    Ld,
+    Lq,
+}
+
+impl Parameter {
+    /// The key of the parameter in the tables and the summary.
+    fn key(self) -> &'static str {
+        match self {
+            Parameter::Rs => "rs",
+            Parameter::PsiF => "psi_f",
+            Parameter::Ld => "ld",
+            Parameter::Lq => "lq",
+        }
+    }
+
+    /// The command-line flag of the parameter's axis.
+    fn flag(self) -> &'static str {
+        match self {
+            Parameter::Rs => "--rs",
+            Parameter::PsiF => "--psi-f",
+            Parameter::Ld => "--ld",
+            Parameter::Lq => "--lq",
+        }
+    }
+
+    /// The parameter's symbol, as figures and messages write it.
+    fn symbol(self) -> &'static str {
+        match self {
+            Parameter::Rs => "Rs",
+            Parameter::PsiF => "ψf",
+            Parameter::Ld => "Ld",
+            Parameter::Lq => "Lq",
+        }
+    }
+
+    /// `m` with this parameter's factor set to `f`.
+    fn set(self, m: Mismatch, f: f64) -> Mismatch {
+        match self {
+            Parameter::Rs => Mismatch { rs: f, ..m },
+            Parameter::PsiF => Mismatch { psi_f: f, ..m },
+            Parameter::Ld => Mismatch { ld: f, ..m },
+            Parameter::Lq => Mismatch { lq: f, ..m },
+        }
+    }
+}
+
+impl GridKind {
+    /// The name as the summary writes it.
+    fn name(self) -> &'static str {
+        match self {
+            GridKind::Mismatch => "mismatch",
+            GridKind::Inductance => "inductance",
+        }
+    }
+
+    /// The parameters across and up the grid.
+    fn axes(self) -> (Parameter, Parameter) {
+        match self {
+            GridKind::Mismatch => (Parameter::Rs, Parameter::PsiF),
+            GridKind::Inductance => (Parameter::Ld, Parameter::Lq),
+        }
+    }
 }
 
 /// The command line of `montecarlo`.
@@ -57,12 +133,22 @@ pub(crate) struct Args {
     /// Sweep a grid of the estimator's parameter errors as well: every cell over all the seeds.
     #[arg(long, value_enum)]
     grid: Option<GridKind>,
-    /// The grid's factors on the estimator's Rs, comma separated (default 0.7,0.85,1,1.15,1.3,1.5).
+    /// The grid's factors on the estimator's Rs, comma separated (default 0.7,0.85,1,1.15,1.3,1.5);
+    /// with `--grid mismatch`.
     #[arg(long, value_delimiter = ',', requires = "grid")]
     rs: Option<Vec<f64>>,
-    /// The grid's factors on the estimator's ψf, comma separated (default 0.9,0.95,1,1.05,1.1).
+    /// The grid's factors on the estimator's ψf, comma separated (default 0.9,0.95,1,1.05,1.1); with
+    /// `--grid mismatch`.
     #[arg(long = "psi-f", value_delimiter = ',', requires = "grid")]
     psi_f: Option<Vec<f64>>,
+    /// The grid's factors on the estimator's Ld, comma separated (default 0.9,0.95,1,1.05,1.1); with
+    /// `--grid inductance`.
+    #[arg(long, value_delimiter = ',', requires = "grid")]
+    ld: Option<Vec<f64>>,
+    /// The grid's factors on the estimator's Lq, comma separated (default 0.9,0.95,1,1.05,1.1); with
+    /// `--grid inductance`.
+    #[arg(long, value_delimiter = ',', requires = "grid")]
+    lq: Option<Vec<f64>>,
 }
 
 /// One cell of the campaign: the estimator's parameter errors its runs share.
@@ -71,44 +157,44 @@ struct Cell {
     mismatch: Mismatch,
 }
 
+/// `m` as messages write it: every factor.
+fn describe(m: &Mismatch) -> String {
+    format!("Rs × {}, ψf × {}, Ld × {}, Lq × {}", m.rs, m.psi_f, m.ld, m.lq)
+}
+
+/// The figures reported per run, in the order of `runs.csv` and of each cell's statistics.
+const FIGURES: [&str; 11] = [
+    "angle_error_mean_deg",
+    "angle_error_std_deg",
+    "mean_abs_plus_2sigma_deg",
+    "worst_angle_error_deg",
+    "speed_error_rms_rpm",
+    "speed_offset_rpm",
+    "speed_estimate_bias_rpm",
+    "nis_mean",
+    "detection_error_deg",
+    "max_backward_mech_deg",
+    "convergence_time_s",
+];
+
+/// The index of `mean_abs_plus_2sigma_deg` in [`FIGURES`].
+const STEADY: usize = 2;
+/// The index of `worst_angle_error_deg` in [`FIGURES`].
+const WORST: usize = 3;
+
 /// The figures of one run, as `runs.csv` writes them.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct RunRow {
     cell: usize,
-    rs: f64,
-    psi_f: f64,
+    mismatch: Mismatch,
     seed: u64,
     outcome: Outcome,
     started: bool,
     faults: usize,
     /// The first fault's kind (its stable kebab-case name).
     first_fault: Option<&'static str>,
-    angle_error_mean_deg: Option<f64>,
-    angle_error_std_deg: Option<f64>,
-    mean_abs_plus_2sigma_deg: Option<f64>,
-    worst_angle_error_deg: Option<f64>,
-    speed_error_rms_rpm: Option<f64>,
-}
-
-/// The figures reported per run, in the order of `runs.csv` and of each cell's statistics.
-const FIGURES: [&str; 5] = [
-    "angle_error_mean_deg",
-    "angle_error_std_deg",
-    "mean_abs_plus_2sigma_deg",
-    "worst_angle_error_deg",
-    "speed_error_rms_rpm",
-];
-
-impl RunRow {
-    fn figures(&self) -> [Option<f64>; 5] {
-        [
-            self.angle_error_mean_deg,
-            self.angle_error_std_deg,
-            self.mean_abs_plus_2sigma_deg,
-            self.worst_angle_error_deg,
-            self.speed_error_rms_rpm,
-        ]
-    }
+    /// The values of [`FIGURES`], in order; `None` where the run has no such figure.
+    figures: [Option<f64>; FIGURES.len()],
 }
 
 /// One figure's statistics over a cell's seeds that have it (a run that never reached the steady window
@@ -134,12 +220,11 @@ impl FigureStats {
     }
 }
 
-/// The statistics of one cell over its seeds.
-#[derive(Debug, Clone, Serialize)]
+/// The statistics of one cell over its seeds. Serialised with one key per figure of [`FIGURES`].
+#[derive(Debug, Clone)]
 pub(crate) struct CellJson {
     cell: usize,
-    rs: f64,
-    psi_f: f64,
+    mismatch: Mismatch,
     runs: usize,
     /// Runs with at least one fault (whether or not the drive restarted and ran again).
     faulted: usize,
@@ -147,40 +232,42 @@ pub(crate) struct CellJson {
     not_started: usize,
     /// Runs that do not end in closed-loop control (the `run` outcome other than `running`).
     not_running: usize,
-    angle_error_mean_deg: FigureStats,
-    angle_error_std_deg: FigureStats,
-    mean_abs_plus_2sigma_deg: FigureStats,
-    worst_angle_error_deg: FigureStats,
-    speed_error_rms_rpm: FigureStats,
+    /// The statistics of [`FIGURES`], in order.
+    stats: [FigureStats; FIGURES.len()],
+}
+
+impl Serialize for CellJson {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let m = &self.mismatch;
+        let mut map = serializer.serialize_map(Some(9 + FIGURES.len()))?;
+        map.serialize_entry("cell", &self.cell)?;
+        map.serialize_entry("rs", &m.rs)?;
+        map.serialize_entry("psi_f", &m.psi_f)?;
+        map.serialize_entry("ld", &m.ld)?;
+        map.serialize_entry("lq", &m.lq)?;
+        map.serialize_entry("runs", &self.runs)?;
+        map.serialize_entry("faulted", &self.faulted)?;
+        map.serialize_entry("not_started", &self.not_started)?;
+        map.serialize_entry("not_running", &self.not_running)?;
+        for (name, stats) in FIGURES.iter().zip(&self.stats) {
+            map.serialize_entry(name, stats)?;
+        }
+        map.end()
+    }
 }
 
 impl CellJson {
     fn of(cell: usize, mismatch: Mismatch, rows: &[&RunRow]) -> Self {
-        let column = |k: usize| -> Vec<f64> { rows.iter().filter_map(|r| r.figures()[k]).collect() };
+        let column = |k: usize| -> Vec<f64> { rows.iter().filter_map(|r| r.figures[k]).collect() };
         Self {
             cell,
-            rs: mismatch.rs,
-            psi_f: mismatch.psi_f,
+            mismatch,
             runs: rows.len(),
             faulted: rows.iter().filter(|r| r.faults > 0).count(),
             not_started: rows.iter().filter(|r| !r.started).count(),
             not_running: rows.iter().filter(|r| r.outcome != Outcome::Running).count(),
-            angle_error_mean_deg: FigureStats::of(&column(0)),
-            angle_error_std_deg: FigureStats::of(&column(1)),
-            mean_abs_plus_2sigma_deg: FigureStats::of(&column(2)),
-            worst_angle_error_deg: FigureStats::of(&column(3)),
-            speed_error_rms_rpm: FigureStats::of(&column(4)),
+            stats: std::array::from_fn(|k| FigureStats::of(&column(k))),
         }
-    }
-
-    fn stats(&self) -> [&FigureStats; 5] {
-        [
-            &self.angle_error_mean_deg,
-            &self.angle_error_std_deg,
-            &self.mean_abs_plus_2sigma_deg,
-            &self.worst_angle_error_deg,
-            &self.speed_error_rms_rpm,
-        ]
     }
 }
 
@@ -191,12 +278,24 @@ struct SeedsJson {
     count: u32,
 }
 
-/// The grid of the campaign (absent without `--grid`).
-#[derive(Debug, Clone, Serialize)]
+/// The grid of the campaign (absent without `--grid`): its kind and the factors of its two axes,
+/// serialised under the axes' parameter keys (`rs` and `psi_f`, or `ld` and `lq`).
+#[derive(Debug, Clone)]
 struct GridJson {
-    kind: &'static str,
-    rs: Vec<f64>,
-    psi_f: Vec<f64>,
+    kind: GridKind,
+    across: Vec<f64>,
+    up: Vec<f64>,
+}
+
+impl Serialize for GridJson {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let (x, y) = self.kind.axes();
+        let mut map = serializer.serialize_map(Some(3))?;
+        map.serialize_entry("kind", self.kind.name())?;
+        map.serialize_entry(x.key(), &self.across)?;
+        map.serialize_entry(y.key(), &self.up)?;
+        map.end()
+    }
 }
 
 /// The JSON summary of a campaign. Nothing in it depends on the threads or the machine, so the same
@@ -236,19 +335,51 @@ fn axis(flag: &str, given: Option<Vec<f64>>, default: &[f64]) -> Result<Vec<f64>
 }
 
 /// The cells of the campaign: the configured scenario's own mismatch without a grid; with one, every
-/// `Rs` factor (outer) with every `ψf` factor (inner), the configured `Ld` and `Lq` factors kept.
+/// factor across (outer) with every factor up (inner), the other two parameters' factors as configured.
 fn cells(v: &Validated, grid: Option<&GridJson>) -> Vec<Cell> {
     let base = v.scenario.mismatch;
     match grid {
         None => vec![Cell { mismatch: base }],
         Some(g) => {
-            g.rs.iter()
-                .flat_map(|&rs| {
-                    g.psi_f.iter().map(move |&psi_f| Cell { mismatch: Mismatch { rs, psi_f, ..base } })
-                })
+            let (x, y) = g.kind.axes();
+            g.across
+                .iter()
+                .flat_map(|&a| g.up.iter().map(move |&u| Cell { mismatch: y.set(x.set(base, a), u) }))
                 .collect()
         }
     }
+}
+
+/// The grid of `--grid kind` with the factors the command line gives, checked; the flags of the other
+/// grid's axes are refused.
+fn grid(kind: GridKind, args: &mut Args) -> Result<GridJson, String> {
+    let (x, y) = kind.axes();
+    let mut given = |p: Parameter| match p {
+        Parameter::Rs => args.rs.take(),
+        Parameter::PsiF => args.psi_f.take(),
+        Parameter::Ld => args.ld.take(),
+        Parameter::Lq => args.lq.take(),
+    };
+    let default = |p: Parameter| match p {
+        Parameter::Rs => GRID_RS,
+        Parameter::PsiF => GRID_PSI_F,
+        Parameter::Ld => GRID_LD,
+        Parameter::Lq => GRID_LQ,
+    };
+    let across = axis(x.flag(), given(x), default(x))?;
+    let up = axis(y.flag(), given(y), default(y))?;
+    for p in [Parameter::Rs, Parameter::PsiF, Parameter::Ld, Parameter::Lq] {
+        if given(p).is_some() {
+            return Err(format!(
+                "{}: not an axis of --grid {} (its axes are {} and {})",
+                p.flag(),
+                kind.name(),
+                x.flag(),
+                y.flag()
+            ));
+        }
+    }
+    Ok(GridJson { kind, across, up })
 }
 
 /// The largest |angle error| in closed-loop control from the first start of the closed loop on (degrees
@@ -266,39 +397,52 @@ fn worst_after_start(trace: &Trace) -> Option<f64> {
     )
 }
 
-/// The row of `trace`, the run of `seed` in cell `cell`.
-fn row(cell: usize, mismatch: Mismatch, seed: u64, trace: &Trace) -> RunRow {
+/// The mean of speed minus reference over the steady window `window` (s from the start of the closed
+/// loop), on the records the summary's steady figures use: the speed held, whatever the reference.
+fn speed_offset(trace: &Trace, window: Option<(f64, f64)>) -> Option<f64> {
+    let ((a, b), t0) = window.zip(trace.summary.run_start)?;
+    let (sum, n) = trace
+        .records
+        .iter()
+        .filter(|r| r.phase == PhaseKind::Run && r.t - t0 >= a && r.t - t0 <= b)
+        .fold((0.0, 0usize), |(sum, n), r| (sum + (r.speed_rpm - r.speed_ref_rpm), n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// The row of `trace`, the run of `seed` in cell `cell` of a scenario with steady window `window`.
+fn row(cell: usize, mismatch: Mismatch, seed: u64, window: Option<(f64, f64)>, trace: &Trace) -> RunRow {
     let s = &trace.summary;
+    let steady = s.angle_error_mean_deg.zip(s.angle_error_std_deg);
     RunRow {
         cell,
-        rs: mismatch.rs,
-        psi_f: mismatch.psi_f,
+        mismatch,
         seed,
         outcome: Outcome::of(s),
         started: s.run_start.is_some(),
         faults: s.faults.len(),
         first_fault: s.faults.first().map(|f| f.reason.name()),
-        angle_error_mean_deg: s.angle_error_mean_deg,
-        angle_error_std_deg: s.angle_error_std_deg,
-        mean_abs_plus_2sigma_deg: s
-            .angle_error_mean_deg
-            .zip(s.angle_error_std_deg)
-            .map(|(m, sd)| m.abs() + 2.0 * sd),
-        worst_angle_error_deg: worst_after_start(trace),
-        speed_error_rms_rpm: s.speed_error_rms_rpm,
+        figures: [
+            s.angle_error_mean_deg,
+            s.angle_error_std_deg,
+            steady.map(|(m, sd)| m.abs() + 2.0 * sd),
+            worst_after_start(trace),
+            s.speed_error_rms_rpm,
+            speed_offset(trace, window),
+            s.speed_estimate_bias_rpm,
+            s.nis_mean,
+            s.detections.first().and_then(|d| d.error_deg),
+            Some(s.max_backward_mech_deg),
+            s.convergence_time,
+        ],
     }
 }
 
 /// `montecarlo`: checks the command line and the work, runs the campaign, writes the outputs and
 /// prints the summary. Exit code 2 when some run does not end in closed-loop control.
-pub(crate) fn main(path: Option<&PathBuf>, args: Args) -> Result<ExitCode, String> {
+pub(crate) fn main(path: Option<&PathBuf>, mut args: Args) -> Result<ExitCode, String> {
     let grid = match args.grid {
         None => None,
-        Some(GridKind::Mismatch) => Some(GridJson {
-            kind: "mismatch",
-            rs: axis("--rs", args.rs, GRID_RS)?,
-            psi_f: axis("--psi-f", args.psi_f, GRID_PSI_F)?,
-        }),
+        Some(kind) => Some(grid(kind, &mut args)?),
     };
     let scenario = args.scenario;
     let v = crate::load(path, |c, origins| {
@@ -321,10 +465,7 @@ pub(crate) fn main(path: Option<&PathBuf>, args: Args) -> Result<ExitCode, Strin
     // costs nothing.
     for c in &cells {
         v.drive.drive_settings(&c.mismatch).map_err(|e| {
-            format!(
-                "the grid cell Rs × {}, ψf × {}: the estimator's motor is invalid: {e}",
-                c.mismatch.rs, c.mismatch.psi_f
-            )
+            format!("the grid cell {}: the estimator's motor is invalid: {e}", describe(&c.mismatch))
         })?;
     }
     let runs = cells.len() * count as usize;
@@ -366,16 +507,16 @@ fn campaign(
     let items: Vec<(usize, u64)> =
         (0..cells.len()).flat_map(|c| (0..u64::from(count)).map(move |k| (c, first + k))).collect();
     let progress = Progress::new("montecarlo", items.len());
+    let window = v.scenario.steady_window;
     let done = parallel_map_on(threads, &items, |&(c, seed)| {
         let mismatch = cells[c].mismatch;
         let mut drive = v.drive.clone();
         drive.seed = seed;
         let mut scenario = v.scenario.clone();
         scenario.mismatch = mismatch;
-        let r =
-            sensorless_sim::run(&drive, &scenario).map(|trace| row(c, mismatch, seed, &trace)).map_err(|e| {
-                format!("the run of seed {seed} (Rs × {}, ψf × {}): {e}", mismatch.rs, mismatch.psi_f)
-            });
+        let r = sensorless_sim::run(&drive, &scenario)
+            .map(|trace| row(c, mismatch, seed, window, &trace))
+            .map_err(|e| format!("the run of seed {seed} ({}): {e}", describe(&mismatch)));
         progress.tick();
         r
     });
@@ -419,16 +560,21 @@ fn num(x: Option<f64>) -> String {
     x.map_or_else(String::new, |x| format!("{x}"))
 }
 
+/// The four factors of `m` as CSV fields.
+fn factors(m: &Mismatch) -> String {
+    format!("{},{},{},{}", m.rs, m.psi_f, m.ld, m.lq)
+}
+
 /// `runs.csv`: one row per run.
 fn runs_csv(rows: &[RunRow]) -> String {
-    let mut s = format!("cell,rs,psi_f,seed,outcome,started,faults,first_fault,{}\n", FIGURES.join(","));
+    let mut s =
+        format!("cell,rs,psi_f,ld,lq,seed,outcome,started,faults,first_fault,{}\n", FIGURES.join(","));
     for r in rows {
-        let figures: Vec<String> = r.figures().iter().map(|x| num(*x)).collect();
+        let figures: Vec<String> = r.figures.iter().map(|x| num(*x)).collect();
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             r.cell,
-            r.rs,
-            r.psi_f,
+            factors(&r.mismatch),
             r.seed,
             r.outcome.name(),
             r.started,
@@ -442,17 +588,22 @@ fn runs_csv(rows: &[RunRow]) -> String {
 
 /// `cells.csv`: one row per cell, each figure's count, mean, worst and 95th percentile.
 fn cells_csv(cells: &[CellJson]) -> String {
-    let mut s = String::from("cell,rs,psi_f,runs,faulted,not_started,not_running");
+    let mut s = String::from("cell,rs,psi_f,ld,lq,runs,faulted,not_started,not_running");
     for f in FIGURES {
         s.push_str(&format!(",{f}_count,{f}_mean,{f}_worst,{f}_p95"));
     }
     s.push('\n');
     for c in cells {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{}",
-            c.cell, c.rs, c.psi_f, c.runs, c.faulted, c.not_started, c.not_running
+            "{},{},{},{},{},{}",
+            c.cell,
+            factors(&c.mismatch),
+            c.runs,
+            c.faulted,
+            c.not_started,
+            c.not_running
         ));
-        for f in c.stats() {
+        for f in &c.stats {
             s.push_str(&format!(",{},{},{},{}", f.count, num(f.mean), num(f.worst), num(f.p95)));
         }
         s.push('\n');
@@ -492,15 +643,22 @@ fn heat_map(summary: &MonteCarloJson<'_>, g: &GridJson) -> HeatMap {
         faulted: c.faulted,
         not_started: c.not_started,
     };
+    let (x, y) = g.kind.axes();
     HeatMap {
         title: format!(
-            "Scenario {}: the estimator's Rs and ψf wrong, {} seeds per cell from seed {}",
-            summary.scenario, summary.seeds.count, summary.seeds.first
+            "Scenario {}: the estimator's {} and {} wrong, {} seeds per cell from seed {}",
+            summary.scenario,
+            x.symbol(),
+            y.symbol(),
+            summary.seeds.count,
+            summary.seeds.first
         ),
-        rs: g.rs.clone(),
-        psi_f: g.psi_f.clone(),
-        steady: summary.cells.iter().map(|c| view(c, &c.mean_abs_plus_2sigma_deg)).collect(),
-        worst: summary.cells.iter().map(|c| view(c, &c.worst_angle_error_deg)).collect(),
+        x: g.across.clone(),
+        y: g.up.clone(),
+        x_name: x.symbol(),
+        y_name: y.symbol(),
+        steady: summary.cells.iter().map(|c| view(c, &c.stats[STEADY])).collect(),
+        worst: summary.cells.iter().map(|c| view(c, &c.stats[WORST])).collect(),
     }
 }
 
@@ -517,13 +675,13 @@ fn seed_figure(summary: &MonteCarloJson<'_>, rows: &[RunRow]) -> SeedFigure {
             .iter()
             .map(|r| SeedPoint {
                 seed: r.seed as f64,
-                steady: r.mean_abs_plus_2sigma_deg,
-                worst: r.worst_angle_error_deg,
+                steady: r.figures[STEADY],
+                worst: r.figures[WORST],
                 failed: r.faults > 0 || !r.started,
             })
             .collect(),
-        steady_p95: cell.mean_abs_plus_2sigma_deg.p95,
-        worst_p95: cell.worst_angle_error_deg.p95,
+        steady_p95: cell.stats[STEADY].p95,
+        worst_p95: cell.stats[WORST].p95,
     }
 }
 
@@ -541,30 +699,40 @@ mod tests {
     }
 
     #[test]
+    fn figure_indices_name_the_figures_the_plots_draw() {
+        assert_eq!(FIGURES[STEADY], "mean_abs_plus_2sigma_deg");
+        assert_eq!(FIGURES[WORST], "worst_angle_error_deg");
+    }
+
+    #[test]
     fn statistics_skip_missing_figures_and_count_outcomes() {
         let r = |seed: u64, m: Option<f64>, faults: usize, started: bool| RunRow {
             cell: 0,
-            rs: 1.0,
-            psi_f: 1.0,
+            mismatch: Mismatch::NONE,
             seed,
             outcome: if faults > 0 { Outcome::Fault } else { Outcome::Running },
             started,
             faults,
             first_fault: None,
-            angle_error_mean_deg: m,
-            angle_error_std_deg: m,
-            mean_abs_plus_2sigma_deg: m.map(|m| 3.0 * m.abs()),
-            worst_angle_error_deg: m,
-            speed_error_rms_rpm: m,
+            figures: std::array::from_fn(|k| if k == STEADY { m.map(|m| 3.0 * m.abs()) } else { m }),
         };
         let rows = [r(1, Some(1.0), 0, true), r(2, Some(-3.0), 0, true), r(3, None, 1, false)];
         let c = CellJson::of(0, Mismatch::NONE, &rows.iter().collect::<Vec<_>>());
         assert_eq!((c.runs, c.faulted, c.not_started, c.not_running), (3, 1, 1, 1));
-        assert_eq!(c.angle_error_mean_deg.count, 2);
-        assert_eq!(c.angle_error_mean_deg.mean, Some(-1.0));
-        assert_eq!(c.angle_error_mean_deg.worst, Some(3.0));
-        assert_eq!(c.mean_abs_plus_2sigma_deg.p95, Some(9.0));
+        assert_eq!(c.stats[0].count, 2);
+        assert_eq!(c.stats[0].mean, Some(-1.0));
+        assert_eq!(c.stats[0].worst, Some(3.0));
+        assert_eq!(c.stats[STEADY].p95, Some(9.0));
         let none = FigureStats::of(&[]);
         assert_eq!((none.count, none.mean), (0, None));
+    }
+
+    #[test]
+    fn an_inductance_grid_scales_ld_across_and_lq_up_and_keeps_rs_and_psi_f() {
+        let base = Mismatch { rs: 1.2, ..Mismatch::NONE };
+        let (x, y) = GridKind::Inductance.axes();
+        let m = y.set(x.set(base, 0.9), 1.1);
+        assert_eq!(m, Mismatch { rs: 1.2, psi_f: 1.0, ld: 0.9, lq: 1.1 });
+        assert_eq!((x.key(), y.key()), ("ld", "lq"));
     }
 }

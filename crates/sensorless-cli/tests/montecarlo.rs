@@ -35,13 +35,22 @@ fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
-const FIGURES: [&str; 5] = [
+const FIGURES: [&str; 11] = [
     "angle_error_mean_deg",
     "angle_error_std_deg",
     "mean_abs_plus_2sigma_deg",
     "worst_angle_error_deg",
     "speed_error_rms_rpm",
+    "speed_offset_rpm",
+    "speed_estimate_bias_rpm",
+    "nis_mean",
+    "detection_error_deg",
+    "max_backward_mech_deg",
+    "convergence_time_s",
 ];
+
+/// The estimator's factors every row and cell carries.
+const FACTORS: [&str; 4] = ["rs", "psi_f", "ld", "lq"];
 
 /// Count, mean, largest |value| and 95th percentile of |value| (nearest rank) of `values`.
 fn stats(values: &[f64]) -> (usize, Option<f64>, Option<f64>, Option<f64>) {
@@ -78,8 +87,10 @@ fn check_statistics(out: &Path, s: &Value) -> usize {
         assert_eq!(cell["runs"].as_u64().unwrap() as usize, mine.len());
         assert_eq!(row["runs"], mine.len().to_string());
         for r in &mine {
-            assert_eq!(r["rs"].parse::<f64>().unwrap(), cell["rs"].as_f64().unwrap());
-            assert_eq!(r["psi_f"].parse::<f64>().unwrap(), cell["psi_f"].as_f64().unwrap());
+            for f in FACTORS {
+                assert_eq!(r[f].parse::<f64>().unwrap(), cell[f].as_f64().unwrap(), "{f}");
+                assert_eq!(row[f], r[f], "{f}");
+            }
         }
         let count = |f: &dyn Fn(&BTreeMap<String, String>) -> bool| mine.iter().filter(|r| f(r)).count();
         let faulted = count(&|r| r["faults"] != "0");
@@ -134,6 +145,15 @@ fn seeds_give_one_json_document_whose_statistics_are_the_csv_rows() {
     let steady = &s["cells"][0]["mean_abs_plus_2sigma_deg"];
     assert_eq!(steady["count"], 3);
     assert!(steady["worst"].as_f64().unwrap() < 1.0, "{steady}");
+    // The figures besides the angle: every seed's pulse test within 5° (the detector's sweep), the
+    // speed held within a few rpm of the reference, no backward turn beyond the pulses' jitter.
+    let cell = &s["cells"][0];
+    for (figure, bound) in
+        [("detection_error_deg", 5.0), ("speed_offset_rpm", 3.0), ("max_backward_mech_deg", 1.0)]
+    {
+        assert_eq!(cell[figure]["count"], 3, "{figure}");
+        assert!(cell[figure]["worst"].as_f64().unwrap() < bound, "{figure}: {}", cell[figure]);
+    }
     let png = std::fs::read(out.join("montecarlo.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
     assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("<svg"));
@@ -190,16 +210,59 @@ fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
 }
 
 #[test]
+fn an_inductance_grid_scales_ld_and_lq_and_keeps_the_configured_rs_and_psi_f() {
+    let dir = scratch("montecarlo-inductance");
+    let out = dir.join("out");
+    let config = dir.join("rs.toml");
+    std::fs::write(&config, "[scenario.ekf_mismatch]\nrs = 1.1\n").unwrap();
+    let o = sensorless(&[
+        "--config",
+        config.to_str().unwrap(),
+        "montecarlo",
+        "--seeds",
+        "2",
+        "--grid",
+        "inductance",
+        "--ld",
+        "0.9,1.1",
+        "--lq",
+        "1.0,1.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(matches!(o.status.code(), Some(0 | 2)), "{}", stderr(&o));
+    let s = json(&o);
+    assert_eq!(s["grid"]["kind"], "inductance");
+    assert_eq!(s["grid"]["ld"], serde_json::json!([0.9, 1.1]));
+    assert_eq!(s["grid"]["lq"], serde_json::json!([1.0, 1.1]));
+    assert!(s["grid"]["rs"].is_null(), "{}", s["grid"]);
+    assert_eq!(check_statistics(&out, &s), 4);
+    let at: Vec<[f64; 4]> =
+        s["cells"].as_array().unwrap().iter().map(|c| FACTORS.map(|f| c[f].as_f64().unwrap())).collect();
+    let rs = 1.1;
+    assert_eq!(at, [[rs, 1.0, 0.9, 1.0], [rs, 1.0, 0.9, 1.1], [rs, 1.0, 1.1, 1.0], [rs, 1.0, 1.1, 1.1]]);
+    // Lq is the parameter the angle is most sensitive to: a cell with it 10 % high is worse than its
+    // neighbour with it right, for either Ld.
+    let steady = |k: usize| s["cells"][k]["angle_error_mean_deg"]["mean"].as_f64().unwrap().abs();
+    assert!(steady(1) > steady(0) && steady(3) > steady(2), "{}", s["cells"]);
+    assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("true Lq"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bad_grids_and_too_much_work_are_refused_before_anything_runs() {
     let dir = scratch("montecarlo-refused");
     let out = dir.join("out");
     let o = out.to_str().unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 8] = [
         (&["--seeds", "10000", "--grid", "mismatch"], "limit"),
         (&["--grid", "mismatch", "--rs", "0"], "--rs = 0"),
         (&["--grid", "mismatch", "--psi-f", "1,1"], "given twice"),
         (&["--rs", "1.1"], "--grid"),
         (&["--seeds", "0"], "--seeds"),
+        (&["--grid", "inductance", "--lq", "1.1,-1"], "--lq = -1"),
+        (&["--grid", "mismatch", "--ld", "0.9"], "--ld: not an axis of --grid mismatch"),
+        (&["--grid", "inductance", "--rs", "1.2"], "--rs: not an axis of --grid inductance"),
     ];
     for (args, message) in cases {
         let mut all = vec!["montecarlo", "--out", o];

@@ -1,6 +1,6 @@
 //! The figures of a Monte Carlo campaign: without a grid, each seed's steady angle error (|mean| + 2σ)
-//! and worst error after the start, with their 95th percentiles; with a grid of the estimator's `Rs` and
-//! `ψf` factors, a heat map of the 95th percentile of each of the two per cell, on one logarithmic colour
+//! and worst error after the start, with their 95th percentiles; with a grid of two of the estimator's
+//! parameter factors (`Rs` and `ψf`, or `Ld` and `Lq`), a heat map of the 95th percentile of each of the two per cell, on one logarithmic colour
 //! scale, the cells with faulted runs framed in red.
 
 use super::{
@@ -111,14 +111,18 @@ pub(crate) struct CellView {
     pub(crate) not_started: usize,
 }
 
-/// The heat map of a grid: `Rs` factors across, `ψf` factors up; cells in `Rs`-major order.
+/// The heat map of a grid: one parameter's factors across, the other's up; cells in across-major order.
 pub(crate) struct HeatMap {
     /// The figure's title.
     pub(crate) title: String,
-    /// The factors on the estimator's `Rs`, left to right.
-    pub(crate) rs: Vec<f64>,
-    /// The factors on the estimator's `ψf`, bottom to top.
-    pub(crate) psi_f: Vec<f64>,
+    /// The factors across, left to right: the estimator's `Rs` (or `Ld`) over the true one.
+    pub(crate) x: Vec<f64>,
+    /// The factors up, bottom to top: the estimator's `ψf` (or `Lq`) over the true one.
+    pub(crate) y: Vec<f64>,
+    /// The parameter across, as the axis names it (`Rs`, `Ld`).
+    pub(crate) x_name: &'static str,
+    /// The parameter up (`ψf`, `Lq`).
+    pub(crate) y_name: &'static str,
     /// The 95th percentile of |mean| + 2σ per cell.
     pub(crate) steady: Vec<CellView>,
     /// The 95th percentile of the worst error after the start per cell.
@@ -143,6 +147,11 @@ fn shade(t: f64) -> RGBColor {
     let mix = |a: u8, b: u8| (f64::from(a) + f * (f64::from(b) - f64::from(a))).round() as u8;
     let (a, b) = (STOPS[k], STOPS[k + 1]);
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// The description of the axis of parameter `name`.
+fn axis_desc(name: &str) -> String {
+    format!("estimator's {name} / true {name}")
 }
 
 /// Smallest value the logarithmic colour scale shows (degrees).
@@ -176,7 +185,7 @@ impl HeatMap {
         cells: &[CellView],
         (lo, hi): (f64, f64),
     ) -> Result<(), String> {
-        let (nx, ny) = (self.rs.len(), self.psi_f.len());
+        let (nx, ny) = (self.x.len(), self.y.len());
         let label = |axis: &[f64], v: f64| -> String {
             let k = v.round();
             if (v - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < axis.len() {
@@ -192,7 +201,8 @@ impl HeatMap {
             .y_label_area_size(60)
             .build_cartesian_2d(-0.5..nx as f64 - 0.5, -0.5..ny as f64 - 0.5)
             .map_err(err)?;
-        let (fx, fy) = (|v: &f64| label(&self.rs, *v), |v: &f64| label(&self.psi_f, *v));
+        let (fx, fy) = (|v: &f64| label(&self.x, *v), |v: &f64| label(&self.y, *v));
+        let (xd, yd) = (axis_desc(self.x_name), axis_desc(self.y_name));
         c.configure_mesh()
             .disable_mesh()
             .x_labels(nx)
@@ -201,8 +211,8 @@ impl HeatMap {
             .y_label_formatter(&fy)
             .label_style(font(12))
             .axis_desc_style(font(13))
-            .x_desc("estimator's Rs / true Rs")
-            .y_desc("estimator's ψf / true ψf")
+            .x_desc(xd)
+            .y_desc(yd)
             .draw()
             .map_err(err)?;
         let centre = Pos::new(HPos::Center, VPos::Center);
