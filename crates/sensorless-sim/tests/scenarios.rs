@@ -10,6 +10,7 @@ use common::{angle_bound, parallel_map, run_default};
 use pmsm_model::mechanics::Load;
 use sensorless_drive::{CommissionSettings, Discretisation, FaultReason, PhaseKind};
 use sensorless_sim::scenario::{RATED_TORQUE, load_for_torque, viscous_load};
+use sensorless_sim::sweep::{Statistics, parallel_map_on};
 use sensorless_sim::{Mismatch, Scenario, SimConfig, Start, Summary, run};
 
 fn print(s: &Summary) {
@@ -172,6 +173,34 @@ fn steady_angle_error_within_one_degree_from_250_to_4000_rpm_at_rated_load() {
         assert!((s.speed_mean_rpm.unwrap() - n).abs() < 0.01 * n, "{n} rpm: {:?}", s.speed_mean_rpm);
         assert!(angle_bound(s) <= 1.0, "{n} rpm: |mean| + 2σ = {}°", angle_bound(s));
     }
+}
+
+/// The statistical form of the accuracy claim (`docs/results.md` reports every figure over 20 seeds):
+/// at 1000 rpm under rated load, |mean| + 2σ of the steady angle error stays within 1° on every one of
+/// 20 seeds of the sensor noise, with no fault. One seed is one draw; the spread over seeds (about
+/// ±0.03° at this speed) is what the docs' worst and 95th percentile columns stand on.
+#[test]
+fn rated_load_accuracy_at_1000_rpm_holds_over_20_seeds() {
+    let seeds: Vec<u64> = (1..=20).collect();
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let results = parallel_map_on(threads, &seeds, |&seed| {
+        let cfg = SimConfig { seed, ..SimConfig::ekf_alone() };
+        rated_load_on(&cfg, 1000.0, format!("1000 rpm rated torque, seed {seed}"))
+    });
+    for (seed, s) in seeds.iter().zip(&results) {
+        assert!(s.faults.is_empty(), "seed {seed}: {:?}", s.faults);
+    }
+    let bounds: Vec<f64> = results.iter().map(angle_bound).collect();
+    let stats = Statistics::of(&bounds).expect("every seed reaches its steady window");
+    println!(
+        "1000 rpm rated torque, 20 seeds: |mean| + 2σ mean {:.3}°, worst {:.3}°, p95 {:.3}°",
+        stats.mean, stats.worst, stats.p95
+    );
+    assert!(stats.worst <= 1.0, "{stats:?}");
+    // The seeds are different draws: a harness that ignored the seed would give one value 20 times.
+    let spread = bounds.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b))
+        - bounds.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+    assert!(spread > 1e-3, "{bounds:?}");
 }
 
 #[test]
