@@ -285,7 +285,7 @@ where
     pub fn step(&mut self, input: FocInput<T>) -> Result<FocOutput<T>, C::Error> {
         check_common(input.i_ab, input.theta, input.omega, input.dc_voltage)?;
         finite_input("speed_ref", input.speed_ref)?;
-        let before = self.speed;
+        let before = self.speed.undo_point();
         // Without field weakening, exactly the controller that never had it.
         let (s, circle) = if self.speed.weakens() {
             let circle = voltage_circle(self.config.modulation_limit, input.dc_voltage);
@@ -308,7 +308,7 @@ where
                 Ok(output(c, s.i_dq_ref, s.current_limited, s.field_weakening))
             }
             Err(e) => {
-                self.speed = before;
+                self.speed.undo(before);
                 Err(e)
             }
         }

@@ -710,6 +710,17 @@ pub(crate) struct Weakened<T> {
 }
 
 impl<T: Real> Weakener<T> {
+    /// What [`Weakener::step`] changes: the trim and the region.
+    pub(crate) fn undo_point(&self) -> (T, OperatingRegion) {
+        (self.trim, self.region)
+    }
+
+    /// Puts back a [`Weakener::undo_point`].
+    pub(crate) fn undo(&mut self, (trim, region): (T, OperatingRegion)) {
+        self.trim = trim;
+        self.region = region;
+    }
+
     /// For a validated configuration with field weakening.
     pub(crate) fn from_valid(c: &FocConfig<T>, settings: FieldWeakening<T>) -> Self {
         Self {

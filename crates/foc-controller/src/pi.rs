@@ -91,6 +91,12 @@ impl<T: Real> Pi<T> {
         self.integral = if x.is_finite() { x.max(self.min).min(self.max) } else { T::zero() };
     }
 
+    /// Puts the integrator back where [`integral`](Self::integral) read it, unclamped: an undo, which
+    /// must return the state exactly (tracking may leave the integrator beyond the limits).
+    pub(crate) fn restore_integral(&mut self, x: T) {
+        self.integral = x;
+    }
+
     /// Output limits `(min, max)`.
     pub fn limits(&self) -> (T, T) {
         (self.min, self.max)

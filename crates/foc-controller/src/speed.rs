@@ -23,6 +23,14 @@ pub struct SpeedStep<T> {
     pub field_weakening: Option<FieldWeakeningStatus<T>>,
 }
 
+/// The state a speed sample changes ([`SpeedController::undo_point`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SpeedUndo<T> {
+    integral: T,
+    low_speed_level: T,
+    weakening: Option<(T, OperatingRegion)>,
+}
+
 /// Speed PI with current limit and current-reference strategy (and field weakening and the low-speed
 /// d current if configured).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,6 +118,27 @@ impl<T: Real> SpeedController<T> {
             current_limited: is.abs() >= im
                 || (s.torque_limited && s.region == OperatingRegion::FieldWeakening),
             field_weakening: Some(s),
+        }
+    }
+
+    /// What a sample of [`step`](Self::step) or [`step_weakened`](Self::step_weakened) changes, to put
+    /// back with [`undo`](Self::undo) when the current controller refuses the sample: a few numbers,
+    /// where a copy of the whole controller (its gains, references and limits) cost a library `memcpy`
+    /// on every sample.
+    pub(crate) fn undo_point(&self) -> SpeedUndo<T> {
+        SpeedUndo {
+            integral: self.pi.integral(),
+            low_speed_level: self.low_speed_level,
+            weakening: self.weakening.as_ref().map(Weakener::undo_point),
+        }
+    }
+
+    /// Puts back what the samples since `point` changed.
+    pub(crate) fn undo(&mut self, point: SpeedUndo<T>) {
+        self.pi.restore_integral(point.integral);
+        self.low_speed_level = point.low_speed_level;
+        if let (Some(w), Some(p)) = (self.weakening.as_mut(), point.weakening) {
+            w.undo(p);
         }
     }
 

@@ -4,8 +4,8 @@
 
 use foc_controller::seams::{CurrentControlError, ErrorKind};
 use foc_controller::{
-    CurrentCommand, CurrentControl, CurrentController, CurrentInput, CurrentSample, FocConfig, FocController,
-    FocInput, FocOutput, InputError,
+    CurrentCommand, CurrentControl, CurrentController, CurrentInput, CurrentSample, FieldWeakening,
+    FocConfig, FocController, FocInput, FocOutput, InputError, OperatingRegion,
 };
 use pmsm_model::frames::{Abc, AlphaBeta, Dq};
 use pmsm_model::inverter::pole_to_phase;
@@ -225,4 +225,32 @@ fn a_failing_current_controller_leaves_the_controller_untouched() {
     foc.current_controller_mut().fail = false;
     assert_eq!(foc.speed_controller(), before.speed_controller());
     assert!(foc.step(input).is_ok());
+}
+
+/// The same above base speed with field weakening, where a speed sample also moves the weakener's trim
+/// and region: a refused sample puts them back too.
+#[test]
+fn a_failing_current_controller_leaves_field_weakening_untouched() {
+    let config = FocConfig::chbeb2009().with_field_weakening(Some(FieldWeakening::recommended()));
+    let flaky = Flaky { inner: CurrentController::new(&config).unwrap(), fail: false };
+    let mut foc = FocController::with_current_controller(config, flaky).unwrap();
+    let input = |k: u32| FocInput {
+        i_ab: AlphaBeta::new(-6.0, 9.0),
+        theta: 0.01 * f64::from(k),
+        omega: 2400.0,
+        speed_ref: 2600.0,
+        dc_voltage: 250.0,
+        v_injection: Default::default(),
+    };
+    let mut weakened = false;
+    for k in 0..200 {
+        let out = foc.step(input(k)).unwrap();
+        weakened |= out.field_weakening.is_some_and(|s| s.region != OperatingRegion::Base);
+        foc.current_controller_mut().fail = true;
+        let before = foc;
+        assert_eq!(foc.step(input(k)).unwrap_err(), FlakyError::Tripped);
+        assert_eq!(foc, before, "sample {k}");
+        foc.current_controller_mut().fail = false;
+    }
+    assert!(weakened, "the run never left the base region");
 }
