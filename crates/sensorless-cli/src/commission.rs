@@ -21,6 +21,26 @@ pub(crate) fn run(v: &Validated) -> Result<CommissionRun, String> {
     commission(&v.drive, v.effective.motor.max_speed_rpm, v.scenario.initial_angle).map_err(|e| e.to_string())
 }
 
+/// Commissions `v`'s motor, then sets its drive to run on the identified values
+/// (`SimConfig::with_identified`: the plant stays the configured motor). The scenario's EKF mismatch
+/// stands for a wrong nameplate, which is what commissioning replaces: it is cleared. Returns the
+/// commissioning's summary, for the run's.
+///
+/// # Errors
+/// The commissioning's own, a sequence that did not finish (its failure named), or identified values
+/// the drive refuses.
+pub(crate) fn before_run(v: &mut Validated) -> Result<Value, String> {
+    let run = run(v)?;
+    let identified = run.identified().ok_or_else(|| format!("commissioning failed: {:?}", run.failure))?;
+    v.drive = v
+        .drive
+        .clone()
+        .with_identified(identified, v.effective.motor.rated_torque)
+        .map_err(|e| format!("the drive refuses the identified motor: {e}"))?;
+    v.scenario.mismatch = sensorless_sim::Mismatch::NONE;
+    Ok(summary(&run))
+}
+
 /// One measurement: value, standard deviation, truth and relative error (%).
 fn measured(value: f64, sigma: f64, truth: f64) -> Value {
     json!({ "value": value, "sigma": sigma, "truth": truth, "error_pct": 100.0 * (value / truth - 1.0) })

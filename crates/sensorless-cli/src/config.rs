@@ -310,6 +310,9 @@ pub(crate) struct ControllerSection {
     pub(crate) angle_advance: f64,
     pub(crate) modulation_limit: f64,
     pub(crate) commission_resistance: bool,
+    /// Commission the motor (`sensorless commission`) before `run`, and run the drive on what it
+    /// identified.
+    pub(crate) commission: bool,
     pub(crate) dead_time_band: f64,
     pub(crate) low_speed_current: f64,
     /// `None`: the library's speed (300 rad/s electrical).
@@ -332,6 +335,7 @@ impl Default for ControllerSection {
             angle_advance: foc.angle_advance,
             modulation_limit: foc.modulation_limit,
             commission_resistance: false,
+            commission: false,
             dead_time_band: sensorless_sim::DEAD_TIME_BAND,
             low_speed_current: LowSpeedCurrent::<f64>::chbeb2009().current,
             low_speed_rpm: None,

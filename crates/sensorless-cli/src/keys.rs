@@ -151,6 +151,11 @@ pub(crate) const KEYS: &[Key] = &[
         "voltage circle / linear limit (> 1 over-modulates)",
     ),
     typed("controller.commission_resistance", "true or false", "measure R_s at standstill before the start"),
+    typed(
+        "controller.commission",
+        "true or false",
+        "commission the motor from its nameplate before `run` (as `sensorless commission`) and run the drive on the identified values; the plant stays [motor], and the scenario's ekf_mismatch, a nameplate's error, is what commissioning replaces",
+    ),
     real("controller.dead_time_band", 0.0, 15.0, "A; 0 turns the dead-time compensation off"),
     real(
         "controller.low_speed_current",

@@ -140,7 +140,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
     let path = cli.config.as_ref();
     match cli.command {
         Command::Run { scenario, out, duration, seed } => {
-            let v = load(path, |c, origins| {
+            let mut v = load(path, |c, origins| {
                 if let Some(p) = scenario {
                     c.scenario.preset = p;
                     origins.set_by_flag("scenario.preset", "--scenario");
@@ -156,8 +156,12 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             })?;
             // Before the simulation, so that a bad --out costs nothing.
             let staging = Staging::new(&out, run::FILES)?;
+            let identification =
+                if v.effective.controller.commission { Some(commission::before_run(&mut v)?) } else { None };
             let trace = sensorless_sim::run(&v.drive, &v.scenario).map_err(|e| e.to_string())?;
-            let text = json(&run::summary(&v, &trace))?;
+            let mut summary = run::summary(&v, &trace);
+            summary.identification = identification;
+            let text = json(&summary)?;
             run::write_outputs(&staging, &v, &trace, &text)?;
             staging.commit()?;
             println!("{text}");

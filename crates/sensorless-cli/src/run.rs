@@ -188,6 +188,10 @@ pub(crate) struct SummaryJson<'a> {
     detections: Vec<DetectionJson>,
     commissionings: Vec<CommissioningJson>,
     faults: Vec<FaultJson>,
+    /// What commissioning identified before the run (`controller.commission`), as `commission.json`
+    /// holds it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) identification: Option<serde_json::Value>,
     work: Work,
     configuration: &'a Config,
 }
@@ -228,6 +232,7 @@ pub(crate) fn summary<'a>(v: &'a Validated, trace: &Trace) -> SummaryJson<'a> {
         detections: s.detections.iter().map(DetectionJson::from).collect(),
         commissionings: s.commissionings.iter().map(CommissioningJson::from).collect(),
         faults: s.faults.iter().map(FaultJson::from).collect(),
+        identification: None,
         work: v.work,
         configuration: &v.effective,
     }

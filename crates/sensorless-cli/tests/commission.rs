@@ -123,3 +123,41 @@ fn every_salient_preset_is_commissioned_and_starts_from_bad_nameplate_values() {
     }
     assert!(misses.is_empty(), "{misses:?}");
 }
+
+/// `run` with `controller.commission = true`: the 2.2 kW preset, its nameplate's Rs, ψf, Ld and Lq 30 %
+/// high in the scenario, commissions first and runs the drive on the identified values (the plant stays
+/// the preset's motor); the summary carries what was identified. Without the key the same run faults.
+#[test]
+fn run_commissions_first_when_asked() {
+    let dir = scratch("commission-first");
+    let text = with(&preset("motor-ipm-2200w"), "inverter", "dead_time = 1e-6")
+        + "\n[scenario]\nduration = 0.5\ninitial_angle_deg = 40.0\n\
+           [scenario.ekf_mismatch]\nrs = 1.3\npsi_f = 1.3\nld = 1.3\nlq = 1.3\n";
+    let summary = |extra: &str| {
+        let f = dir.join("m.toml");
+        std::fs::write(&f, with(&text, "inverter", "") + extra).unwrap();
+        let out = dir.join("run");
+        let o = sensorless(&["--config", f.to_str().unwrap(), "run", "--out", out.to_str().unwrap()]);
+        let v: Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stderr)));
+        v
+    };
+    let first = summary("[controller]\ncommission = true\n");
+    let id = &first["identification"];
+    println!(
+        "commissioned first: {}, Rs {:+.2} %, ψf {:+.2} %; run {} at {:.1} rpm, faults {}",
+        id["outcome"],
+        number(&id["stator_resistance"]["error_pct"]),
+        number(&id["magnet_flux"]["error_pct"]),
+        first["outcome"],
+        number(&first["speed_mean_rpm"]),
+        first["faults"].as_array().map_or(0, Vec::len)
+    );
+    assert_eq!(id["outcome"], "identified");
+    assert!(number(&id["stator_resistance"]["error_pct"]).abs() < 3.0, "{id}");
+    assert_eq!(first["faults"].as_array().map(Vec::len), Some(0), "{first}");
+    assert!((number(&first["speed_mean_rpm"]) - 750.0).abs() < 0.02 * 750.0, "{first}");
+    let plain = summary("");
+    assert!(plain.get("identification").is_none());
+    assert!(!plain["faults"].as_array().unwrap().is_empty(), "30 % off runs without fault: {plain}");
+}
