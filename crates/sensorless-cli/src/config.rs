@@ -18,7 +18,7 @@ use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::model::Discretisation;
-use sensorless_drive::{CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
+use sensorless_drive::{AlignmentSettings, CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
 use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
 use serde::{Deserialize, Serialize};
 
@@ -656,14 +656,15 @@ impl Config {
     }
 
     /// The saliency check's refusal, told for what it means on a real motor: a surface-magnet rotor
-    /// gives the pulse test nothing to read, and the drive has no other way to find its angle at
-    /// standstill yet. Other errors pass unchanged.
+    /// gives the pulse test nothing to read. Such a motor is started by alignment instead
+    /// ([`has_saliency`]), so this is left for set-ups that still reach the check. Other errors pass
+    /// unchanged.
     fn without_saliency(mut e: ConfigError) -> ConfigError {
         if e.key == "motor.lq" && e.message.contains("pulse test") {
             e.message.push_str(
                 ". With ld and lq this close (a surface-magnet rotor) there is no saliency for the pulse \
-                 test to read the rotor angle from, and the drive has no alignment start yet, so it cannot \
-                 start this motor from standstill",
+                 test to read the rotor angle from, and the drive cannot start this motor from standstill \
+                 by the pulse test",
             );
         }
         e
@@ -842,6 +843,12 @@ impl Config {
         };
         drive.max_restarts = pr.max_restarts;
         drive.restart_delay = pr.restart_delay;
+        // A rotor without saliency (surface magnets): the pulse test cannot read its angle, so the drive
+        // turns it onto a known one instead, and the injection (nothing to track either) is left out.
+        if !has_saliency(&drive.motor, &drive.detector) {
+            drive.alignment = Some(AlignmentSettings::for_current_limit(m.max_phase_current));
+            drive.injection = None;
+        }
         Ok(drive)
     }
 
@@ -1041,6 +1048,14 @@ pub(crate) fn load(
     config.scenario.preset.apply_drive_defaults(&mut config, &mut origins);
     let v = config.validate().map_err(|e| origins.locate(e, |k| config.shown(k)))?;
     Ok(Validated { origins, ..v })
+}
+
+/// Whether the pulse test can read the angle of `motor`: its saliency `|lq − ld| / (lq + ld)` reaches
+/// the margin the drive core asks for (1.5 × the detector's `min_saliency`). Without it the drive starts
+/// by alignment ([`sensorless_drive::align`]).
+pub(crate) fn has_saliency(motor: &MotorParams<f64>, detector: &DetectorConfig<f64>) -> bool {
+    let (ld, lq) = (motor.ld(), motor.lq());
+    (lq - ld).abs() / (lq + ld) >= 1.5 * detector.min_saliency
 }
 
 #[cfg(test)]

@@ -158,6 +158,12 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             let staging = Staging::new(&out, run::FILES)?;
             let identification =
                 if v.effective.controller.commission { Some(commission::before_run(&mut v)?) } else { None };
+            if v.drive.alignment.is_some() {
+                eprintln!(
+                    "motor.ld and motor.lq are too close for the pulse test to read the rotor angle (no \
+                     saliency): the drive starts by alignment, turning the rotor onto a known angle"
+                );
+            }
             let trace = sensorless_sim::run(&v.drive, &v.scenario).map_err(|e| e.to_string())?;
             let mut summary = run::summary(&v, &trace);
             summary.identification = identification;

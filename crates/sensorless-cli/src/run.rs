@@ -9,7 +9,8 @@ use crate::output::{Staging, polarity_name};
 use crate::work::Work;
 use sensorless_drive::PhaseKind;
 use sensorless_sim::{
-    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, PulseRecord, Record, Summary, Trace,
+    CatchSummary, CommissioningSummary, DetectionMethod, DetectionSummary, FaultRecord, PulseRecord, Record,
+    Summary, Trace,
 };
 use serde::Serialize;
 
@@ -63,6 +64,8 @@ struct DetectionJson {
     t: f64,
     true_angle_deg: f64,
     speed_rpm: f64,
+    /// `pulse test`, or `alignment (no saliency)` on a motor the pulse test cannot read.
+    method: &'static str,
     angle_mod_180_deg: f64,
     angle_deg: Option<f64>,
     error_deg: Option<f64>,
@@ -80,10 +83,14 @@ impl From<&DetectionSummary> for DetectionJson {
             t: d.t,
             true_angle_deg: d.true_angle.to_degrees(),
             speed_rpm: d.speed_rpm,
+            method: d.method.name(),
             angle_mod_180_deg: d.angle_mod_pi.to_degrees(),
             angle_deg: d.angle.map(f64::to_degrees),
             error_deg: d.error_deg,
-            polarity: polarity_name(d.polarity),
+            polarity: match d.method {
+                DetectionMethod::PulseTest => polarity_name(d.polarity),
+                DetectionMethod::Alignment => "none (alignment)",
+            },
             margin: d.margin,
             seed_sigma_deg: d.seed_sigma_deg,
             pulses: d.pulses,

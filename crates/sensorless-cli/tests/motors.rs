@@ -1,6 +1,6 @@
 //! The motor presets of `data/`: each salient one runs the paper's experiment, scaled to the motor by
 //! `motor.rated_torque` and `motor.max_speed_rpm`, with the pulse test fitted to it, and starts without a
-//! fault; the surface-magnet one is refused with the reason. The numbers are printed
+//! fault; the surface-magnet one, which the pulse test cannot read, starts by alignment and says so. The numbers are printed
 //! (`cargo test -p sensorless-cli --test motors -- --nocapture`).
 
 use serde_json::Value;
@@ -96,14 +96,38 @@ fn the_fitted_pulse_test_is_what_makes_the_ipm_motor_start() {
 }
 
 #[test]
-fn the_surface_magnet_preset_is_refused_with_the_reason() {
-    let o = sensorless(&["--config", &preset("motor-spm"), "run", "--out", "unused"]);
+fn the_surface_magnet_preset_starts_by_alignment_and_says_why() {
+    let dir = scratch("motor-spm");
+    let out = dir.join("out");
+    let o = sensorless(&["--config", &preset("motor-spm"), "run", "--out", out.to_str().unwrap()]);
+    let _ = std::fs::remove_dir_all(&dir);
     let e = stderr(&o);
-    println!("motor-spm: {}", e.trim());
-    assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(o.stdout.is_empty());
-    assert!(e.contains("`motor.lq`") && e.contains("no saliency"), "{e}");
-    assert!(e.contains("no alignment start yet"), "{e}");
+    assert_eq!(o.status.code(), Some(0), "{e}");
+    // Why: stderr says it before the run, the summary names the method.
+    assert!(e.contains("no saliency") && e.contains("alignment"), "{e}");
+    let s: Value = serde_json::from_slice(&o.stdout).expect("a summary");
+    let d = &s["detections"][0];
+    println!(
+        "motor-spm: {} in {:.0} ms, rotor moved {:.1}° mech, seed error {:.3}°, final {:.1} rpm of {:.1}, \
+         peak {:.2} A, faults {}",
+        d["method"],
+        number(&d["test_time_ms"]),
+        number(&d["rotor_movement_mech_deg"]),
+        number(&d["error_deg"]),
+        number(&s["final_speed_rpm"]),
+        target_rpm(&s),
+        number(&s["peak_phase_current_a"]),
+        s["faults"],
+    );
+    assert_eq!(s["outcome"], "running");
+    assert_eq!(s["faults"].as_array().map(Vec::len), Some(0), "{}", s["faults"]);
+    assert_eq!(d["method"], "alignment (no saliency)");
+    assert_eq!(d["polarity"], "none (alignment)");
+    assert_eq!(d["pulses"], 0);
+    assert!(number(&d["error_deg"]).abs() < 3.0, "{d}");
+    let target = target_rpm(&s);
+    assert_eq!(target, 1000.0 * 6000.0 / 4000.0, "the paper's speed, scaled");
+    assert!((number(&s["final_speed_rpm"]) - target).abs() < 0.02 * target);
 }
 
 #[test]

@@ -90,6 +90,7 @@ fn describe(event: &Event<f64>) -> String {
         Event::Seeded(seed) => format!("estimator seeded at {:.1}°", deg(seed.angle)),
         Event::Commissioned(r) => format!("resistance measured: {:.3} Ω", r.rs),
         Event::Restarted => "restarted".into(),
+        Event::Aligned(a) => format!("alignment (no saliency): rotor turned to {:.1}°", deg(a.angle)),
     }
 }
 

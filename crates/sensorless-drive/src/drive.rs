@@ -52,6 +52,7 @@ use pmsm_model::params::MotorSpec;
 use pulse_position::motion::{Motion, MotionCheck, MotionStep};
 use pulse_position::{Detection, DetectionSequence, Detector, PhaseCurrents, ProbeErrorKind, SequenceStep};
 
+use crate::align::{Alignment, AlignmentReport};
 use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
 use crate::error::DriveError;
 use crate::estimator::{EkfEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
@@ -160,6 +161,9 @@ pub enum Event<T> {
     Detected(Detection<T>),
     /// The resistance measurement finished.
     Commissioned(ResistanceEstimate<T>),
+    /// The alignment start finished: the rotor was turned to a known angle, since the motor has no
+    /// saliency for the pulse test to read ([`DriveSettings::alignment`]).
+    Aligned(AlignmentReport<T>),
     /// The estimator was seeded.
     Seeded(Seed<T>),
     /// The motion check found what the rotor does.
@@ -220,6 +224,8 @@ enum Phase<T: Scalar> {
         issued: bool,
     },
     Commission(ResistanceMeasurement<T>),
+    /// The alignment start, in place of the pulse test.
+    Align(Alignment<T>),
     /// The seed, and the time since its angle held (s): a caught rotor has turned by ω times that.
     Seed(Seed<T>, T),
     Run,
@@ -235,6 +241,7 @@ impl<T: Scalar> Phase<T> {
             Phase::Catch { .. } | Phase::Brake { .. } => PhaseKind::Catch,
             Phase::Detect { .. } => PhaseKind::Detect,
             Phase::Commission(_) => PhaseKind::Commission,
+            Phase::Align(_) => PhaseKind::Align,
             Phase::Seed(..) => PhaseKind::Seed,
             Phase::Run => PhaseKind::Run,
             Phase::Fault { .. } => PhaseKind::Fault,
@@ -467,6 +474,7 @@ where
             Phase::Brake { .. } => self.brake_step(s, i_ab),
             Phase::Detect { .. } => self.detect_step(s),
             Phase::Commission(_) => self.commission_step(s, i_ab),
+            Phase::Align(_) => self.align_step(s, i_ab),
             Phase::Seed(seed, age) => {
                 // A caught rotor has turned since its angle was read.
                 let angle = seed.angle + seed.omega * (age + s.dt);
@@ -591,10 +599,53 @@ where
         self.output(command, None, Telemetry { i_ab, ..Telemetry::default() })
     }
 
-    /// A new pulse test: the previous one's result is forgotten.
+    /// A new pulse test, or the alignment start on a motor without saliency: the previous test's result
+    /// is forgotten.
     fn begin_detection(&mut self) {
-        self.phase = Phase::Detect { test: DetectionSequence::new(self.detector), issued: false };
         self.detection = None;
+        if let Some(a) = self.settings.alignment {
+            let ts = self.settings.sample_time();
+            // Settings were validated at construction; a failure here would be a bug, and the pulse
+            // test (which then reports the missing saliency) is the safe fallback.
+            if let Ok(m) = Alignment::new(a, &self.settings.motor, ts, self.settings.monitor.overcurrent) {
+                self.phase = Phase::Align(m);
+                return;
+            }
+        }
+        self.phase = Phase::Detect { test: DetectionSequence::new(self.detector), issued: false };
+    }
+
+    fn align_step(&mut self, s: &Sample<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        let Phase::Align(m) = &mut self.phase else { unreachable!() };
+        if let Some(reason) = sample_fault(s.dc_voltage, s.dt, &self.settings.monitor) {
+            return self.fault_now(reason, i_ab);
+        }
+        let angle = m.angle();
+        let out = match m.step(&mut self.foc, s.currents, s.dc_voltage) {
+            Ok(out) => out,
+            Err(reason) => return self.fault_now(reason, i_ab),
+        };
+        let estimate = Estimate { theta: angle, omega: m.speed(), nis: None };
+        let (command, telemetry) = match out {
+            Some(o) => (command_of(&o), telemetry_of(&o, estimate, i_ab)),
+            None => (Command::zero_voltage(), Telemetry { estimate, i_ab, ..Telemetry::default() }),
+        };
+        let Some(report) = m.report().copied().filter(|_| m.is_complete()) else {
+            return self.output(command, None, telemetry);
+        };
+        let sigma = Float::max(m.settings().seed_sigma, self.settings.ekf.min_seed_sigma);
+        let seed = Seed { angle, sigma, omega: T::zero(), ..Seed::default() };
+        self.phase = match self.settings.commission {
+            Some(c) => {
+                let ts = self.settings.sample_time();
+                match ResistanceMeasurement::new(angle, c, ts, self.settings.monitor.overcurrent) {
+                    Ok(m) => Phase::Commission(m),
+                    Err(_) => Phase::Seed(seed, T::zero()),
+                }
+            }
+            None => Phase::Seed(seed, T::zero()),
+        };
+        self.output(command, Some(Event::Aligned(report)), telemetry)
     }
 
     fn detect_step(&mut self, s: &Sample<T>) -> Output<T> {

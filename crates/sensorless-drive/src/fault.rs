@@ -26,6 +26,9 @@ pub enum PhaseKind {
     /// Before any pulse test: short-circuit checks of whether the rotor turns, and the braking of one
     /// too slow to catch.
     Catch = 5,
+    /// The alignment start in place of the pulse test, on a motor without saliency: a d current at a
+    /// fixed angle turns the rotor onto it ([`crate::align`]).
+    Align = 6,
 }
 
 impl PhaseKind {
@@ -38,6 +41,7 @@ impl PhaseKind {
             PhaseKind::Run => "run",
             PhaseKind::Fault => "fault",
             PhaseKind::Catch => "catch",
+            PhaseKind::Align => "align",
         }
     }
 }

@@ -44,6 +44,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod adaptive;
+pub mod align;
 pub mod board;
 pub mod commission;
 pub mod drive;
@@ -55,6 +56,7 @@ pub mod model;
 pub mod protection;
 pub mod settings;
 
+pub use align::{Alignment, AlignmentReport, AlignmentSettings};
 pub use board::{Measurement, PowerStage, PowerStageError, PowerStageErrorKind, ServiceError};
 pub use commission::{CommissionSettings, ResistanceEstimate, ResistanceMeasurement};
 pub use drive::{

@@ -9,6 +9,7 @@ use pmsm_model::params::MotorParams;
 use pulse_position::motion::{MotionConfig, ShortCircuit};
 use pulse_position::{Detector, DetectorConfig, Saliency};
 
+use crate::align::AlignmentSettings;
 use crate::commission::CommissionSettings;
 use crate::injection::InjectionSettings;
 use crate::model::{EkfTuning, Scalar};
@@ -45,6 +46,11 @@ pub struct DriveSettings<T> {
     /// Saliency tracking by high-frequency injection at zero and low speed ([`crate::injection`]);
     /// `None` leaves the EKF alone at every speed. Needs a current controller that injects (the dq PI).
     pub injection: Option<InjectionSettings<T>>,
+    /// The alignment start in place of the pulse test, for a motor without saliency (a surface-magnet
+    /// rotor, `Ld ≈ Lq`): the rotor is turned onto a known angle by a d current ([`crate::align`]).
+    /// `None` runs the pulse test, which needs the saliency. Incompatible with `injection` (there is no
+    /// saliency to track either).
+    pub alignment: Option<AlignmentSettings<T>>,
 }
 
 /// How the drive finds out whether the rotor turns, and what it does about it.
@@ -175,6 +181,7 @@ impl<T: Scalar> DriveSettings<T> {
             restart: RestartPolicy::chbeb2009(),
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
+            alignment: None,
         }
     }
 
@@ -199,7 +206,20 @@ impl<T: Scalar> DriveSettings<T> {
         self.ekf.validate().map_err(|e| e.within("ekf"))?;
         self.monitor.validate().map_err(|e| e.within("monitor"))?;
         Detector::new(self.detector).map_err(|e| e.within("detector"))?;
-        self.pulse_test_fits_motor()?;
+        match &self.alignment {
+            None => self.pulse_test_fits_motor()?,
+            Some(a) => {
+                a.validate(self.foc.max_current).map_err(|e| e.within("alignment"))?;
+                if self.injection.is_some() {
+                    return Err(FieldError::new(
+                        "injection",
+                        f64::NAN,
+                        "None with an alignment start (a rotor without saliency gives the injection \
+                         nothing to track)",
+                    ));
+                }
+            }
+        }
         self.sensor.validate(self.monitor.overcurrent).map_err(|e| e.within("sensor"))?;
         if let Some(c) = &self.commission {
             c.validate(self.foc.max_current).map_err(|e| e.within("commission"))?;

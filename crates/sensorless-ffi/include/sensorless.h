@@ -42,7 +42,7 @@ extern "C" {
 #endif
 
 /* ABI version of this header; sl_abi_version() returns the library's. */
-#define SL_ABI_VERSION 1
+#define SL_ABI_VERSION 2
 
 /* ---- Status codes (returned by the int functions) ---------------------------------------------- */
 
@@ -97,6 +97,9 @@ extern "C" {
 /* Before any pulse test: short-circuit checks of whether the rotor turns, and the braking of one too
  * slow to catch. */
 #define SL_PHASE_CATCH 5
+/* The alignment start in place of the pulse test, on a motor without saliency (not configured through
+ * this ABI). */
+#define SL_PHASE_ALIGN 6
 
 /* ---- Events (sl_output_t.event; at most one per step) ----------------------------------------- */
 
@@ -111,6 +114,8 @@ extern "C" {
 #define SL_EVENT_RESTARTED 4
 /* The motion check found what the rotor does (at rest, turning: caught, or too slow to read). */
 #define SL_EVENT_MOTION 5
+/* The alignment start finished (not configured through this ABI). */
+#define SL_EVENT_ALIGNED 6
 
 /* ---- Faults (sl_output_t.fault, .active_fault, sl_drive_fault_code; names: sl_fault_name) ----- */
 
@@ -182,7 +187,7 @@ extern "C" {
 
 /* Bytes and alignment of sl_drive_t: enough for the drive on every target the library builds for
  * (the library does not compile if they are not). */
-#define SL_DRIVE_SIZE 2048
+#define SL_DRIVE_SIZE 2304
 #define SL_DRIVE_ALIGN 8
 
 /* Storage of one drive, owned by the caller (a static, a struct member). Opaque: only the library

@@ -46,9 +46,9 @@ macro_rules! header_constants {
 
 header_constants! {
     /// Version of the ABI: the header's `SL_ABI_VERSION`, returned by `sl_abi_version()`.
-    SL_ABI_VERSION: u32 = 1;
+    SL_ABI_VERSION: u32 = 2;
     /// Bytes of `sl_drive_t`, the caller-owned storage of one drive.
-    SL_DRIVE_SIZE: usize = 2048;
+    SL_DRIVE_SIZE: usize = 2304;
     /// Alignment of `sl_drive_t` (bytes).
     SL_DRIVE_ALIGN: usize = 8;
 
@@ -94,6 +94,8 @@ header_constants! {
     SL_PHASE_FAULT: u32 = PhaseKind::Fault as u32;
     /// Phase: the motion check before any pulse test, and the braking of a rotor too slow to catch.
     SL_PHASE_CATCH: u32 = PhaseKind::Catch as u32;
+    /// Phase: the alignment start in place of the pulse test (not configured through this ABI).
+    SL_PHASE_ALIGN: u32 = PhaseKind::Align as u32;
 
     /// Event: nothing happened at this step.
     SL_EVENT_NONE: u32 = 0;
@@ -107,6 +109,8 @@ header_constants! {
     SL_EVENT_RESTARTED: u32 = 4;
     /// Event: the motion check found what the rotor does.
     SL_EVENT_MOTION: u32 = 5;
+    /// Event: the alignment start finished (not configured through this ABI).
+    SL_EVENT_ALIGNED: u32 = 6;
 
     /// Fault: none.
     SL_FAULT_NONE: u32 = 0;

@@ -191,6 +191,7 @@ impl SlOutput {
                 Some(Event::Seeded(_)) => SL_EVENT_SEEDED,
                 Some(Event::Restarted) => SL_EVENT_RESTARTED,
                 Some(Event::Motion(_)) => SL_EVENT_MOTION,
+                Some(Event::Aligned(_)) => SL_EVENT_ALIGNED,
             },
             fault: code(out.fault.as_ref()),
             active_fault: code(active_fault),

@@ -261,6 +261,8 @@ impl SlSettings {
                 off_above: self.injection_off_above,
                 ..InjectionSettings::chbeb2009()
             }),
+            // Not configured through this ABI: the pulse test finds the angle.
+            alignment: None,
         })
     }
 }

@@ -20,8 +20,8 @@ use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, PulseFit, Saliency};
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::{
-    CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig,
-    RestartPolicy, SensorSettings,
+    AlignmentSettings, CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings,
+    MonitorConfig, RestartPolicy, SensorSettings,
 };
 
 use crate::error::ConfigError;
@@ -180,6 +180,10 @@ pub struct SimConfig {
     /// the plant's [`motor`](Self::motor) and [`inverter`](Self::inverter) (those stay the truth);
     /// set by [`SimConfig::with_identified`]. `None`: the drive is told the plant's own values.
     pub identified: Option<Identified>,
+    /// The alignment start in place of the pulse test, for a motor without saliency
+    /// ([`sensorless_drive::align`]); `None` (the default) runs the pulse test. The injection is then
+    /// left out, whatever [`injection`](Self::injection) says: there is no saliency to track.
+    pub alignment: Option<AlignmentSettings<f64>>,
 }
 
 /// What commissioning identified and the drive is then told: the motor (every parameter) and the
@@ -226,6 +230,7 @@ impl SimConfig {
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
             identified: None,
+            alignment: None,
         }
     }
 
@@ -450,7 +455,10 @@ impl SimConfig {
             },
             catch: self.catch,
             // The hysteresis controller cannot inject.
-            injection: self.injection.filter(|_| matches!(self.current_loop, CurrentLoop::DqPi)),
+            injection: self
+                .injection
+                .filter(|_| matches!(self.current_loop, CurrentLoop::DqPi) && self.alignment.is_none()),
+            alignment: self.alignment,
         };
         settings.validate().map_err(|e| {
             let e = ConfigError::from(e);

@@ -41,6 +41,6 @@ pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};
 pub use scenario::{Injection, Mismatch, PlantFactors, Scenario, Start};
 pub use trace::{
-    CatchSummary, CommissioningSummary, DetectionSummary, FaultRecord, PulseKind, PulseRecord, Record,
-    Summary, Trace,
+    CatchSummary, CommissioningSummary, DetectionMethod, DetectionSummary, FaultRecord, PulseKind,
+    PulseRecord, Record, Summary, Trace,
 };

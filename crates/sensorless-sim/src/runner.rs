@@ -34,8 +34,8 @@ use crate::config::{CurrentLoop, Magnetics, SimConfig};
 use crate::error::{ConfigError, SimError};
 use crate::scenario::{PlantFactors, Scenario, Start};
 use crate::trace::{
-    CatchSummary, CommissioningSummary, DetectionSummary, Events, FaultRecord, PulseRecord, Record, Trace,
-    summarise,
+    CatchSummary, CommissioningSummary, DetectionMethod, DetectionSummary, Events, FaultRecord, PulseRecord,
+    Record, Trace, summarise,
 };
 
 /// Runs `scenario` on the simulated drive `config`.
@@ -150,6 +150,8 @@ struct Recorder {
     seed_time: Option<f64>,
     /// Time and unwrapped angle at the start of the resistance measurement in progress.
     commissioning: Option<(f64, f64)>,
+    /// Time and unwrapped angle at the start of the alignment in progress.
+    aligning: Option<(f64, f64)>,
     backward: BackwardTravel,
     /// Injections of the scenario applied so far.
     injected: usize,
@@ -386,12 +388,14 @@ where
                     angle_mod_pi: d.angle_mod_pi,
                     angle,
                     error_deg: angle.map(|a| angle_diff(a, before.1).to_degrees()),
+                    method: DetectionMethod::PulseTest,
                     polarity: d.polarity.polarity,
                     margin: d.polarity.margin,
                     seed_sigma_deg: None,
                     pulses: d.pulses,
                     test_time: d.test_time,
                     rotor_movement_mech_deg: (sim.angle_unwrapped() - moved_from).abs().to_degrees() / np,
+                    alignment_settled: None,
                 });
             }
             Some(Event::Seeded(seed)) => {
@@ -413,6 +417,15 @@ where
             Some(Event::Commissioned(estimate)) => {
                 if let Some(c) = r.events.commissionings.last_mut() {
                     c.rs = Some(estimate.rs);
+                }
+            }
+            Some(Event::Aligned(a)) => {
+                if let Some(d) = r.events.detections.last_mut() {
+                    d.angle = Some(a.angle);
+                    d.angle_mod_pi = a.angle.rem_euclid(std::f64::consts::PI);
+                    d.error_deg = Some(angle_diff(a.angle, sim.angle()).to_degrees());
+                    d.test_time = a.duration;
+                    d.alignment_settled = Some(a.settled);
                 }
             }
             Some(Event::Restarted) => r.seed_time = None,
@@ -452,6 +465,28 @@ where
         }
         if out.phase != PhaseKind::Commission && !matches!(out.event, Some(Event::Commissioned(_))) {
             r.commissioning = None;
+        }
+        if out.phase == PhaseKind::Align && r.aligning.is_none() {
+            r.aligning = Some((before.0, moved_from));
+            r.events.detections.push(DetectionSummary {
+                t: before.0,
+                true_angle: before.1,
+                speed_rpm: electrical_to_rpm(&self.motor, before.2),
+                method: DetectionMethod::Alignment,
+                angle_mod_pi: f64::NAN,
+                angle: None,
+                error_deg: None,
+                polarity: pulse_position::Polarity::Ambiguous,
+                margin: f64::NAN,
+                seed_sigma_deg: None,
+                pulses: 0,
+                test_time: 0.0,
+                rotor_movement_mech_deg: 0.0,
+                alignment_settled: None,
+            });
+        }
+        if out.phase != PhaseKind::Align && !matches!(out.event, Some(Event::Aligned(_))) {
+            r.aligning = None;
         }
     }
 
@@ -519,6 +554,10 @@ where
             let moved = (sim.angle_unwrapped() - angle0).abs().to_degrees() / np;
             c.rotor_movement_mech_deg = c.rotor_movement_mech_deg.max(moved);
             c.duration = sim.time() - t0;
+        }
+        if let (Some((_, angle0)), Some(d)) = (r.aligning, r.events.detections.last_mut()) {
+            let moved = (sim.angle_unwrapped() - angle0).abs().to_degrees() / np;
+            d.rotor_movement_mech_deg = d.rotor_movement_mech_deg.max(moved);
         }
         r.backward.update(speed_ref, sim.angle_unwrapped());
     }

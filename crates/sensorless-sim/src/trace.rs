@@ -168,7 +168,27 @@ pub struct PulseRecord {
     pub decay_time: Option<f64>,
 }
 
-/// The outcome of one pulse test.
+/// How a start found the rotor angle at standstill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectionMethod {
+    /// The pulse test read it from the saliency.
+    PulseTest,
+    /// The alignment start set it: the motor has no saliency to read it from
+    /// ([`sensorless_drive::align`]).
+    Alignment,
+}
+
+impl DetectionMethod {
+    /// What every output of the project writes for it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            DetectionMethod::PulseTest => "pulse test",
+            DetectionMethod::Alignment => "alignment (no saliency)",
+        }
+    }
+}
+
+/// The outcome of one pulse test, or of one alignment start in its place.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectionSummary {
     /// When it started (s).
@@ -177,6 +197,8 @@ pub struct DetectionSummary {
     pub true_angle: f64,
     /// True rotor speed at its start (rpm).
     pub speed_rpm: f64,
+    /// How the angle was found.
+    pub method: DetectionMethod,
     /// θ modulo π (rad).
     pub angle_mod_pi: f64,
     /// Full angle (rad), `None` when the polarity was ambiguous.
@@ -193,8 +215,11 @@ pub struct DetectionSummary {
     pub pulses: u16,
     /// Test duration, decays included (s).
     pub test_time: f64,
-    /// Largest rotor movement during the test (degrees mechanical).
+    /// Largest rotor movement during the test (degrees mechanical); an alignment turns the rotor by
+    /// design.
     pub rotor_movement_mech_deg: f64,
+    /// For an alignment, whether the rotor was still at the end of its hold; `None` for a pulse test.
+    pub alignment_settled: Option<bool>,
 }
 
 /// The outcome of one standstill resistance measurement ([`sensorless_drive::commission`]).

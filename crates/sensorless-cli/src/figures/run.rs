@@ -234,6 +234,7 @@ fn phase_colour(p: PhaseKind) -> RGBColor {
         PhaseKind::Catch => colour::PURPLE,
         PhaseKind::Detect => colour::GREEN,
         PhaseKind::Commission => colour::BROWN,
+        PhaseKind::Align => colour::PINK,
         PhaseKind::Seed => colour::OLIVE,
         PhaseKind::Run => colour::BLUE,
         PhaseKind::Fault => colour::RED,
