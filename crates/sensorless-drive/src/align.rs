@@ -209,6 +209,11 @@ impl<T: Scalar> Alignment<T> {
         self.stage == Stage::Done
     }
 
+    /// Whether the first period has been driven.
+    pub fn has_started(&self) -> bool {
+        self.total > 0
+    }
+
     /// The result, once complete.
     pub fn report(&self) -> Option<&AlignmentReport<T>> {
         self.report.as_ref()
@@ -322,5 +327,69 @@ impl<T: Scalar> Alignment<T> {
             }
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Drive, DriveSettings, PhaseKind};
+    use pmsm_model::params::MotorSpec;
+
+    /// The surface-magnet preset's motor on the built-in drive's settings, with the alignment start.
+    fn spm() -> DriveSettings<f64> {
+        let mut s = DriveSettings::<f64>::chbeb2009();
+        s.motor = MotorParams::new(MotorSpec { ld: 5.8e-3, lq: 6.0e-3, ..s.motor.spec() }).unwrap();
+        s.injection = None;
+        s.catch = None;
+        s.alignment = Some(AlignmentSettings::for_current_limit(s.foc.max_current));
+        s
+    }
+
+    #[test]
+    fn settings_are_checked_by_field() {
+        let ok = spm();
+        assert!(ok.validate().is_ok());
+        // Without the alignment the pulse test refuses the motor.
+        assert_eq!(DriveSettings { alignment: None, ..ok }.validate().unwrap_err().field, "motor.lq");
+        let with = |a: AlignmentSettings<f64>| DriveSettings { alignment: Some(a), ..ok };
+        let a = ok.alignment.unwrap();
+        for (bad, field) in [
+            (AlignmentSettings { current: 0.0, ..a }, "alignment.current"),
+            (AlignmentSettings { current: 2.0 * ok.foc.max_current, ..a }, "alignment.current"),
+            (AlignmentSettings { ramp: f64::NAN, ..a }, "alignment.ramp"),
+            (AlignmentSettings { hold: 0.0, ..a }, "alignment.hold"),
+            (AlignmentSettings { angle: f64::INFINITY, ..a }, "alignment.angle"),
+            (AlignmentSettings { seed_sigma: -1.0, ..a }, "alignment.seed_sigma"),
+            (AlignmentSettings { still_speed: 0.0, ..a }, "alignment.still_speed"),
+        ] {
+            assert_eq!(with(bad).validate().unwrap_err().field, field);
+        }
+        let injecting = DriveSettings { injection: Some(crate::InjectionSettings::chbeb2009()), ..ok };
+        assert_eq!(injecting.validate().unwrap_err().field, "injection");
+    }
+
+    #[test]
+    fn the_drive_starts_in_the_align_phase_and_may_still_be_seeded() {
+        let mut d = Drive::new(spm()).unwrap();
+        assert_eq!(d.phase(), PhaseKind::Align);
+        d.seed(0.5, 0.05).unwrap();
+        assert_eq!(d.phase(), PhaseKind::Run);
+    }
+
+    #[test]
+    fn a_bad_sample_in_the_align_phase_is_a_fault() {
+        let mut d = Drive::new(spm()).unwrap();
+        let s = crate::Sample { dc_voltage: f64::NAN, dt: 500e-6, ..crate::Sample::default() };
+        assert_eq!(d.step(&s).phase, PhaseKind::Fault);
+        let mut d = Drive::new(spm()).unwrap();
+        let s = crate::Sample {
+            currents: Abc::new(f64::NAN, 0.0, 0.0),
+            dc_voltage: 316.0,
+            dt: 500e-6,
+            ..crate::Sample::default()
+        };
+        assert_eq!(d.step(&s).phase, PhaseKind::Fault);
+        assert!(d.seed(0.0, 0.1).is_err());
     }
 }

@@ -27,6 +27,10 @@
 //! - **Detect** issues the pulse test one pulse at a time ([`Command::Pulse`]); each answer comes back
 //!   in the next [`Sample::pulse`]. When the test ends the drive asks the board to
 //!   [`resync`](Command::Resync) its PWM carrier, since the pulses left it anywhere in its period.
+//! - **Align** replaces Detect when [`DriveSettings::alignment`] is set (a motor without saliency,
+//!   which the pulse test cannot read): a current vector turned onto a fixed angle and held turns the
+//!   rotor onto it ([`crate::align`]); [`Event::Aligned`] says so, and the estimator is seeded there
+//!   (through Commission, if configured).
 //! - **Commission** (if configured) holds ±I along the detected d axis and measures `Rs`
 //!   ([`crate::commission`]), then hands it to the estimator.
 //! - **Seed** starts the estimator at the detected (or caught) angle; the same call already runs the
@@ -407,7 +411,8 @@ where
 
     /// Seeds the estimator with electrical angle `angle` (rad) of standard deviation `sigma` (rad) at
     /// standstill and enters the run phase: the angle is known by other means (an encoder, a previous
-    /// run), so the pulse test is skipped. Allowed in the detect phase, before any pulse.
+    /// run), so the pulse test (or the alignment) is skipped. Allowed in the detect phase before any
+    /// pulse, and in the align phase before its first period.
     ///
     /// # Errors
     /// [`DriveError::Phase`] in any other phase or once the pulse test has begun;
@@ -425,6 +430,7 @@ where
     pub fn seed_running(&mut self, angle: T, sigma: T, omega: T) -> Result<(), DriveError> {
         match self.phase {
             Phase::Detect { issued: false, .. } | Phase::Catch { elapsed: None, .. } => {}
+            Phase::Align(m) if !m.has_started() => {}
             _ => return Err(DriveError::Phase { operation: "seed", phase: self.phase.kind() }),
         }
         self.start(Seed { angle, sigma, omega, ..Seed::default() }).map_err(|_| {
