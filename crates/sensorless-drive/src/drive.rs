@@ -632,25 +632,12 @@ where
             Err(reason) => return self.fault_now(reason, i_ab),
         };
         let estimate = Estimate { theta: angle, omega: m.speed(), nis: None };
-        let (command, telemetry) = match out {
-            Some(o) => (command_of(&o), telemetry_of(&o, estimate, i_ab)),
-            None => (Command::zero_voltage(), Telemetry { estimate, i_ab, ..Telemetry::default() }),
-        };
+        let (command, telemetry) = current_mode_output(out, estimate, i_ab);
         let Some(report) = m.report().copied().filter(|_| m.is_complete()) else {
             return self.output(command, None, telemetry);
         };
         let sigma = Float::max(m.settings().seed_sigma, self.settings.ekf.min_seed_sigma);
-        let seed = Seed { angle, sigma, omega: T::zero(), ..Seed::default() };
-        self.phase = match self.settings.commission {
-            Some(c) => {
-                let ts = self.settings.sample_time();
-                match ResistanceMeasurement::new(angle, c, ts, self.settings.monitor.overcurrent) {
-                    Ok(m) => Phase::Commission(m),
-                    Err(_) => Phase::Seed(seed, T::zero()),
-                }
-            }
-            None => Phase::Seed(seed, T::zero()),
-        };
+        self.phase = self.seed_or_commission(Seed { angle, sigma, omega: T::zero(), ..Seed::default() });
         self.output(command, Some(Event::Aligned(report)), telemetry)
     }
 
@@ -692,14 +679,19 @@ where
         };
         let floor = self.settings.ekf.min_seed_sigma;
         let sigma = Float::max(detection_sigma(d, &self.detector, self.settings.sensor.noise_rms), floor);
-        let seed = Seed { angle, sigma, omega: T::zero(), ..Seed::default() };
+        self.seed_or_commission(Seed { angle, sigma, omega: T::zero(), ..Seed::default() })
+    }
+
+    /// The phase once the rotor's angle is known (a pulse test or an alignment): the resistance
+    /// measurement along it when one is configured, else the seed.
+    fn seed_or_commission(&self, seed: Seed<T>) -> Phase<T> {
         match self.settings.commission {
             None => Phase::Seed(seed, T::zero()),
             Some(c) => {
                 let ts = self.settings.sample_time();
-                match ResistanceMeasurement::new(angle, c, ts, self.settings.monitor.overcurrent) {
+                match ResistanceMeasurement::new(seed.angle, c, ts, self.settings.monitor.overcurrent) {
                     Ok(m) => Phase::Commission(m),
-                    // Settings were validated at construction; a detected angle is finite.
+                    // Settings were validated at construction; a detected or aligned angle is finite.
                     Err(_) => Phase::Seed(seed, T::zero()),
                 }
             }
@@ -717,10 +709,7 @@ where
             Err(reason) => return self.fault_now(reason, i_ab),
         };
         let estimate = Estimate { theta: angle, omega: T::zero(), nis: None };
-        let (command, telemetry) = match out {
-            Some(o) => (command_of(&o), telemetry_of(&o, estimate, i_ab)),
-            None => (Command::zero_voltage(), Telemetry { estimate, i_ab, ..Telemetry::default() }),
-        };
+        let (command, telemetry) = current_mode_output(out, estimate, i_ab);
         let Some(done) = m.estimate().copied().filter(|_| m.is_complete()) else {
             return self.output(command, None, telemetry);
         };
@@ -941,6 +930,19 @@ impl<T: Scalar, E: Estimator<T>, C: CurrentControl<T>> Drive<T, E, C> {
         })?;
         self.settings.motor = motor;
         Ok(())
+    }
+}
+
+/// The command and telemetry of a phase driven in current mode (the alignment, the resistance
+/// measurement): the controller's output, or zero voltage once the phase is complete.
+fn current_mode_output<T: Scalar>(
+    out: Option<FocOutput<T>>,
+    estimate: Estimate<T>,
+    i_ab: AlphaBeta<T>,
+) -> (Command<T>, Telemetry<T>) {
+    match out {
+        Some(o) => (command_of(&o), telemetry_of(&o, estimate, i_ab)),
+        None => (Command::zero_voltage(), Telemetry { estimate, i_ab, ..Telemetry::default() }),
     }
 }
 
