@@ -123,18 +123,13 @@ fn every_salient_preset_is_identified_at_the_papers_angle() {
     }
 }
 
-/// Over 24 rotor angles, each with its own noise seed, the spread the sensor's noise leaves: what
-/// `docs/commissioning.md` reports, bounded here at the measured worst.
+/// Over 24 rotor angles, each with its own noise seed, every preset meets the accuracy, time and
+/// movement the commissioning promises (`docs/commissioning.md` reports the worst figures).
 #[test]
 fn every_salient_preset_over_24_angles() {
-    // Rs, Ld, Lq, ψf, J (%), movement (°), time (s).
-    let bounds = [
-        ("motor-chbeb2009", [2.0, 2.0, 2.0, 2.0, 3.5, 1.0, 2.2]),
-        ("motor-ipm-2200w", [5.0, 2.0, 4.0, 4.0, 6.0, 1.0, 1.6]),
-        ("motor-48v-lowl", [2.0, 2.0, 2.5, 2.5, 4.0, 2.0, 1.4]),
-    ];
-    for ((name, cfg, _, rpm), (bounded, bound)) in salient_presets().into_iter().zip(bounds) {
-        assert_eq!(name, bounded);
+    // Rs, Ld, Lq, ψf, J (%), standstill movement (° mechanical), time (s).
+    let targets = [1.0, 3.0, 3.0, 2.0, 5.0, 1.0, 3.0];
+    for (name, cfg, _, rpm) in salient_presets() {
         let angles: Vec<u64> = (0..24).collect();
         let runs = parallel_map(&angles, |&k| {
             let mut cfg = cfg.clone();
@@ -146,7 +141,7 @@ fn every_salient_preset_over_24_angles() {
             "{name}, worst over 24 angles: Rs {:.2} %, Ld {:.2} %, Lq {:.2} %, ψf {:.2} %, J {:.2} %, {:.3}° mech, {:.3} s",
             w[0], w[1], w[2], w[3], w[4], w[5], w[6]
         );
-        for (k, (w, b)) in w.iter().zip(bound).enumerate() {
+        for (k, (w, b)) in w.iter().zip(targets).enumerate() {
             assert!(w < &b, "{name}: figure {k}: {w} against {b}");
         }
     }

@@ -11,7 +11,8 @@
 //!    resistance), from which the pulse test is fitted (`pulse_position::DetectorConfig::fitted`, with the
 //!    long pulse aimed at 70 % of the limit and the resistance guessed from a resistive limit of ten
 //!    current limits: the guess only bends the pulses' RL curve).
-//! 2. **Detect**: the fitted pulse test: the d axis with its polarity. A rotor without saliency fails
+//! 2. **Detect**: the fitted pulse test, with twelve short-pulse sets averaged: the d axis with its
+//!    polarity, and the short pulses' peaks that give `Ld` and `Lq`. A rotor without saliency fails
 //!    here ([`CommissionFailure::Detection`]): it needs an alignment start.
 //! 3. **Staircase** ([`super::staircase`]): `Rs` and the inverter's voltage error at standstill along the
 //!    detected axis; the short pulses' peaks then give `Ld` and `Lq` with the measured `Rs`.
@@ -250,6 +251,12 @@ const SIZE_PULSES: (f64, f64) = (10e-6, 2e-3);
 /// mechanical in the pulse test alone, with one 0.40°. At 60 to 75 % of the limit against 20 mA of
 /// noise, one set decides the polarity with a wide margin.
 const LONG_SETS: u16 = 1;
+/// Short-pulse sets of the pulse test, averaged. `Ld` and `Lq` come from their peaks, `ψf` through
+/// `Lq` from the shorts, and `J` through `ψf` from the torque: with the drive's two sets the sensor's
+/// noise left `Lq` 3.7 % off at some angles on the 2.2 kW motor, and `ψf` and `J` followed (3.9 %,
+/// 5.8 %). Twelve sets take a few milliseconds more and hardly turn the rotor (opposite pulses, 10 %
+/// of the rated current).
+const SHORT_SETS: u16 = 12;
 /// The I–f current (of the limit), speed (of the speed limit), ramp and hold (s).
 const SPIN: (f64, f64, f64, f64) = (0.3, 0.15, 0.5, 0.15);
 /// Shorts of the flux stage, and the current each aims at (of the limit).
@@ -514,7 +521,7 @@ impl<T: Scalar> Commissioning<T> {
                 self.foc = Some(self.controller(guess, ld, lq, T::of(1e-6), None, s.dc_voltage)?);
                 let m = StaircaseMeasurement::new(
                     angle,
-                    StaircaseSettings::fitted(n.max_current, ld),
+                    StaircaseSettings::fitted(n.max_current, ld, lq, guess),
                     n.sample_time,
                     n.overcurrent(),
                 )
@@ -828,7 +835,7 @@ impl<T: Scalar> Commissioning<T> {
             max_current: n.max_current,
             rated_current: T::of(0.35) * n.max_current,
         });
-        Ok(DetectorConfig { long_repeats: LONG_SETS, ..config })
+        Ok(DetectorConfig { long_repeats: LONG_SETS, short_repeats: SHORT_SETS, ..config })
     }
 
     fn first_inductances(
