@@ -68,9 +68,23 @@ pub(crate) fn summary(run: &CommissionRun) -> Value {
     json!({
         "outcome": "identified",
         "timing": common,
-        "detection": {
-            "angle_deg": r.detection.angle().unwrap_or(f64::NAN).to_degrees(),
-            "test_time_s": r.detection.test_time,
+        "detection": match &r.alignment {
+            // Without saliency the pulse test gave only the inductances; the rotor was aligned.
+            Some(a) => json!({
+                "method": "alignment (no saliency)",
+                "saliency_ratio": r.detection.short.saliency_ratio(),
+                "angle_deg": a.angle.to_degrees(),
+                "alignment_current_a": a.current,
+                "settled": a.settled,
+                "test_time_s": r.detection.test_time,
+                "alignment_time_s": a.duration,
+            }),
+            None => json!({
+                "method": "pulse test",
+                "saliency_ratio": r.detection.short.saliency_ratio(),
+                "angle_deg": r.detection.angle().unwrap_or(f64::NAN).to_degrees(),
+                "test_time_s": r.detection.test_time,
+            }),
         },
         "stator_resistance": measured(s.rs, s.rs_sigma, t.rs()),
         "voltage_error": { "value": s.voltage_error, "sigma": s.voltage_error_sigma, "offset": s.offset,

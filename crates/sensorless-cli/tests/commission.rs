@@ -80,8 +80,7 @@ fn every_salient_preset_is_commissioned_and_starts_from_bad_nameplate_values() {
             err("friction"),
             err("dead_time"),
         );
-        // At this angle and seed; over 24 angles the noise spreads the 2.2 kW motor's Rs to ±4.4 %
-        // (sensorless-sim's tests/identify.rs).
+        // At this angle and seed; sensorless-sim's tests/identify.rs holds the same targets at 24 angles.
         check(err("stator_resistance").abs() < 1.0, format!("{name}: Rs"));
         check(err("ld").abs() < 3.0 && err("lq").abs() < 3.0, format!("{name}: Ld, Lq"));
         check(err("magnet_flux").abs() < 2.0, format!("{name}: psi_f"));
@@ -160,4 +159,47 @@ fn run_commissions_first_when_asked() {
     let plain = summary("");
     assert!(plain.get("identification").is_none());
     assert!(!plain["faults"].as_array().unwrap().is_empty(), "30 % off runs without fault: {plain}");
+}
+
+/// `sensorless commission` on the surface-PM preset (`Ld ≈ Lq`): the pulse test finds no saliency,
+/// the rotor is aligned and the report says so; the values are identified within the same targets as
+/// a salient motor's, and `run` on the identified configuration starts the motor (by alignment).
+#[test]
+fn the_surface_magnet_preset_is_commissioned_by_alignment() {
+    let dir = scratch("commission-motor-spm");
+    let file = dir.join("motor.toml");
+    std::fs::write(&file, with(&preset("motor-spm"), "inverter", "dead_time = 1e-6")).unwrap();
+    let out = dir.join("out");
+    let o = sensorless(&["--config", file.to_str().unwrap(), "commission", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let err = |key: &str| number(&s[key]["error_pct"]);
+    println!(
+        "motor-spm: {}, saliency {:.3}, Rs {:+.2} %, Ld {:+.2} %, Lq {:+.2} %, ψf {:+.2} %, J {:+.2} %; {:.3} s",
+        s["detection"]["method"],
+        number(&s["detection"]["saliency_ratio"]),
+        err("stator_resistance"),
+        err("ld"),
+        err("lq"),
+        err("magnet_flux"),
+        err("inertia"),
+        number(&s["timing"]["duration_s"]),
+    );
+    assert_eq!(s["outcome"], "identified");
+    assert_eq!(s["detection"]["method"], "alignment (no saliency)");
+    assert_eq!(s["detection"]["settled"], true);
+    assert!(err("stator_resistance").abs() < 1.0, "{s}");
+    assert!(err("ld").abs() < 3.0 && err("lq").abs() < 3.0, "{s}");
+    assert!(err("magnet_flux").abs() < 2.0 && err("inertia").abs() < 5.0, "{s}");
+    assert!(number(&s["timing"]["duration_s"]) < 3.0);
+
+    let identified = out.join("identified.toml");
+    let run = dir.join("run");
+    let o = sensorless(&["--config", identified.to_str().unwrap(), "run", "--out", run.to_str().unwrap()]);
+    let v: Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stderr)));
+    println!("  run on identified.toml: {}, {:.1} rpm", v["outcome"], number(&v["final_speed_rpm"]));
+    assert_eq!(v["outcome"], "running", "{v}");
+    assert_eq!(v["faults"].as_array().map(Vec::len), Some(0), "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

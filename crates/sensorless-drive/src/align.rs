@@ -194,6 +194,22 @@ impl<T: Scalar> Alignment<T> {
         })
     }
 
+    /// The same alignment with the damping gain `kd` (A of q current per electrical rad/s of the
+    /// speed estimate) in place of the one chosen from the motor's `ψf` and inertia: for a motor whose
+    /// inertia is not known yet (commissioning), where the gain follows from the winding instead.
+    ///
+    /// ```
+    /// use sensorless_drive::{Alignment, AlignmentSettings};
+    /// let motor = pmsm_model::params::MotorParams::<f64>::chbeb2009();
+    /// let a = Alignment::new(AlignmentSettings::for_current_limit(15.0), &motor, 500e-6, 18.0).unwrap();
+    /// assert!(!a.with_damping(0.05).is_complete());
+    /// ```
+    #[must_use]
+    pub fn with_damping(mut self, kd: T) -> Self {
+        self.kd = kd;
+        self
+    }
+
     /// The angle the rotor is turned to (rad).
     pub fn angle(&self) -> T {
         self.settings.angle

@@ -5,8 +5,7 @@
 
 mod common;
 
-use common::{parallel_map, salient_presets};
-use sensorless_drive::commission::CommissionFailure;
+use common::{parallel_map, salient_presets, surface_preset};
 use sensorless_sim::SimConfig;
 use sensorless_sim::commission::{CommissionRun, commission};
 
@@ -66,22 +65,35 @@ fn the_built_in_motor_is_identified_from_its_nameplate() {
     }
 }
 
+/// The surface-magnet preset (`Ld ≈ Lq`) from 8 rotor angles, each with its own noise seed: the
+/// pulse test finds no saliency, so the rotor is aligned (by design it turns, up to 180° electrical),
+/// and the rest of the sequence runs from the aligned angle. The accuracy and time targets hold; the
+/// standstill movement is the alignment's.
 #[test]
-fn a_surface_magnet_rotor_is_refused_for_want_of_saliency() {
-    let mut cfg = SimConfig::chbeb2009();
-    let spec = pmsm_model::params::MotorSpec { lq: cfg.motor.ld() * 1.01, ..cfg.motor.spec() };
-    cfg.motor = pmsm_model::params::MotorParams::new(spec).unwrap();
-    let run = commission(&cfg, 4000.0, 0.7).unwrap();
-    println!("Ld ≈ Lq: {:?}", run.failure);
-    assert!(run.report.is_none());
-    assert!(
-        matches!(
-            run.failure,
-            Some(CommissionFailure::Detection(pulse_position::Error::InsufficientSaliency { .. }))
-        ),
-        "{:?}",
-        run.failure
+fn a_surface_magnet_rotor_is_aligned_then_identified() {
+    let (name, cfg, _, rpm) = surface_preset();
+    let angles: Vec<u64> = (0..8).collect();
+    let runs = parallel_map(&angles, |&k| {
+        let mut cfg = cfg.clone();
+        cfg.seed = k + 1;
+        commission(&cfg, rpm, (7.0 + 45.0 * k as f64).to_radians()).unwrap()
+    });
+    for run in &runs {
+        let r = run.report.as_ref().unwrap_or_else(|| panic!("{:?}", run.failure));
+        let a = r.alignment.expect("aligned, for want of saliency");
+        assert!(a.settled, "{a:?}");
+        assert!(r.detection.short.saliency_ratio() < 0.05);
+    }
+    show(&format!("{name} at 7°"), &runs[0]);
+    let w = worst(&runs);
+    println!(
+        "{name}, worst over 8 angles: Rs {:.2} %, Ld {:.2} %, Lq {:.2} %, ψf {:.2} %, J {:.2} %, {:.1}° mech (the alignment's), {:.3} s",
+        w[0], w[1], w[2], w[3], w[4], w[5], w[6]
     );
+    for (k, (w, b)) in w.iter().zip([1.0, 3.0, 3.0, 2.0, 5.0]).enumerate() {
+        assert!(w < &b, "{name}: figure {k}: {w} against {b}");
+    }
+    assert!(w[6] < 3.0, "{} s", w[6]);
 }
 
 /// Worst relative errors (%) of Rs, Ld, Lq, ψf and J, the worst standstill movement (° mechanical) and

@@ -12,8 +12,11 @@
 //!    long pulse aimed at 70 % of the limit and the resistance guessed from a resistive limit of ten
 //!    current limits: the guess only bends the pulses' RL curve).
 //! 2. **Detect**: the fitted pulse test, with twelve short-pulse sets averaged: the d axis with its
-//!    polarity, and the short pulses' peaks that give `Ld` and `Lq`. A rotor without saliency fails
-//!    here ([`CommissionFailure::Detection`]): it needs an alignment start.
+//!    polarity, and the short pulses' peaks that give `Ld` and `Lq`. A rotor with less than 5 % of
+//!    saliency (a surface-magnet rotor) has no angle to read: it is aligned instead
+//!    ([`crate::align`], half the current limit, the swing damped with a gain from the winding since
+//!    `J` is not known yet), and [`CommissionReport::alignment`] says so. The alignment turns the
+//!    rotor by up to 180° electrical, by design.
 //! 3. **Staircase** ([`super::staircase`]): `Rs` and the inverter's voltage error at standstill along the
 //!    detected axis; the short pulses' peaks then give `Ld` and `Lq` with the measured `Rs`.
 //! 4. **Spin** ([`super::flux::OpenLoopStart`]): an I–f start at 30 % of the current limit to 15 % of
@@ -45,6 +48,7 @@ use pulse_position::{
 use super::flux::{FluxEstimate, FluxFromShorts, OpenLoopStart, ShortReading};
 use super::mechanics::{MechanicsEstimate, MechanicsFit};
 use super::staircase::{StaircaseEstimate, StaircaseMeasurement, StaircaseSettings};
+use crate::align::{Alignment, AlignmentReport, AlignmentSettings};
 use crate::drive::{Command, PulseResponse, Sample};
 use crate::estimator::{EkfEstimator, Estimator, EstimatorError, EstimatorErrorKind, EstimatorInput, Seed};
 use crate::fault::FaultReason;
@@ -204,8 +208,11 @@ pub enum CommissionFailure<T> {
 /// Everything commissioning identified, each with its standard deviation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommissionReport<T> {
-    /// The pulse test.
+    /// The pulse test. On a rotor without saliency its angle means nothing, and
+    /// [`alignment`](Self::alignment) set the angle instead; its short pulses still give `Ld` and `Lq`.
     pub detection: Detection<T>,
+    /// The alignment that set the rotor's angle on a rotor without saliency (`None` on a salient one).
+    pub alignment: Option<AlignmentReport<T>>,
     /// Rs and the inverter's voltage error.
     pub staircase: StaircaseEstimate<T>,
     /// The equivalent dead time handed to the compensation (s) and its standard deviation.
@@ -251,6 +258,12 @@ const SIZE_PULSES: (f64, f64) = (10e-6, 2e-3);
 /// mechanical in the pulse test alone, with one 0.40°. At 60 to 75 % of the limit against 20 mA of
 /// noise, one set decides the polarity with a wide margin.
 const LONG_SETS: u16 = 1;
+/// Below this ratio of the short pulses' modulation to their mean the rotor is aligned instead of read:
+/// two and a half times the pulse test's floor (2 %), because a surface-magnet rotor's few per cent of
+/// saliency, with the sensor's noise and the magnet's saturation on top, read 1.4 to 2.2 % over eight
+/// angles of the surface-PM preset (1.7 % from its inductances), while the salient presets have 16 % and
+/// more.
+const MIN_SALIENCY: f64 = 0.05;
 /// Short-pulse sets of the pulse test, averaged. `Ld` and `Lq` come from their peaks, `ψf` through
 /// `Lq` from the shorts, and `J` through `ψf` from the torque: with the drive's two sets the sensor's
 /// noise left `Lq` 3.7 % off at some angles on the 2.2 kW motor, and `ψf` and `J` followed (3.9 %,
@@ -270,11 +283,23 @@ const MECHANICS: (f64, f64, f64, f64, f64) = (0.1, 0.35, 0.15, 0.5, 0.02);
 #[derive(Debug, Clone, Copy)]
 struct Identified<T: Scalar> {
     detection: Detection<T>,
+    /// The alignment that set the rotor's angle, on a rotor without saliency.
+    aligned: Option<AlignmentReport<T>>,
     staircase: Option<StaircaseEstimate<T>>,
     dead_time: (T, T),
     ld: (T, T),
     lq: (T, T),
     flux: Option<FluxEstimate<T>>,
+}
+
+impl<T: Scalar> Identified<T> {
+    /// The rotor's electrical angle at standstill: the alignment's, else the pulse test's.
+    fn rotor_angle(&self) -> T {
+        self.aligned
+            .map(|a| a.angle)
+            .or_else(|| self.detection.angle())
+            .unwrap_or(self.detection.angle_mod_pi)
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -293,6 +318,8 @@ enum Stage<T: Scalar> {
     Resync {
         next: Next,
     },
+    /// A rotor without saliency turned onto a known angle.
+    Align(Alignment<T>),
     Staircase(StaircaseMeasurement<T>),
     Spin {
         t: T,
@@ -318,6 +345,7 @@ enum Stage<T: Scalar> {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Next {
+    Align,
     Staircase,
     Mechanics,
 }
@@ -375,7 +403,9 @@ impl<T: Scalar> Commissioning<T> {
     pub fn stage(&self) -> CommissionStage {
         match self.stage {
             Stage::Size { .. } => CommissionStage::Size,
-            Stage::Detect { .. } | Stage::Resync { next: Next::Staircase } => CommissionStage::Detect,
+            Stage::Detect { .. }
+            | Stage::Align(_)
+            | Stage::Resync { next: Next::Align | Next::Staircase } => CommissionStage::Detect,
             Stage::Staircase(_) => CommissionStage::Staircase,
             Stage::Spin { .. } => CommissionStage::Spin,
             Stage::Release { .. } | Stage::Flux { .. } | Stage::Resync { next: Next::Mechanics } => {
@@ -497,25 +527,70 @@ impl<T: Scalar> Commissioning<T> {
                         Ok(Command::Pulse(request))
                     }
                     SequenceStep::Done(d) => {
-                        if d.angle().is_none() {
+                        // Without saliency the pulse test's angle means nothing: the rotor is aligned.
+                        let salient = d.short.saliency_ratio() >= T::of(MIN_SALIENCY);
+                        if salient && d.angle().is_none() {
                             return Err(CommissionFailure::AmbiguousPolarity { margin: d.polarity.margin });
                         }
                         self.identified = Some(Identified {
                             detection: d,
+                            aligned: None,
                             staircase: None,
                             dead_time: (T::zero(), T::zero()),
                             ld: (T::nan(), T::nan()),
                             lq: (T::nan(), T::nan()),
                             flux: None,
                         });
-                        self.stage = Stage::Resync { next: Next::Staircase };
+                        self.stage =
+                            Stage::Resync { next: if salient { Next::Staircase } else { Next::Align } };
                         Ok(Command::Resync)
                     }
                 }
             }
+            Stage::Resync { next: Next::Align } => {
+                let id = self.identified.ok_or(CommissionFailure::Mechanics)?;
+                let guess = self.resistance_guess(s.dc_voltage);
+                let (ld, lq) = self.first_inductances(&id.detection, s.dc_voltage, guess)?;
+                let psi_f = self.flux_guess(s.dc_voltage);
+                self.foc = Some(self.controller(guess, ld, lq, psi_f, None, s.dc_voltage)?);
+                let settings = AlignmentSettings::for_current_limit(n.max_current);
+                let motor = MotorParams::new(MotorSpec {
+                    pole_pairs: n.pole_pairs,
+                    rs: guess,
+                    ld,
+                    lq,
+                    psi_f,
+                    inertia: T::one(),
+                    friction: T::zero(),
+                    leakage: T::zero(),
+                })
+                .map_err(|e| CommissionFailure::Config(e.within("alignment")))?;
+                // The inertia is not known yet: the damping gain follows from the winding, half the
+                // gain at which the q loop would see its own inductive voltage through the alignment's
+                // 5 ms speed filter at full strength (as the staircase's damping).
+                let kd = T::of(0.5 * 5e-3) / lq * psi_f;
+                let a = Alignment::new(settings, &motor, n.sample_time, n.overcurrent())
+                    .map_err(|e| CommissionFailure::Config(e.within("alignment")))?
+                    .with_damping(kd);
+                self.stage = Stage::Align(a);
+                self.stage_step(s)
+            }
+            Stage::Align(mut a) => {
+                let foc = self.foc.as_mut().ok_or(CommissionFailure::Mechanics)?;
+                let out = a.step(foc, s.currents, s.dc_voltage).map_err(CommissionFailure::Fault)?;
+                self.stage = Stage::Align(a);
+                if let Some(out) = out {
+                    return Ok(command_of(&out));
+                }
+                let mut id = self.identified.ok_or(CommissionFailure::Mechanics)?;
+                id.aligned = a.report().copied();
+                self.identified = Some(id);
+                self.stage = Stage::Resync { next: Next::Staircase };
+                Ok(Command::Resync)
+            }
             Stage::Resync { next: Next::Staircase } => {
                 let id = self.identified.ok_or(CommissionFailure::Mechanics)?;
-                let angle = id.detection.angle().unwrap_or(id.detection.angle_mod_pi);
+                let angle = id.rotor_angle();
                 let guess = self.resistance_guess(s.dc_voltage);
                 let (ld, lq) = self.first_inductances(&id.detection, s.dc_voltage, guess)?;
                 self.foc = Some(self.controller(guess, ld, lq, T::of(1e-6), None, s.dc_voltage)?);
@@ -559,7 +634,7 @@ impl<T: Scalar> Commissioning<T> {
                     Some(id.dead_time.0),
                     s.dc_voltage,
                 )?);
-                self.stage = Stage::Spin { t: T::zero(), theta: id.detection.angle().unwrap_or(T::zero()) };
+                self.stage = Stage::Spin { t: T::zero(), theta: id.rotor_angle() };
                 self.stage_step(&Sample { dt: T::zero(), ..*s })
             }
             Stage::Spin { t, theta } => {
@@ -756,6 +831,7 @@ impl<T: Scalar> Commissioning<T> {
                 let mechanics = self.mechanics.estimate().ok_or(CommissionFailure::Mechanics)?;
                 self.report = Some(CommissionReport {
                     detection: id.detection,
+                    alignment: id.aligned,
                     staircase,
                     dead_time: id.dead_time,
                     ld: id.ld,
@@ -810,6 +886,12 @@ impl<T: Scalar> Commissioning<T> {
         }
     }
 
+    /// The magnet flux assumed before it is measured (Wb): a back-EMF at the speed limit as large as
+    /// the largest voltage the link gives, `Vdc/√3`. It only scales the alignment's speed estimate.
+    fn flux_guess(&self, dc_voltage: T) -> T {
+        dc_voltage / (T::of(3f64.sqrt()) * self.nameplate.max_speed())
+    }
+
     /// The resistance assumed before it is measured (Ω): a resistive limit of ten current limits.
     fn resistance_guess(&self, dc_voltage: T) -> T {
         T::of(2.0 / 3.0) * dc_voltage / (T::of(10.0) * self.nameplate.max_current)
@@ -835,7 +917,13 @@ impl<T: Scalar> Commissioning<T> {
             max_current: n.max_current,
             rated_current: T::of(0.35) * n.max_current,
         });
-        Ok(DetectorConfig { long_repeats: LONG_SETS, short_repeats: SHORT_SETS, ..config })
+        // The sequence decides on the saliency itself (`MIN_SALIENCY`): a rotor without it is aligned.
+        Ok(DetectorConfig {
+            long_repeats: LONG_SETS,
+            short_repeats: SHORT_SETS,
+            min_saliency: T::zero(),
+            ..config
+        })
     }
 
     fn first_inductances(
