@@ -20,17 +20,16 @@
 //! the same on hardware; the drive runs it as its align phase when
 //! [`DriveSettings::alignment`](crate::DriveSettings::alignment) is set.
 
-use foc_controller::seams::CurrentControlError;
-use foc_controller::{CurrentControl, CurrentInput, FocController, FocOutput, InputError};
+use foc_controller::{CurrentControl, FocController, FocOutput, InputError};
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::check;
 use pmsm_model::frames::{Abc, Dq};
 use pmsm_model::params::MotorParams;
 
+use crate::current_mode;
 use crate::fault::FaultReason;
 use crate::model::Scalar;
-use crate::protection::current_fault;
 
 /// How the alignment start runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -277,9 +276,6 @@ impl<T: Scalar> Alignment<T> {
         if self.is_complete() {
             return Ok(None);
         }
-        if let Some(reason) = current_fault(i_abc, self.overcurrent) {
-            return Err(reason);
-        }
         // The rotor's speed from the q voltage of the period that just ended (see the module docs),
         // filtered over about 5 ms.
         if let Some((v_q, i, turning)) = self.last {
@@ -297,15 +293,8 @@ impl<T: Scalar> Alignment<T> {
             }
             _ => T::zero(),
         };
-        let input = CurrentInput {
-            i_ab: i_abc.to_alpha_beta(),
-            theta,
-            omega: T::zero(),
-            i_dq_ref: Dq::new(amplitude, damping),
-            dc_voltage,
-            v_injection: Default::default(),
-        };
-        let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
+        let i_dq_ref = Dq::new(amplitude, damping);
+        let out = current_mode::step(foc, i_abc, dc_voltage, self.overcurrent, theta, i_dq_ref)?.out;
         self.last = out.v_dq.map(|v| (v.q, out.i_dq, turning));
         self.k += 1;
         self.total += 1;

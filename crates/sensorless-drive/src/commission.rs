@@ -26,16 +26,15 @@
 //! [`DriveSettings::commission`](crate::DriveSettings::commission) is set, and hands the result to its
 //! estimator ([`Estimator::set_motor`](crate::Estimator::set_motor)).
 
-use foc_controller::seams::CurrentControlError;
-use foc_controller::{CurrentControl, CurrentInput, FocController, FocOutput, InputError};
+use foc_controller::{CurrentControl, FocController, FocOutput, InputError};
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::check;
-use pmsm_model::frames::{Abc, Dq, Rotation};
+use pmsm_model::frames::{Abc, Dq};
 
+use crate::current_mode;
 use crate::fault::FaultReason;
 use crate::model::Scalar;
-use crate::protection::current_fault;
 
 pub mod flux;
 pub mod lsq;
@@ -233,9 +232,6 @@ impl<T: Scalar> ResistanceMeasurement<T> {
         if self.is_complete() {
             return Ok(None);
         }
-        if let Some(reason) = current_fault(i_abc, self.overcurrent) {
-            return Err(reason);
-        }
         let level_len = self.settle + self.average;
         let level = self.k / level_len;
         let i_d_ref = match level {
@@ -243,22 +239,17 @@ impl<T: Scalar> ResistanceMeasurement<T> {
             1 => self.current,
             _ => T::zero(),
         };
-        let applied_before = foc.current_controller().applied_voltage();
-        let input = CurrentInput {
-            i_ab: i_abc.to_alpha_beta(),
-            theta: self.angle,
-            omega: T::zero(),
-            i_dq_ref: Dq::new(i_d_ref, T::zero()),
+        let held = current_mode::step(
+            foc,
+            i_abc,
             dc_voltage,
-            v_injection: Default::default(),
-        };
-        let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
+            self.overcurrent,
+            self.angle,
+            Dq::new(i_d_ref, T::zero()),
+        )?;
+        let out = held.out;
         if level < 2 && self.k % level_len >= self.settle {
-            let v_d = match (out.v_dq, applied_before) {
-                (Some(v), _) => v.d,
-                (None, Some(v)) => Rotation::new(self.angle).park(v).d,
-                (None, None) => T::nan(),
-            };
+            let v_d = held.v_dq.map_or(T::nan(), |v| v.d);
             let s = &mut self.sums[level];
             *s = (s.0 + v_d, s.1 + out.i_dq.d);
         }

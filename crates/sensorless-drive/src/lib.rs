@@ -47,6 +47,7 @@ pub mod adaptive;
 pub mod align;
 pub mod board;
 pub mod commission;
+mod current_mode;
 pub mod drive;
 mod error;
 pub mod estimator;

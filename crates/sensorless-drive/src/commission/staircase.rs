@@ -56,17 +56,16 @@
 //! error is not along the current but along its sextant's centre, so up to half of it (of
 //! `Ve` = 1.9 V on the built-in motor) lies along q, and braking that would drive the rotor instead.
 
-use foc_controller::seams::CurrentControlError;
-use foc_controller::{CurrentControl, CurrentInput, FocController, FocOutput, InputError};
+use foc_controller::{CurrentControl, FocController, FocOutput, InputError};
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::check;
-use pmsm_model::frames::{Abc, Dq, Rotation};
+use pmsm_model::frames::{Abc, Dq};
 
 use super::lsq::{Mean, Normal};
+use crate::current_mode;
 use crate::fault::FaultReason;
 use crate::model::Scalar;
-use crate::protection::current_fault;
 
 /// The levels as fractions of [`StaircaseSettings::current`], in the order they are held.
 pub const LEVELS: [f64; 8] = [0.4, -0.4, 0.6, -0.6, 0.8, -0.8, 1.0, -1.0];
@@ -323,28 +322,14 @@ impl<T: Scalar> StaircaseMeasurement<T> {
         if self.is_complete() {
             return Ok(None);
         }
-        if let Some(reason) = current_fault(i_abc, self.overcurrent) {
-            return Err(reason);
-        }
         let level = self.level;
         let i_d_ref = LEVELS.get(level).map_or(T::zero(), |f| T::of(*f) * self.current);
-        let applied_before = foc.current_controller().applied_voltage();
-        let input = CurrentInput {
-            i_ab: i_abc.to_alpha_beta(),
-            theta: self.angle,
-            omega: T::zero(),
-            i_dq_ref: Dq::new(i_d_ref, self.damping_current()),
-            dc_voltage,
-            v_injection: Default::default(),
-        };
-        let out = foc.step_current(input).map_err(|e| FaultReason::Controller(e.kind()))?;
+        let i_dq_ref = Dq::new(i_d_ref, self.damping_current());
+        let held = current_mode::step(foc, i_abc, dc_voltage, self.overcurrent, self.angle, i_dq_ref)?;
+        let out = held.out;
         self.last = out.v_dq.map(|v| (v.q, out.i_dq.q));
         if level < LEVELS.len() && self.k >= self.settle {
-            let v_d = match (out.v_dq, applied_before) {
-                (Some(v), _) => v.d,
-                (None, Some(v)) => Rotation::new(self.angle).park(v).d,
-                (None, None) => T::nan(),
-            };
+            let v_d = held.v_dq.map_or(T::nan(), |v| v.d);
             self.voltage[level].push(v_d);
             self.measured[level].push(out.i_dq.d);
             if self.k - self.settle < self.average[level] / 2 {
