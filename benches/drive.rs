@@ -11,6 +11,7 @@
 //!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
 //! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs` and `ψf` as states) through the estimator
 //!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
+//! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM. Target:
 //!   ≤ 250 ns (f64).
@@ -33,9 +34,10 @@ use nalgebra::SVector;
 use pmsm_model::frames::AlphaBeta;
 use pmsm_model::params::MotorParams;
 use sensorless_drive::adaptive::{AdaptiveEstimator, AdaptiveSettings};
+use sensorless_drive::load::{LoadSettings, LoadTorqueModel};
 use sensorless_drive::{
-    Discretisation, Drive, DriveSettings, EkfTuning, Estimator, EstimatorInput, MotorModel, PhaseKind,
-    PmsmModel, Sample, Scalar, Seed,
+    Discretisation, Drive, DriveSettings, EkfEstimator, EkfTuning, Estimator, EstimatorInput, MotorModel,
+    PhaseKind, PmsmModel, Sample, Scalar, Seed,
 };
 use sensorless_sim::{Record, Scenario, SimConfig, run};
 
@@ -89,18 +91,16 @@ impl<T: Scalar> Replay<T> {
     }
 }
 
-/// The adaptive estimator (6 states, `Rs` and `ψf` learned) through the estimator seam, on the same
-/// recording: one update plus one prediction per step, its gating and bounds included.
-struct AdaptiveReplay {
+/// An estimator with more states than the 4-state EKF, through the estimator seam, on the same
+/// recording: one update plus one prediction per step, its own gating and bounds included. The
+/// adaptive estimator (6 states, `Rs` and `ψf` learned) and the 5-state EKF with the load torque.
+struct EstimatorReplay<E> {
     inputs: Vec<EstimatorInput<f64>>,
-    estimator: AdaptiveEstimator<f64>,
+    estimator: E,
 }
 
-impl AdaptiveReplay {
-    fn new(records: &[Record]) -> Self {
-        let s = DriveSettings::<f64>::chbeb2009();
-        let mut estimator =
-            AdaptiveEstimator::new(&s.motor, s.ekf, AdaptiveSettings::chbeb2009()).expect("valid estimator");
+impl<E: Estimator<f64> + Clone> EstimatorReplay<E> {
+    fn new(records: &[Record], mut estimator: E) -> Self {
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
         estimator
@@ -127,9 +127,14 @@ impl AdaptiveReplay {
             }
             let _ = black_box(e.update(&self.inputs[i]));
         }
-        black_box(e.parameters());
+        black_box(e.estimate());
     }
 }
+
+type AdaptiveReplay = EstimatorReplay<AdaptiveEstimator<f64>>;
+type LoadReplay = EstimatorReplay<EkfEstimator<f64, LoadTorqueModel<f64>, 5>>;
+/// The estimators with more states than the 4-state EKF.
+type MoreStates = (AdaptiveReplay, LoadReplay);
 
 struct ControlReplay<T: Scalar> {
     samples: Vec<Sample<T>>,
@@ -214,7 +219,7 @@ type Case<'a> = (String, Box<dyn Fn(u64) + 'a>, Option<f64>);
 type EkfReplays = Vec<(&'static str, Replay<f64>, Replay<f32>)>;
 
 /// The recorded inputs, ready to replay in every row.
-fn setup() -> (EkfReplays, AdaptiveReplay, (ControlReplay<f64>, ControlReplay<f32>)) {
+fn setup() -> (EkfReplays, MoreStates, (ControlReplay<f64>, ControlReplay<f32>)) {
     let rec = recording();
     let ekf = [
         ("exact", Discretisation::Exact),
@@ -224,12 +229,19 @@ fn setup() -> (EkfReplays, AdaptiveReplay, (ControlReplay<f64>, ControlReplay<f3
     .into_iter()
     .map(|(name, d)| (name, Replay::new(&rec, d), Replay::new(&rec, d)))
     .collect();
-    (ekf, AdaptiveReplay::new(&rec), (ControlReplay::new(&rec), ControlReplay::new(&rec)))
+    let s = DriveSettings::<f64>::chbeb2009();
+    let adaptive =
+        AdaptiveEstimator::new(&s.motor, s.ekf, AdaptiveSettings::chbeb2009()).expect("valid estimator");
+    let load =
+        LoadTorqueModel::new(&s.motor, &s.ekf, LoadSettings::for_rated_torque(3.3)).expect("valid model");
+    let load = EkfEstimator::new(load, s.ekf).expect("valid estimator");
+    let more = (EstimatorReplay::new(&rec, adaptive), EstimatorReplay::new(&rec, load));
+    (ekf, more, (ControlReplay::new(&rec), ControlReplay::new(&rec)))
 }
 
 fn cases<'a>(
     ekf: &'a EkfReplays,
-    adaptive: &'a AdaptiveReplay,
+    more: &'a MoreStates,
     control: &'a (ControlReplay<f64>, ControlReplay<f32>),
 ) -> Vec<Case<'a>> {
     let mut rows: Vec<Case<'a>> = Vec::new();
@@ -240,15 +252,16 @@ fn cases<'a>(
     for (name, _, r32) in ekf {
         rows.push((format!("ekf_step/f32/{name}"), Box::new(|n| r32.run(n)), None));
     }
-    rows.push(("adaptive_step/f64".into(), Box::new(|n| adaptive.run(n)), Some(250.0)));
+    rows.push(("adaptive_step/f64".into(), Box::new(|n| more.0.run(n)), Some(250.0)));
+    rows.push(("load_step/f64".into(), Box::new(|n| more.1.run(n)), None));
     rows.push(("control_step/f64".into(), Box::new(|n| control.0.run(n)), Some(250.0)));
     rows.push(("control_step/f32".into(), Box::new(|n| control.1.run(n)), None));
     rows
 }
 
 fn benches(c: &mut Criterion) {
-    let (ekf, adaptive, control) = setup();
-    let rows = cases(&ekf, &adaptive, &control);
+    let (ekf, more, control) = setup();
+    let rows = cases(&ekf, &more, &control);
     let mut g = c.benchmark_group("drive");
     for (name, run, _) in &rows {
         g.bench_function(name, |b| b.iter_custom(|n| time(n, run)));
@@ -278,8 +291,8 @@ fn counted(run: &dyn Fn(u64)) {
 
 fn main() {
     if let Ok(filter) = std::env::var("DRIVE_BENCH_COUNT") {
-        let (ekf, adaptive, control) = setup();
-        for (name, run, _) in cases(&ekf, &adaptive, &control).iter().filter(|r| r.0.contains(&filter)) {
+        let (ekf, more, control) = setup();
+        for (name, run, _) in cases(&ekf, &more, &control).iter().filter(|r| r.0.contains(&filter)) {
             counted(run);
             println!("counted {COUNT_STEPS} steps of drive/{name}");
         }

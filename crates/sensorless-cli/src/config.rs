@@ -17,6 +17,7 @@ use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABL
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
 use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_drive::load::LoadSettings;
 use sensorless_drive::model::Discretisation;
 use sensorless_drive::{AlignmentSettings, CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
 use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
@@ -360,6 +361,7 @@ pub(crate) struct EkfSection {
     pub(crate) p0_speed: Option<f64>,
     pub(crate) min_seed_sigma_deg: Option<f64>,
     pub(crate) adaptive: Option<bool>,
+    pub(crate) load_torque: Option<bool>,
     pub(crate) d_axis_flux: Option<bool>,
 }
 
@@ -826,6 +828,10 @@ impl Config {
             AdaptiveSettings::fitted(&drive.motor, self.motor.max_speed_rpm, self.motor.max_phase_current)
                 .resampled(TABLE_III.sampling_period, self.control.sampling_period)
         });
+        drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
+            LoadSettings::for_rated_torque(self.motor.rated_torque)
+                .resampled(TABLE_III.sampling_period, self.control.sampling_period)
+        });
         if self.ekf.d_axis_flux.unwrap_or(false) {
             drive = drive.with_d_axis_flux().map_err(|e| self.rejected(e))?;
         }
@@ -966,6 +972,7 @@ impl Config {
                 // The file's degrees as written, so that reading the output back gives the same radians.
                 min_seed_sigma_deg: Some(e.min_seed_sigma_deg.unwrap_or(t.min_seed_sigma.to_degrees())),
                 adaptive: Some(drive.adaptive.is_some()),
+                load_torque: Some(drive.load_torque.is_some()),
                 d_axis_flux: Some(drive.ekf.d_axis_flux.is_some()),
             },
             scenario: ScenarioSection {

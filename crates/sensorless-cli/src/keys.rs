@@ -198,6 +198,11 @@ pub(crate) const KEYS: &[Key] = &[
         "the 6-state EKF that also learns Rs (at low speed) and ψf (at speed) instead of the 4-state one",
     ),
     typed(
+        "ekf.load_torque",
+        "true or false",
+        "the 5-state EKF with the load torque as a state (the speed follows the equation of motion on motor.inertia) instead of the 4-state one; not with ekf.adaptive",
+    ),
+    typed(
         "ekf.d_axis_flux",
         "true or false",
         "the EKF follows the d-axis flux curve of [plant] (saturating) instead of the constant L_d: needed in deep field weakening",
@@ -453,6 +458,11 @@ pub(crate) const INTERNAL: &[Internal] = &[
     to("ekf.p0_speed", "ekf.p0_speed"),
     to("ekf.min_seed_sigma", "ekf.min_seed_sigma_deg"),
     to("ekf.discretisation.substeps", "ekf.rk4_substeps"),
+    // The load-torque model's settings follow from motor.rated_torque; both estimators at once is the
+    // one mistake a file can make.
+    via("load_torque", "ekf.load_torque", &["ekf.adaptive", "motor.rated_torque"]),
+    via("load_torque.q_load", "ekf.load_torque", &["motor.rated_torque"]),
+    via("load_torque.p0_load", "ekf.load_torque", &["motor.rated_torque"]),
     // The filter refusing its noise matrices names no field.
     via("ekf", "ekf", EKF),
     to("monitor.nis_limit", "protection.nis_limit"),

@@ -53,6 +53,7 @@ mod error;
 pub mod estimator;
 pub mod fault;
 pub mod injection;
+pub mod load;
 pub mod model;
 pub mod protection;
 pub mod settings;

@@ -19,6 +19,7 @@ use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, PulseFit, Saliency};
 use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_drive::load::LoadSettings;
 use sensorless_drive::{
     AlignmentSettings, CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings,
     MonitorConfig, RestartPolicy, SensorSettings,
@@ -172,6 +173,9 @@ pub struct SimConfig {
     /// The estimator that also learns `Rs` and `ψf` (`sensorless_drive::adaptive`) in place of the
     /// 4-state EKF (`None`, the default).
     pub adaptive: Option<AdaptiveSettings<f64>>,
+    /// The 5-state EKF with the load torque as a state (`sensorless_drive::load`) in place of the
+    /// 4-state one (`None`, the default); not together with [`adaptive`](Self::adaptive).
+    pub load_torque: Option<LoadSettings<f64>>,
     /// How many times a fault may restart the detection (0: a fault ends the run's control).
     pub max_restarts: u32,
     /// Time spent in the fault state, at zero voltage, before a restart (s).
@@ -227,6 +231,7 @@ impl SimConfig {
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
             adaptive: None,
+            load_torque: None,
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
             identified: None,
@@ -306,6 +311,7 @@ impl SimConfig {
         self.foc = retuned(&old, &self.drive_motor(), i.dc_voltage(), sample_time)?;
         self.ekf = self.ekf.resampled(old.sample_time, sample_time);
         self.adaptive = self.adaptive.map(|a| a.resampled(old.sample_time, sample_time));
+        self.load_torque = self.load_torque.map(|l| l.resampled(old.sample_time, sample_time));
         Ok(self)
     }
 
@@ -424,6 +430,12 @@ impl SimConfig {
             && !(band.is_finite() && band > 0.0)
         {
             return Err(ConfigError::new("dead_time_compensation", band, "finite and > 0 A"));
+        }
+        if let Some(load) = self.load_torque {
+            if self.adaptive.is_some() {
+                return Err(ConfigError::new("load_torque", 1.0, "not together with adaptive"));
+            }
+            load.validate().map_err(|e| ConfigError::from(e).within("load_torque"))?;
         }
         Ok(())
     }

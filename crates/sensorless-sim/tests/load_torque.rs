@@ -1,0 +1,93 @@
+//! The 5-state EKF with the load torque as a state (`sensorless_drive::load`, `SimConfig::load_torque`)
+//! against the 4-state one, on the same drive, plant and noise (switching inverter, saturating plant,
+//! 20 mA rms, 12-bit ADC), the EKF at every speed:
+//! the angle and speed errors over a rated load step at 1000 rpm, speed steps to 4000 rpm under load,
+//! and a reversal through zero. Run with `-- --nocapture` for the figures.
+
+mod common;
+
+use common::parallel_map;
+use foc_controller::FocController;
+use pmsm_model::params::{MotorParams, MotorSpec};
+use sensorless_drive::load::{LoadSettings, LoadTorqueModel};
+use sensorless_drive::{Drive, EkfEstimator, PhaseKind};
+use sensorless_sim::{Mismatch, Record, Scenario, SimConfig, Summary, Trace, run, run_drive};
+
+/// `sc` on the drive of `cfg` with the 5-state EKF, its model told the inertia times `inertia`.
+fn with_load_state(cfg: &SimConfig, sc: &Scenario, inertia: f64) -> Trace {
+    let settings = cfg.drive_settings(&sc.mismatch).unwrap();
+    let spec = settings.motor.spec();
+    let told = MotorParams::new(MotorSpec { inertia: inertia * spec.inertia, ..spec }).unwrap();
+    let model = LoadTorqueModel::new(&told, &settings.ekf, LoadSettings::for_rated_torque(3.3)).unwrap();
+    let estimator = EkfEstimator::new(model, settings.ekf).unwrap();
+    let foc = FocController::new(settings.foc).unwrap();
+    run_drive(cfg, sc, Drive::with_parts(settings, estimator, foc).unwrap()).unwrap()
+}
+
+/// Worst |angle error| (° electrical) and rms speed-estimate error (rpm) in the closed loop from `t0`.
+fn transient(records: &[Record], t0: f64) -> (f64, f64) {
+    let run: Vec<&Record> = records.iter().filter(|r| r.t >= t0 && r.phase == PhaseKind::Run).collect();
+    let worst = run.iter().map(|r| r.angle_error.abs().to_degrees()).fold(0.0, f64::max);
+    let ms = run.iter().map(|r| (r.speed_hat_rpm - r.speed_rpm).powi(2)).sum::<f64>() / run.len() as f64;
+    (worst, ms.sqrt())
+}
+
+fn bound(s: &Summary) -> f64 {
+    s.angle_error_mean_deg.map_or(f64::NAN, |m| m.abs() + 2.0 * s.angle_error_std_deg.unwrap())
+}
+
+#[test]
+fn the_load_state_follows_load_steps_and_speed_steps() {
+    let cfg = SimConfig::ekf_alone();
+    let cases: Vec<(&str, Scenario, f64)> = vec![
+        ("rated load step at 1000 rpm", Scenario::load_step(), 0.3),
+        ("1000 → 4000 rpm, then rated load", Scenario::steps(), 0.3),
+        ("reversal ±1000 rpm under viscous load", Scenario::reversal(), 0.3),
+        ("0 → 1000 rpm ramp under viscous load", Scenario::mismatch(Mismatch::NONE), 0.05),
+    ];
+    let five = SimConfig { load_torque: Some(LoadSettings::for_rated_torque(3.3)), ..cfg.clone() };
+    let runs = parallel_map(&cases, |(_, sc, _)| (run(&cfg, sc).unwrap(), run(&five, sc).unwrap()));
+    for ((name, _, t0), (four, five)) in cases.iter().zip(&runs) {
+        let (w4, s4) = transient(&four.records, *t0);
+        let (w5, s5) = transient(&five.records, *t0);
+        println!(
+            "{name}: 4-state worst {w4:.2}°, speed error {s4:.2} rpm rms, steady {:.3}°, {} faults; \
+             5-state worst {w5:.2}°, speed error {s5:.2} rpm rms, steady {:.3}°, {} faults",
+            bound(&four.summary),
+            four.summary.faults.len(),
+            bound(&five.summary),
+            five.summary.faults.len(),
+        );
+        assert!(four.summary.faults.is_empty() && five.summary.faults.is_empty(), "{name}");
+        // With the right parameters the steady accuracy is no worse (within the seed's scatter).
+        assert!(bound(&five.summary) < bound(&four.summary) + 0.05, "{name}");
+        assert!(w5 < 2.0, "{name}: {w5}°");
+    }
+    // Where the speed changes, the speed estimate follows it: the speed steps and the reversal.
+    for k in [1, 2] {
+        let (_, s4) = transient(&runs[k].0.records, cases[k].2);
+        let (_, s5) = transient(&runs[k].1.records, cases[k].2);
+        assert!(s5 < 0.5 * s4, "{}: {s5} against {s4} rpm", cases[k].0);
+    }
+}
+
+/// The inertia told 30 % off: part of each acceleration reads as load, and the load state takes it
+/// back; the speed steps still run without fault, the steady error unchanged.
+#[test]
+fn a_wrong_inertia_costs_the_transients_only() {
+    let cfg = SimConfig::ekf_alone();
+    let sc = Scenario::steps();
+    let factors = [0.7, 1.0, 1.3];
+    let runs = parallel_map(&factors, |&f| with_load_state(&cfg, &sc, f));
+    for (f, t) in factors.iter().zip(&runs) {
+        let (worst, speed) = transient(&t.records, 0.3);
+        println!(
+            "J ×{f}: worst {worst:.2}°, speed error {speed:.2} rpm rms, steady {:.3}°, {} faults",
+            bound(&t.summary),
+            t.summary.faults.len()
+        );
+        assert!(t.summary.faults.is_empty());
+        assert!(worst < 2.0, "J ×{f}: {worst}°");
+        assert!(bound(&t.summary) < bound(&runs[1].summary) + 0.05, "J ×{f}");
+    }
+}
