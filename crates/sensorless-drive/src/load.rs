@@ -112,7 +112,7 @@ impl<T: Scalar> LoadTorqueModel<T> {
     /// ```
     ///
     /// # Errors
-    /// `settings.*`, or what [`PmsmModel::tuned`] refuses.
+    /// `settings.*` (within `load`), or the electrical model's refusal of `tuning`'s discretisation.
     pub fn new(
         motor: &MotorParams<T>,
         tuning: &EkfTuning<T>,
