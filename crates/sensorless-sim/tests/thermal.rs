@@ -109,16 +109,23 @@ fn tracking(t: &Trace) -> Tracking {
     }
 }
 
+/// One figure of a run.
+type Figure = fn(&Tracking) -> f64;
+
+/// Seeds of the default estimator's Monte Carlo.
+const SEEDS: u64 = 20;
+
 #[test]
 fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
+    use sensorless_sim::sweep::Statistics;
     let sc = Scenario::thermal();
-    let runs =
-        [(Estimator::Default, 1), (Estimator::Default, 2), (Estimator::Slow, 1), (Estimator::FourState, 1)];
+    let mut runs: Vec<(Estimator, u64)> = (1..=SEEDS).map(|seed| (Estimator::Default, seed)).collect();
+    runs.extend([(Estimator::Slow, 1), (Estimator::FourState, 1)]);
     let started = std::time::Instant::now();
     let traces = parallel_map_on(2, &runs, |&(e, seed)| run(&drive(e, seed), &sc).unwrap());
     println!("{} runs of 60 s in {:.1} s", runs.len(), started.elapsed().as_secs_f64());
-    for (&(e, seed), t) in runs.iter().zip(&traces).take(3) {
-        let k = tracking(t);
+    let tracked: Vec<Tracking> = traces.iter().map(tracking).collect();
+    for (&(e, seed), k) in runs.iter().zip(&tracked).skip(SEEDS as usize - 1).take(2) {
         let (worst, mean, sd) = k.angle;
         println!(
             "{e:?} (seed {seed}): Rs worst {:.2} % (low-speed periods from 0.5 s in; {:.2} % at their ends), ψf worst \
@@ -126,21 +133,31 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
              mean {mean:+.3}°, sd {sd:.3}°; {} faults",
             k.rs, k.rs_ends, k.psi_f, k.psi_f_all, k.faults
         );
-        if e == Estimator::Default {
-            let (low, high) = periods(0.5);
-            for (c, (&(a, b), &(p, q))) in low.iter().zip(&high).enumerate() {
-                let rs = worst_relative(within(t, &[(a, b)]), |r| r.rs_hat, |r| r.rs);
-                let psi = worst_relative(within(t, &[(p, q)]), |r| r.psi_f_hat, |r| r.psi_f);
-                println!("  cycle {c}: Rs {rs:.2} % over {a}-{b} s, ψf {psi:.2} % over {p}-{q} s");
-            }
-            assert_eq!(k.faults, 0, "seed {seed}");
-            assert!(k.rs <= 3.0, "seed {seed}: Rs {} %", k.rs);
-            assert!(k.psi_f <= 2.0, "seed {seed}: ψf {} %", k.psi_f);
-            assert!(worst <= 1.0, "seed {seed}: angle {worst}°");
-        }
     }
+    // The default over its seeds: each figure is a run's worst, and the statistics are over the runs.
+    let default = &tracked[..SEEDS as usize];
+    let of = |f: fn(&Tracking) -> f64| Statistics::of(&default.iter().map(f).collect::<Vec<_>>()).unwrap();
+    let figures: [(&str, Figure, f64); 5] = [
+        ("Rs at 800 rpm (%)", |k| k.rs, 3.0),
+        ("Rs at the periods' ends (%)", |k| k.rs_ends, 3.0),
+        ("ψf at 3000 rpm (%)", |k| k.psi_f, 2.0),
+        ("ψf over 1-60 s (%)", |k| k.psi_f_all, f64::INFINITY),
+        ("angle over 1-60 s (°)", |k| k.angle.0, 1.0),
+    ];
+    println!("Default over {SEEDS} seeds: mean / worst / p95 of each run's worst");
+    for (name, f, bound) in figures {
+        let st = of(f);
+        println!("  {name}: {:.2} / {:.2} / {:.2}", st.mean, st.worst, st.p95);
+        assert!(st.worst <= bound, "{name}: {st:?}");
+    }
+    let (means, sds) = (of(|k| k.angle.1), of(|k| k.angle.2));
+    println!(
+        "  angle mean: worst {:+.3}°; angle sd: mean {:.3}°, worst {:.3}°",
+        means.worst, sds.mean, sds.worst
+    );
+    assert_eq!(default.iter().map(|k| k.faults).sum::<usize>(), 0);
     // The counter-case: the 4-state EKF keeps the nameplate Rs and ψf while the motor drifts.
-    let fixed = &traces[3];
+    let fixed = &traces[SEEDS as usize + 1];
     let fs = &fixed.summary;
     let t0 = fs.run_start.unwrap();
     let first_fault = fs.faults.first().map(|f| f.t - t0);
