@@ -824,9 +824,14 @@ impl Config {
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
         drive.dead_time_compensation = (c.dead_time_band > 0.0).then_some(c.dead_time_band);
         drive.injection = injection;
-        drive.adaptive = self.ekf.adaptive.unwrap_or(false).then(|| {
-            AdaptiveSettings::fitted(&drive.motor, self.motor.max_speed_rpm, self.motor.max_phase_current)
-                .resampled(TABLE_III.sampling_period, self.control.sampling_period)
+        drive.adaptive = self.ekf.adaptive.unwrap_or(self.ekf.load_torque != Some(true)).then(|| {
+            AdaptiveSettings::fitted(
+                &drive.motor,
+                self.motor.max_speed_rpm,
+                self.motor.max_phase_current,
+                self.motor.rated_torque,
+            )
+            .resampled(TABLE_III.sampling_period, self.control.sampling_period)
         });
         drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
             LoadSettings::for_rated_torque(self.motor.rated_torque)

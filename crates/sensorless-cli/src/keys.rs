@@ -195,12 +195,12 @@ pub(crate) const KEYS: &[Key] = &[
     typed(
         "ekf.adaptive",
         "true or false",
-        "the 6-state EKF that also learns Rs (at low speed) and ψf (at speed) instead of the 4-state one",
+        "the 7-state EKF that also learns Rs (at low speed), ψf (at speed) and the load torque (the speed on the equation of motion, motor.inertia); default true, or false with ekf.load_torque = true; false: the 4-state EKF",
     ),
     typed(
         "ekf.load_torque",
         "true or false",
-        "the 5-state EKF with the load torque as a state (the speed follows the equation of motion on motor.inertia) instead of the 4-state one; not with ekf.adaptive",
+        "the 5-state EKF with the load torque as a state (the speed follows the equation of motion on motor.inertia) instead of the 4-state one; sets ekf.adaptive to false unless it is given (true: refused)",
     ),
     typed(
         "ekf.d_axis_flux",
@@ -463,6 +463,9 @@ pub(crate) const INTERNAL: &[Internal] = &[
     via("load_torque", "ekf.load_torque", &["ekf.adaptive", "motor.rated_torque"]),
     via("load_torque.q_load", "ekf.load_torque", &["motor.rated_torque"]),
     via("load_torque.p0_load", "ekf.load_torque", &["motor.rated_torque"]),
+    // So do the adaptive estimator's load state's (the default estimator's).
+    via("adaptive.load.q_load", "motor.rated_torque", &["ekf.adaptive"]),
+    via("adaptive.load.p0_load", "motor.rated_torque", &["ekf.adaptive"]),
     // The filter refusing its noise matrices names no field.
     via("ekf", "ekf", EKF),
     to("monitor.nis_limit", "protection.nis_limit"),

@@ -164,9 +164,14 @@ fn seeds_give_one_json_document_whose_statistics_are_the_csv_rows() {
 #[test]
 fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
     let dir = scratch("montecarlo-grid");
+    // On the 4-state EKF, which does not learn the resistance.
+    let config = dir.join("four_state.toml");
+    std::fs::write(&config, "[ekf]\nadaptive = false\n").unwrap();
     let run = |name: &str, threads: &str| {
         let out = dir.join(name);
         let o = sensorless(&[
+            "--config",
+            config.to_str().unwrap(),
             "montecarlo",
             "--seeds",
             "2",
@@ -184,7 +189,8 @@ fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
         (out, o)
     };
     let (out, o) = run("a", "2");
-    // An estimator's Rs 50 % high faults the drive: the outputs are written, the exit code says so.
+    // An estimator's Rs 50 % high faults the 4-state drive: the outputs are written, the exit code says
+    // so.
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let s = json(&o);
     assert_eq!(s["grid"]["kind"], "mismatch");
@@ -226,7 +232,7 @@ fn an_inductance_grid_scales_ld_and_lq_and_keeps_the_configured_rs_and_psi_f() {
         "--ld",
         "0.9,1.1",
         "--lq",
-        "1.0,1.1",
+        "1.0,1.05",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -234,15 +240,15 @@ fn an_inductance_grid_scales_ld_and_lq_and_keeps_the_configured_rs_and_psi_f() {
     let s = json(&o);
     assert_eq!(s["grid"]["kind"], "inductance");
     assert_eq!(s["grid"]["ld"], serde_json::json!([0.9, 1.1]));
-    assert_eq!(s["grid"]["lq"], serde_json::json!([1.0, 1.1]));
+    assert_eq!(s["grid"]["lq"], serde_json::json!([1.0, 1.05]));
     assert!(s["grid"]["rs"].is_null(), "{}", s["grid"]);
     assert_eq!(check_statistics(&out, &s), 4);
     let at: Vec<[f64; 4]> =
         s["cells"].as_array().unwrap().iter().map(|c| FACTORS.map(|f| c[f].as_f64().unwrap())).collect();
     let rs = 1.1;
-    assert_eq!(at, [[rs, 1.0, 0.9, 1.0], [rs, 1.0, 0.9, 1.1], [rs, 1.0, 1.1, 1.0], [rs, 1.0, 1.1, 1.1]]);
-    // Lq is the parameter the angle is most sensitive to: a cell with it 10 % high is worse than its
-    // neighbour with it right, for either Ld.
+    assert_eq!(at, [[rs, 1.0, 0.9, 1.0], [rs, 1.0, 0.9, 1.05], [rs, 1.0, 1.1, 1.0], [rs, 1.0, 1.1, 1.05]]);
+    // Lq is the parameter the angle is most sensitive to: a cell with it 5 % high is worse than its
+    // neighbour with it right, for either Ld (with it 10 % high and Ld 10 % low the drive faults).
     let steady = |k: usize| s["cells"][k]["angle_error_mean_deg"]["mean"].as_f64().unwrap().abs();
     assert!(steady(1) > steady(0) && steady(3) > steady(2), "{}", s["cells"]);
     assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("true Lq"));

@@ -1,6 +1,7 @@
-//! An EKF that estimates the stator resistance and the magnet flux alongside the currents, the speed
-//! and the angle: six states `[iα, iβ, ω, θ, Rs, ψf]`, the two parameters random walks, each let move
-//! only where the measurements can tell it from the other.
+//! An EKF that estimates the stator resistance, the magnet flux and the load torque alongside the
+//! currents, the speed and the angle: seven states `[iα, iβ, ω, θ, TL, Rs, ψf]`, the speed on the
+//! rotor's equation of motion (as [`crate::load`]'s 5-state model), the load and the two parameters
+//! random walks, each parameter let move only where the measurements can tell it from the other.
 //!
 //! **What is observable where.** In steady state the q-axis voltage is `vq = Rs iq + ω (Ld id + ψf)`:
 //! one equation for two unknowns, so `Rs` and `ψf` cannot both be estimated at one operating point. The
@@ -9,11 +10,20 @@
 //! [`AdaptiveSettings::min_current`], and `ψf` above that speed; the other is held (its process noise
 //! zero, so it stays where it is, with no transient at the switch). Each absorbs what the other's error
 //! does to the q-axis voltage at the operating point: the model's voltages, and with them the angle,
-//! are right where the drive runs, even when the two values are not both the motor's.
+//! are right where the drive runs, even when the two values are not both the motor's. The load torque
+//! is seen through the speed's change against the torque the currents make, wherever the speed is.
+//!
+//! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
+//! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
+//! lag for their own error: braking a rotor that coasts at −1000 rpm through zero at the current limit,
+//! `Rs` read 10 % high and `ψf` 4 % within 10 ms, and the angle then slipped by 24° (a fault with 1 µs
+//! of dead time). With the acceleration predicted from the currents, the same start stays within 3°.
+//! It needs `J` (a wrong one reads part of an acceleration as load; a steady load is right whatever
+//! `J`), which commissioning identifies.
 //!
 //! [`AdaptiveEstimator`] implements the drive's [`Estimator`] seam; [`Drive::with_parts`] takes it in
 //! place of the 4-state [`EkfEstimator`](crate::EkfEstimator). The parameters it has learned survive
-//! a reseed (a restart after a fault keeps them).
+//! a reseed (a restart after a fault keeps them); the load starts again from zero.
 //!
 //! [`Drive::with_parts`]: crate::Drive::with_parts
 
@@ -26,7 +36,14 @@ use pmsm_model::params::MotorParams;
 
 use crate::DriveError;
 use crate::estimator::{self, EkfEstimatorError, Estimate, Estimator, EstimatorInput, Seed};
-use crate::model::{EkfTuning, PmsmModel, Scalar, advanced};
+use crate::load::{LoadSettings, Mechanics};
+use crate::model::{EkfTuning, PmsmModel, Scalar};
+
+/// The state's size and the indices of the load torque and the two parameters.
+const N: usize = 7;
+const TL: usize = 4;
+const RS: usize = 5;
+const PSI_F: usize = 6;
 
 /// How the parameters adapt (variances per sample, speeds electrical).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,29 +62,35 @@ pub struct AdaptiveSettings<T> {
     pub min_current: T,
     /// The range the estimates are kept in, as factors of the nameplate values: `(low, high)`.
     pub bounds: (T, T),
+    /// The load torque's and the speed's noises ([`LoadSettings`]).
+    pub load: LoadSettings<T>,
 }
 
 impl<T: Scalar> AdaptiveSettings<T> {
-    /// Settings for a motor of nameplate `motor`, maximum speed `max_speed_rpm` and current limit
-    /// `max_current` (A), sampled at 500 µs: `Rs` known to ±35 %, `ψf` to ±16 % (one standard
-    /// deviation); random walks of 0.36 % of `Rs` and 0.065 % of `ψf` per sample, which let `Rs` settle
-    /// in some 0.1 s and `ψf` in about 0.25 s (fast enough for a magnet that loses 10 % in a minute,
+    /// Settings for a motor of nameplate `motor`, maximum speed `max_speed_rpm`, current limit
+    /// `max_current` (A) and rated torque `rated_torque` (N m), sampled at 500 µs: `Rs` known to ±35 %,
+    /// `ψf` to ±16 % (one standard deviation); random walks of 0.18 % of `Rs` and 0.065 % of `ψf` per
+    /// sample, which let `Rs` settle in some 0.2 s and `ψf` in about 0.25 s (fast enough for a magnet that loses 10 % in a minute,
     /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
     /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
     /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
-    /// within ×0.5…×2.
-    pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T) -> Self {
+    /// within ×0.5…×2; the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
+    /// σ) what it was on the 4-state mechanics: its noise is the angle's at low speed, and with twice the
+    /// walk the steady error at 250 rpm was 0.59° on average against 0.46° for the 4-state EKF told the
+    /// right values.
+    pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T, rated_torque: T) -> Self {
         let (rs, psi) = (motor.rs(), motor.psi_f());
         let sq = |v: T| v * v;
         let omega_max = max_speed_rpm * T::of(core::f64::consts::PI / 30.0) * motor.np();
         Self {
-            q_rs: sq(T::of(0.005 / 1.4) * rs),
+            q_rs: sq(T::of(0.0025 / 1.4) * rs),
             q_psi_f: sq(T::of(4e-5 / 0.061_466_666_666_666_67) * psi),
             p0_rs: sq(T::of(0.5 / 1.4) * rs),
             p0_psi_f: sq(T::of(0.01 / 0.061_466_666_666_666_67) * psi),
             split_speed: T::of(0.3) * omega_max,
             min_current: max_current / T::of(15.0),
             bounds: (T::of(0.5), T::of(2.0)),
+            load: LoadSettings::for_rated_torque(rated_torque),
         }
     }
 
@@ -87,13 +110,37 @@ impl<T: Scalar> AdaptiveSettings<T> {
         let r = to / from;
         self.q_rs *= r;
         self.q_psi_f *= r;
+        self.load = self.load.resampled(from, to);
         self
     }
 
-    /// [`AdaptiveSettings::fitted`] to the built-in motor (4000 rpm, 15 A): `Rs` within 0.5 Ω, `ψf`
-    /// within 10 mWb, the split at 628 rad/s, `Rs` held below 1 A.
+    /// These settings, fitted to the nameplate `from`, for the nameplate `to`: the variances of `Rs`
+    /// and `ψf` scaled with the squares of the values (the speeds, the current and the load's noises
+    /// are not the winding's and stay).
+    ///
+    /// ```
+    /// use pmsm_model::params::{MotorParams, MotorSpec};
+    /// use sensorless_drive::adaptive::AdaptiveSettings;
+    /// let m = MotorParams::<f64>::chbeb2009();
+    /// let hot = MotorParams::new(MotorSpec { rs: 2.0 * m.rs(), ..m.spec() }).unwrap();
+    /// let s = AdaptiveSettings::<f64>::chbeb2009().refitted(&m, &hot);
+    /// assert!((s.p0_rs - 4.0 * AdaptiveSettings::<f64>::chbeb2009().p0_rs).abs() < 1e-12);
+    /// ```
+    #[must_use]
+    pub fn refitted(mut self, from: &MotorParams<T>, to: &MotorParams<T>) -> Self {
+        let sq = |v: T| v * v;
+        let (r, f) = (sq(to.rs() / from.rs()), sq(to.psi_f() / from.psi_f()));
+        self.q_rs *= r;
+        self.p0_rs *= r;
+        self.q_psi_f *= f;
+        self.p0_psi_f *= f;
+        self
+    }
+
+    /// [`AdaptiveSettings::fitted`] to the built-in motor (4000 rpm, 15 A, 3.3 N m): `Rs` within
+    /// 0.5 Ω, `ψf` within 10 mWb, the split at 628 rad/s, `Rs` held below 1 A.
     pub fn chbeb2009() -> Self {
-        Self::fitted(&MotorParams::chbeb2009(), T::of(4000.0), T::of(15.0))
+        Self::fitted(&MotorParams::chbeb2009(), T::of(4000.0), T::of(15.0), T::of(3.3))
     }
 
     /// Checks every setting; the error names the field.
@@ -116,91 +163,121 @@ impl<T: Scalar> AdaptiveSettings<T> {
         if !(hi >= T::one() && Float::is_finite(hi)) {
             return Err(FieldError::new("bounds.high", hi.to_f64(), "finite and >= 1"));
         }
-        Ok(())
+        self.load.validate().map_err(|e| e.within("load"))
     }
 }
 
-/// The six-state model: the drive's 4-state model with `Rs` and `ψf` taken from the state.
+/// The seven-state model: the drive's 4-state electrical map with `Rs` and `ψf` taken from the state,
+/// and the speed on the equation of motion with the state's load torque and magnet flux.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdaptiveModel<T: Copy> {
     nominal: PmsmModel<T>,
+    mechanics: Mechanics<T>,
 }
 
 impl<T: Scalar> AdaptiveModel<T> {
+    fn of(motor: &MotorParams<T>, tuning: &EkfTuning<T>) -> Result<Self, FieldError> {
+        Ok(Self { nominal: PmsmModel::tuned(motor, tuning)?, mechanics: Mechanics::of(motor) })
+    }
+
     /// The 4-state model at the state's `Rs` and `ψf`. On the d-axis flux curve
     /// (`EkfTuning::d_axis_flux`) the state's `ψf` is the magnet's, and the curve's tangent adds the
     /// iron's share at the estimated d current: the learned magnet moves the curve, and the curve
     /// gives the incremental `Ld` the field weakening needs.
     #[inline]
-    fn at(&self, x: &SVector<T, 6>) -> PmsmModel<T> {
-        self.nominal.with_resistance_and_flux(x[4], x[5] + self.nominal.d_axis_offset())
+    fn at(&self, x: &SVector<T, N>) -> PmsmModel<T> {
+        self.nominal.with_resistance_and_flux(x[RS], x[PSI_F] + self.nominal.d_axis_offset())
     }
 
     /// Takes the d-axis curve's tangent at the d current of `x` (nothing without a curve).
     #[inline]
-    fn schedule(&mut self, x: &SVector<T, 6>) {
-        self.nominal.follow_d_axis(&head(x));
+    fn schedule(&mut self, x: &SVector<T, N>) {
+        self.nominal.follow_d_axis(&SVector::<T, 4>::new(x[0], x[1], x[2], x[3]));
+    }
+
+    /// One sample: the electrical map at the state's speed (with the derivatives of the currents with
+    /// respect to `Rs` and `ψf`), then the speed and the angle advanced by the acceleration at the
+    /// start, as [`crate::load`]'s model does.
+    #[inline]
+    fn step(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> (SVector<T, N>, SMatrix<T, N, N>) {
+        let head = [x[0], x[1], x[2], x[3]];
+        let (y, f, p) = self.at(x).propagate_with_parameters(head, [u[0], u[1]], dt);
+        let (a, da) = self.mechanics.acceleration(head, x[TL], x[PSI_F]);
+        let half = T::of(0.5) * dt * dt;
+        let jac = SMatrix::<T, N, N>::from_fn(|r, c| {
+            let electrical = if r < 4 && c < 4 {
+                f[r][c]
+            } else if r < 2 && c >= RS {
+                p[r][c - RS]
+            } else if r == c {
+                T::one()
+            } else {
+                T::zero()
+            };
+            // The acceleration's derivatives, by column: iα, iβ, ω, θ, TL, (Rs: none), ψf.
+            let d = if c <= TL {
+                da[c]
+            } else if c == PSI_F {
+                da[5]
+            } else {
+                T::zero()
+            };
+            match r {
+                2 => electrical + dt * d,
+                3 => electrical + half * d,
+                _ => electrical,
+            }
+        });
+        let (omega, theta) = Mechanics::advance(x[2], y[3], a, dt);
+        (SVector::<T, N>::from([y[0], y[1], omega, theta, x[TL], x[RS], x[PSI_F]]), jac)
     }
 }
 
-fn head<T: Scalar>(x: &SVector<T, 6>) -> SVector<T, 4> {
-    SVector::<T, 4>::new(x[0], x[1], x[2], x[3])
-}
-
-impl<T: Scalar> ProcessModel<T, 6, 2> for AdaptiveModel<T> {
-    /// The 4-state model's structure, with `Rs` and `ψf` random walks (identity rows) that reach only
-    /// the currents.
-    const PROCESS_PATTERN: Pattern<6, 6> = Pattern::from_rows([
-        [Any, Any, Any, Any, Any, Any],
-        [Any, Any, Any, Any, Any, Any],
-        [Zero, Zero, One, Zero, Zero, Zero],
-        [Zero, Zero, Any, One, Zero, Zero],
-        [Zero, Zero, Zero, Zero, One, Zero],
-        [Zero, Zero, Zero, Zero, Zero, One],
+impl<T: Scalar> ProcessModel<T, N, 2> for AdaptiveModel<T> {
+    /// The 4-state map's structure, the equation of motion's row for the speed and the angle (the load
+    /// and `ψf` through the torque; `Rs` not at all), and random walks (identity rows) for the load and
+    /// the parameters.
+    const PROCESS_PATTERN: Pattern<N, N> = Pattern::from_rows([
+        [Any, Any, Any, Any, Zero, Any, Any],
+        [Any, Any, Any, Any, Zero, Any, Any],
+        [Any, Any, Any, Any, Any, Zero, Any],
+        [Any, Any, Any, Any, Any, Zero, Any],
+        [Zero, Zero, Zero, Zero, One, Zero, Zero],
+        [Zero, Zero, Zero, Zero, Zero, One, Zero],
+        [Zero, Zero, Zero, Zero, Zero, Zero, One],
     ]);
 
-    fn predict(&self, x: &SVector<T, 6>, u: &SVector<T, 2>, dt: T) -> SVector<T, 6> {
-        let y = self.at(x).predict(&head(x), u, dt);
-        SVector::<T, 6>::new(y[0], y[1], y[2], y[3], x[4], x[5])
+    fn predict(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> SVector<T, N> {
+        self.step(x, u, dt).0
     }
 
-    fn process_jacobian(&self, x: &SVector<T, 6>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, 6, 6> {
-        self.predict_with_jacobian(x, u, dt).1
+    fn process_jacobian(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, N, N> {
+        self.step(x, u, dt).1
     }
 
     /// The 4-state block is the model's exact Jacobian, and so are the columns of `Rs` and `ψf` for
     /// [`Discretisation::Exact`](crate::Discretisation::Exact) (central differences for the others):
-    /// see `PmsmModel::propagate_with_parameters`.
+    /// see `PmsmModel::propagate_with_parameters`. The equation of motion's entries are exact.
     #[inline]
     fn predict_with_jacobian(
         &self,
-        x: &SVector<T, 6>,
+        x: &SVector<T, N>,
         u: &SVector<T, 2>,
         dt: T,
-    ) -> (SVector<T, 6>, SMatrix<T, 6, 6>) {
-        let (y, f, p) = self.at(x).propagate_with_parameters([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt);
-        let jac = SMatrix::<T, 6, 6>::from_fn(|r, c| match (r, c) {
-            (0..4, 0..4) => f[r][c],
-            (0..2, 4..6) => p[r][c - 4],
-            _ if r == c => T::one(),
-            _ => T::zero(),
-        });
-        (SVector::<T, 6>::new(y[0], y[1], y[2], advanced(y[3]), x[4], x[5]), jac)
+    ) -> (SVector<T, N>, SMatrix<T, N, N>) {
+        self.step(x, u, dt)
     }
 }
 
-impl<T: Scalar> MeasurementModel<T, 6, 2> for AdaptiveModel<T> {
-    const MEASUREMENT_PATTERN: Pattern<2, 6> = Pattern::selection(0);
+impl<T: Scalar> MeasurementModel<T, N, 2> for AdaptiveModel<T> {
+    const MEASUREMENT_PATTERN: Pattern<2, N> = Pattern::selection(0);
 
-    fn measure(&self, x: &SVector<T, 6>) -> SVector<T, 2> {
+    fn measure(&self, x: &SVector<T, N>) -> SVector<T, 2> {
         SVector::<T, 2>::new(x[0], x[1])
     }
 
-    fn measurement_jacobian(&self, _x: &SVector<T, 6>) -> SMatrix<T, 2, 6> {
-        let mut h = SMatrix::<T, 2, 6>::zeros();
-        h[(0, 0)] = T::one();
-        h[(1, 1)] = T::one();
-        h
+    fn measurement_jacobian(&self, _x: &SVector<T, N>) -> SMatrix<T, 2, N> {
+        SMatrix::<T, 2, N>::from_fn(|r, c| if r == c { T::one() } else { T::zero() })
     }
 }
 
@@ -211,7 +288,7 @@ struct Gate {
     psi_f: bool,
 }
 
-/// The sensorless estimator with online `Rs` and `ψf` (see the module documentation).
+/// The sensorless estimator with online `Rs`, `ψf` and load torque (see the module documentation).
 ///
 /// ```
 /// use sensorless_drive::adaptive::{AdaptiveEstimator, AdaptiveSettings};
@@ -228,7 +305,7 @@ pub struct AdaptiveEstimator<T: Scalar> {
     tuning: EkfTuning<T>,
     settings: AdaptiveSettings<T>,
     nominal: (T, T),
-    filter: Ekf<T, 6, 2>,
+    filter: Ekf<T, N, 2>,
     gate: Gate,
     nis: Option<T>,
     /// Samples rejected by the innovation gate since the last accepted one.
@@ -247,10 +324,10 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     ) -> Result<Self, DriveError> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
         settings.validate().map_err(|e| e.within("adaptive"))?;
-        let nominal = PmsmModel::tuned(motor, &tuning).map_err(|e| e.within("ekf"))?;
-        let model = AdaptiveModel { nominal };
+        let model = AdaptiveModel::of(motor, &tuning).map_err(|e| e.within("ekf"))?;
         let gate = Gate { rs: false, psi_f: false };
-        let x0 = SVector::<T, 6>::new(T::zero(), T::zero(), T::zero(), T::zero(), motor.rs(), motor.psi_f());
+        let zero = T::zero();
+        let x0 = SVector::<T, N>::from([zero, zero, zero, zero, zero, motor.rs(), motor.psi_f()]);
         let nominal = (motor.rs(), motor.psi_f());
         let p0 = Self::covariance(
             &tuning,
@@ -267,7 +344,13 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     /// The estimates `(Rs, ψf)` now.
     pub fn parameters(&self) -> (T, T) {
         let x = self.filter.state();
-        (x[4], x[5])
+        (x[RS], x[PSI_F])
+    }
+
+    /// The estimated load torque (N m): what the equation of motion needs besides the currents' torque
+    /// and the friction.
+    pub fn load_torque(&self) -> T {
+        self.filter.state()[TL]
     }
 
     /// Whether `Rs` and `ψf` adapt at this sample: `(rs, psi_f)`.
@@ -276,42 +359,44 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     }
 
     /// The filter.
-    pub fn filter(&self) -> &Ekf<T, 6, 2> {
+    pub fn filter(&self) -> &Ekf<T, N, 2> {
         &self.filter
     }
 
-    fn process_noise(t: &EkfTuning<T>, s: &AdaptiveSettings<T>, g: Gate) -> SMatrix<T, 6, 6> {
+    fn process_noise(t: &EkfTuning<T>, s: &AdaptiveSettings<T>, g: Gate) -> SMatrix<T, N, N> {
         let on = |yes: bool, q: T| if yes { q } else { T::zero() };
-        SMatrix::from_diagonal(&SVector::<T, 6>::new(
+        SMatrix::from_diagonal(&SVector::<T, N>::from([
             t.q_current,
             t.q_current,
-            t.q_speed,
+            s.load.q_speed,
             t.q_angle,
+            s.load.q_load,
             on(g.rs, s.q_rs),
             on(g.psi_f, s.q_psi_f),
-        ))
+        ]))
     }
 
     fn covariance(
         t: &EkfTuning<T>,
-        _s: &AdaptiveSettings<T>,
+        s: &AdaptiveSettings<T>,
         sigma: T,
         speed_sigma: Option<T>,
         parameters: (T, T),
-    ) -> SMatrix<T, 6, 6> {
+    ) -> SMatrix<T, N, N> {
         let p_speed = speed_sigma.map_or(t.p0_speed, |s| s * s);
-        SMatrix::from_diagonal(&SVector::<T, 6>::new(
+        SMatrix::from_diagonal(&SVector::<T, N>::from([
             t.p0_current,
             t.p0_current,
             p_speed,
             sigma * sigma,
+            s.load.p0_load,
             parameters.0,
             parameters.1,
-        ))
+        ]))
     }
 
     /// The gate at state `x`, with ±10 % of hysteresis around the split speed.
-    fn gate_at(&self, x: &SVector<T, 6>) -> Gate {
+    fn gate_at(&self, x: &SVector<T, N>) -> Gate {
         let s = &self.settings;
         let w = Float::abs(x[2]);
         let band = T::of(0.1) * s.split_speed;
@@ -328,11 +413,11 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let (lo, hi) = self.settings.bounds;
         let x = *self.filter.state();
         let clamp = |v: T, n: T| Float::min(Float::max(v, lo * n), hi * n);
-        let (rs, psi) = (clamp(x[4], self.nominal.0), clamp(x[5], self.nominal.1));
-        if rs != x[4] || psi != x[5] {
+        let (rs, psi) = (clamp(x[RS], self.nominal.0), clamp(x[PSI_F], self.nominal.1));
+        if rs != x[RS] || psi != x[PSI_F] {
             let mut y = x;
-            y[4] = rs;
-            y[5] = psi;
+            y[RS] = rs;
+            y[PSI_F] = psi;
             let p = *self.filter.covariance();
             self.filter.reset(y, p)?;
         }
@@ -343,15 +428,16 @@ impl<T: Scalar> AdaptiveEstimator<T> {
 impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
     type Error = EkfEstimatorError;
 
-    /// Seeds the currents, speed and angle as [`EkfEstimator`](crate::EkfEstimator) does; the parameter
-    /// estimates and their variances are kept.
+    /// Seeds the currents, speed and angle as [`EkfEstimator`](crate::EkfEstimator) does, and the load
+    /// at zero with its initial variance; the parameter estimates and their variances are kept.
     fn seed(&mut self, seed: Seed<T>) -> Result<(), Self::Error> {
         let sigma = estimator::seed_sigma(seed.sigma, self.tuning.min_seed_sigma);
         let (rs, psi) = self.parameters();
         let p = self.filter.covariance();
-        let kept = (p[(4, 4)], p[(5, 5)]);
+        let kept = (p[(RS, RS)], p[(PSI_F, PSI_F)]);
         let angle = pmsm_model::frames::wrap_2pi(seed.angle);
-        let x0 = SVector::<T, 6>::new(T::zero(), T::zero(), seed.omega, angle, rs, psi);
+        let zero = T::zero();
+        let x0 = SVector::<T, N>::from([zero, zero, seed.omega, angle, zero, rs, psi]);
         let settings = &self.settings;
         let p0 = |t: &EkfTuning<T>| Self::covariance(t, settings, sigma, seed.speed_sigma, kept);
         estimator::reset_to_seed(&mut self.filter, &self.model, x0, &self.tuning, p0, seed.currents)?;
@@ -380,16 +466,17 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         Estimate { theta: x[3], omega: x[2], nis: self.nis }
     }
 
-    /// A commissioned motor: its `Rs` and `ψf` become the nameplate the estimates start from again.
+    /// A commissioned motor: its `Rs` and `ψf` become the nameplate the estimates start from again, and
+    /// its `J` and `B` the equation of motion's.
     fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), Self::Error> {
-        let nominal =
-            PmsmModel::tuned(motor, &self.tuning).map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
+        let model = AdaptiveModel::of(motor, &self.tuning)
+            .map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
         let mut x = *self.filter.state();
-        x[4] = motor.rs();
-        x[5] = motor.psi_f();
+        x[RS] = motor.rs();
+        x[PSI_F] = motor.psi_f();
         let p = *self.filter.covariance();
         self.filter.reset(x, p)?;
-        self.model = AdaptiveModel { nominal };
+        self.model = model;
         self.nominal = (motor.rs(), motor.psi_f());
         Ok(())
     }
@@ -405,19 +492,21 @@ mod tests {
     use super::*;
 
     fn model(d: crate::Discretisation) -> AdaptiveModel<f64> {
-        AdaptiveModel { nominal: PmsmModel::new(&MotorParams::chbeb2009(), d).unwrap() }
+        let motor = MotorParams::chbeb2009();
+        AdaptiveModel { nominal: PmsmModel::new(&motor, d).unwrap(), mechanics: Mechanics::of(&motor) }
     }
 
     /// The Jacobian as the filter reads it (through the declared structure) against the `ekf` crate's
-    /// central differences of the 6-state map, from standstill to 4000 rpm, for every discretisation.
+    /// central differences of the 7-state map, from standstill to 4000 rpm, with and without load, for
+    /// every discretisation.
     #[test]
     fn the_jacobian_is_the_derivative_of_the_map() {
         use crate::Discretisation::{Exact, ForwardEuler, Rk4};
         for d in [Exact, Rk4 { substeps: 2 }, ForwardEuler] {
             let m = model(d);
             for (w, theta) in [(0.0, 0.3), (523.6, 2.0), (-1047.0, 6.1), (2094.4, 4.0), (-2094.4, 1.0)] {
-                for (rs, psi_f) in [(1.7, 0.058), (0.8, 0.12), (2.8, 0.031)] {
-                    let x = SVector::<f64, 6>::new(-1.0, 6.0, w, theta, rs, psi_f);
+                for (tl, rs, psi_f) in [(0.0, 1.7, 0.058), (3.3, 0.8, 0.12), (-2.0, 2.8, 0.031)] {
+                    let x = SVector::<f64, N>::from([-1.0, 6.0, w, theta, tl, rs, psi_f]);
                     let u = SVector::<f64, 2>::new(40.0, -120.0);
                     let c = ekf::check_process_jacobian(&m, &x, &u, 500e-6);
                     assert!(c.max_rel_error < 1e-7, "{d:?}, {w} rad/s, Rs {rs}, ψf {psi_f}: {c:?}");
@@ -432,28 +521,28 @@ mod tests {
     #[test]
     fn the_filter_follows_its_central_difference_twin() {
         struct Twin(AdaptiveModel<f64>);
-        impl ProcessModel<f64, 6, 2> for Twin {
-            fn predict(&self, x: &SVector<f64, 6>, u: &SVector<f64, 2>, dt: f64) -> SVector<f64, 6> {
+        impl ProcessModel<f64, N, 2> for Twin {
+            fn predict(&self, x: &SVector<f64, N>, u: &SVector<f64, 2>, dt: f64) -> SVector<f64, N> {
                 self.0.predict(x, u, dt)
             }
         }
-        impl MeasurementModel<f64, 6, 2> for Twin {
-            fn measure(&self, x: &SVector<f64, 6>) -> SVector<f64, 2> {
+        impl MeasurementModel<f64, N, 2> for Twin {
+            fn measure(&self, x: &SVector<f64, N>) -> SVector<f64, 2> {
                 self.0.measure(x)
             }
         }
         let p = MotorParams::<f64>::chbeb2009();
         let m = model(crate::Discretisation::Exact);
         let twin = Twin(m.clone());
-        let q =
-            SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::new(4e-4, 4e-4, 4.0, 1e-6, 1e-5, 1e-8));
-        let p0 =
-            SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::new(1e-2, 1e-2, 1.0, 1e-4, 0.25, 1e-4));
+        let diagonal = |d: [f64; N]| SMatrix::<f64, N, N>::from_diagonal(&SVector::<f64, N>::from(d));
+        let q = diagonal([4e-4, 4e-4, 0.4, 1e-6, 0.03, 1e-5, 1e-8]);
+        let p0 = diagonal([1e-2, 1e-2, 1.0, 1e-4, 10.0, 0.25, 1e-4]);
         let r = SMatrix::<f64, 2, 2>::from_diagonal_element(2.7e-4);
-        let x0 = SVector::<f64, 6>::new(0.0, 0.0, 1000.0, 0.5, p.rs(), p.psi_f());
+        let x0 = SVector::<f64, N>::from([0.0, 0.0, 1000.0, 0.5, 0.0, p.rs(), p.psi_f()]);
         let mut fast = Ekf::new(x0, p0, q, r).unwrap().with_pattern_check(false);
         let mut naive = fast;
-        let mut truth = SVector::<f64, 6>::new(0.0, 0.0, 1000.0, 0.5, 1.3 * p.rs(), 0.9 * p.psi_f());
+        // A motor whose parameters are off, driving a load of 1 N m (it slows down).
+        let mut truth = SVector::<f64, N>::from([0.0, 0.0, 1000.0, 0.5, 1.0, 1.3 * p.rs(), 0.9 * p.psi_f()]);
         let mut rng = pmsm_model::rng::SplitMix64::new(7);
         for k in 0..400 {
             let phase = 1000.0 * 500e-6 * f64::from(k) + 0.5 + 1.2;
@@ -465,7 +554,7 @@ mod tests {
             naive.step(&twin, &u, 500e-6, &twin, &z).unwrap();
         }
         let (x, y) = (fast.state(), naive.state());
-        for i in 0..6 {
+        for i in 0..N {
             assert!(
                 (x[i] - y[i]).abs() <= 1e-8 * x[i].abs().max(1.0),
                 "state {i}: {} against {}",
@@ -475,8 +564,10 @@ mod tests {
         }
         let (pf, pn) = (fast.covariance(), naive.covariance());
         assert!((pf - pn).amax() <= 1e-8 * pn.amax(), "{pf} against {pn}");
-        // The resistance was learnt (the motor's is 1.82 Ω): the filters did work.
-        assert!(x[4] > 1.05 * p.rs(), "Rs {}", x[4]);
+        // The resistance and the load were learnt (the motor's are 1.82 Ω and 1 N m): the filters did
+        // work.
+        assert!(x[RS] > 1.05 * p.rs(), "Rs {}", x[RS]);
+        assert!((x[TL] - 1.0).abs() < 0.5, "TL {}", x[TL]);
     }
 
     #[test]

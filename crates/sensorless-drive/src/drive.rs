@@ -841,7 +841,11 @@ where
         let estimate =
             self.estimator.update(&EstimatorInput { i_ab, v_ab, dt: s.dt }).map_err(estimator_fault)?;
         if let Some(reason) = estimate.nis.and_then(|nis| self.divergence.push(nis)) {
-            return Err(reason);
+            // An open phase makes the estimator diverge too, and may do so before the sensor monitor has
+            // seen its eighth of a period: with a phase quiet for half that (twice as long as a
+            // sinusoid stays below a tenth of its peak at a zero crossing), the open phase is the cause.
+            let open = self.sensors.quiet_for(T::of(0.0625), estimate.omega, s.dt);
+            return Err(open.map_or(reason, |phase| FaultReason::OpenPhase { phase }));
         }
         // Down through the band, and slow for a while (a reversal at full torque crosses zero too fast
         // for the estimator to drift, and too fast for the tracker to learn the load): the tracker takes

@@ -84,17 +84,73 @@ impl<T: Scalar> LoadSettings<T> {
     }
 }
 
+/// The rotor's equation of motion in the models' units (electrical speed, N m): what the 5-state model
+/// here and the adaptive estimator's model (`crate::adaptive`) add to the electrical map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Mechanics<T> {
+    /// `np / J` (electrical rad/s² per N m).
+    torque_gain: T,
+    /// `B / J` (1/s).
+    damping: T,
+    /// `1.5·np`.
+    k: T,
+    /// `Ld − Lq` (H).
+    saliency: T,
+}
+
+impl<T: Scalar> Mechanics<T> {
+    /// The mechanics of `motor` (its `J`, `B`, pole pairs and inductances).
+    pub(crate) fn of(motor: &MotorParams<T>) -> Self {
+        let np = motor.np();
+        Self {
+            torque_gain: np / motor.inertia(),
+            damping: motor.friction() / motor.inertia(),
+            k: T::of(1.5) * np,
+            saliency: motor.ld() - motor.lq(),
+        }
+    }
+
+    /// The acceleration (electrical rad/s²) at currents, speed and angle `x`, load torque `tl` and
+    /// magnet flux `psi_f`, and its derivatives with respect to `iα`, `iβ`, `ω`, `θ`, `TL` and `ψf`.
+    #[inline]
+    pub(crate) fn acceleration(&self, x: [T; 4], tl: T, psi_f: T) -> (T, [T; 6]) {
+        let (s, c) = Float::sin_cos(x[3]);
+        let (i_d, i_q) = (c * x[0] + s * x[1], c * x[1] - s * x[0]);
+        let (kf, kr) = (self.k * psi_f, self.k * self.saliency);
+        let te = kf * i_q + kr * i_d * i_q;
+        // ∂Te/∂id and ∂Te/∂iq, then through the rotation: ∂id/∂θ = iq, ∂iq/∂θ = −id.
+        let (dte_d, dte_q) = (kr * i_q, kf + kr * i_d);
+        let g = self.torque_gain;
+        let a = g * (te - tl) - self.damping * x[2];
+        let da = [
+            g * (dte_d * c - dte_q * s),
+            g * (dte_d * s + dte_q * c),
+            -self.damping,
+            g * (dte_d * i_q - dte_q * i_d),
+            -g,
+            g * self.k * i_q,
+        ];
+        (a, da)
+    }
+
+    /// The speed and angle at the end of a sample of `dt` that starts at speed `omega` with acceleration
+    /// `a`, from the angle `theta` the electrical map reached at constant speed: `ω + a·dt` and
+    /// `θ + ½·a·dt²`, the angle wrapped to `[0, 2π)`.
+    #[inline]
+    pub(crate) fn advance(omega: T, theta: T, a: T, dt: T) -> (T, T) {
+        let theta = theta + T::of(0.5) * dt * dt * a;
+        (omega + dt * a, if theta >= T::zero() { advanced(theta) } else { wrap_2pi(theta) })
+    }
+}
+
 /// The 5-state model (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadTorqueModel<T: Copy> {
     electrical: PmsmModel<T>,
     settings: LoadSettings<T>,
-    /// `np / J` (electrical rad/s² per N m).
-    torque_gain: T,
-    /// `B / J` (1/s).
-    damping: T,
-    /// `1.5·np·ψf` and `1.5·np·(Ld − Lq)`.
-    torque: (T, T),
+    mechanics: Mechanics<T>,
+    /// The motor's `ψf` (Wb), which the torque is computed with.
+    psi_f: T,
 }
 
 impl<T: Scalar> LoadTorqueModel<T> {
@@ -124,40 +180,12 @@ impl<T: Scalar> LoadTorqueModel<T> {
     }
 
     fn of(electrical: PmsmModel<T>, motor: &MotorParams<T>, settings: LoadSettings<T>) -> Self {
-        let np = motor.np();
-        let k = T::of(1.5) * np;
-        Self {
-            electrical,
-            settings,
-            torque_gain: np / motor.inertia(),
-            damping: motor.friction() / motor.inertia(),
-            torque: (k * motor.psi_f(), k * (motor.ld() - motor.lq())),
-        }
+        Self { electrical, settings, mechanics: Mechanics::of(motor), psi_f: motor.psi_f() }
     }
 
     /// The load noises.
     pub fn settings(&self) -> &LoadSettings<T> {
         &self.settings
-    }
-
-    /// The acceleration (electrical rad/s²) at state `x` and its derivatives with respect to each state.
-    fn acceleration(&self, x: &SVector<T, 5>) -> (T, [T; 5]) {
-        let (s, c) = Float::sin_cos(x[3]);
-        let (i_d, i_q) = (c * x[0] + s * x[1], c * x[1] - s * x[0]);
-        let (kf, kr) = self.torque;
-        let te = kf * i_q + kr * i_d * i_q;
-        // ∂Te/∂id and ∂Te/∂iq, then through the rotation: ∂id/∂θ = iq, ∂iq/∂θ = −id.
-        let (dte_d, dte_q) = (kr * i_q, kf + kr * i_d);
-        let g = self.torque_gain;
-        let a = g * (te - x[4]) - self.damping * x[2];
-        let da = [
-            g * (dte_d * c - dte_q * s),
-            g * (dte_d * s + dte_q * c),
-            -self.damping,
-            g * (dte_d * i_q - dte_q * i_d),
-            -g,
-        ];
-        (a, da)
     }
 
     fn step(
@@ -171,7 +199,7 @@ impl<T: Scalar> LoadTorqueModel<T> {
         let want = jac.is_some();
         let y =
             self.electrical.propagate([x[0], x[1], x[2], x[3]], [u[0], u[1]], dt, want.then_some(&mut j4));
-        let (a, da) = self.acceleration(x);
+        let (a, da) = self.mechanics.acceleration([x[0], x[1], x[2], x[3]], x[4], self.psi_f);
         let half = T::of(0.5) * dt * dt;
         if let Some(j) = jac {
             *j = SMatrix::zeros();
@@ -180,15 +208,14 @@ impl<T: Scalar> LoadTorqueModel<T> {
                     j[(r, c)] = j4[r][c];
                 }
             }
-            for (c, d) in da.iter().enumerate() {
+            for (c, d) in da.iter().take(5).enumerate() {
                 j[(2, c)] += dt * *d;
                 j[(3, c)] += half * *d;
             }
             j[(4, 4)] = T::one();
         }
-        let theta = y[3] + half * a;
-        let theta = if theta >= T::zero() { advanced(theta) } else { wrap_2pi(theta) };
-        SVector::<T, 5>::new(y[0], y[1], x[2] + dt * a, theta, x[4])
+        let (omega, theta) = Mechanics::advance(x[2], y[3], a, dt);
+        SVector::<T, 5>::new(y[0], y[1], omega, theta, x[4])
     }
 }
 
@@ -338,8 +365,8 @@ mod tests {
         let u = SVector::<f64, 2>::new(30.0, 10.0);
         let y4 = four.predict(&x4, &u, 500e-6);
         // The load that cancels the acceleration at this state.
-        let (a, _) = m.acceleration(&SVector::<f64, 5>::new(1.0, -2.0, 500.0, 1.0, 0.0));
-        let tl = a / m.torque_gain;
+        let (a, _) = m.mechanics.acceleration([1.0, -2.0, 500.0, 1.0], 0.0, m.psi_f);
+        let tl = a / m.mechanics.torque_gain;
         let y = m.predict(&SVector::<f64, 5>::new(1.0, -2.0, 500.0, 1.0, tl), &u, 500e-6);
         for k in 0..4 {
             assert!((y[k] - y4[k]).abs() < 1e-9, "state {k}: {} against {}", y[k], y4[k]);

@@ -274,6 +274,17 @@ impl<T: Scalar> SensorMonitor<T> {
         }
     }
 
+    /// The phase that has stayed near zero, while turning, for `fraction` of an electrical period at the
+    /// electrical speed `omega` (and for more than 2.5 samples of `dt`). The check for an open phase
+    /// asks an eighth.
+    pub(crate) fn quiet_for(&self, fraction: T, omega: T, dt: T) -> Option<u8> {
+        // `quiet > fraction·τ/|ω|`, multiplied out: most samples have no quiet channel, and none of them
+        // pays for the division.
+        let w = Float::max(Float::abs(omega), T::of(1e-3));
+        let quiet = |q: T| q > T::of(2.5) * dt && q * w > fraction * T::TAU();
+        (0..3).find(|&k| quiet(self.channels[k].quiet)).map(|k| k as u8)
+    }
+
     /// Checks one sample of finite currents `i_abc` against `limits`, with the estimated electrical speed
     /// `omega` and the time step `dt`.
     pub(crate) fn check(
@@ -318,12 +329,8 @@ impl<T: Scalar> SensorMonitor<T> {
                 value: i[k],
             });
         }
-        // Quiet for an eighth of an electrical period, `quiet > (τ/8)/|ω|`, multiplied out: most samples
-        // have no quiet channel, and none of them pays for the division.
-        let w = Float::max(Float::abs(omega), T::of(1e-3));
-        let open = |q: T| q > T::of(2.5) * dt && q * w > T::of(0.125) * T::TAU();
-        if let Some(k) = (0..3).find(|&k| open(c[k].quiet)) {
-            return Some(FaultReason::OpenPhase { phase: k as u8 });
+        if let Some(k) = self.quiet_for(T::of(0.125), omega, dt) {
+            return Some(FaultReason::OpenPhase { phase: k });
         }
         // What of the fundamental gets through the means: a change of the current's amplitude leaves a
         // transient of up to `A/(ω τ)` in the first stage, which the second only halves; at a low

@@ -170,11 +170,12 @@ pub struct SimConfig {
     pub catch: Option<CatchSettings<f64>>,
     /// Saliency tracking by injection at low speed (`None`: the EKF at every speed).
     pub injection: Option<InjectionSettings<f64>>,
-    /// The estimator that also learns `Rs` and `ψf` (`sensorless_drive::adaptive`) in place of the
-    /// 4-state EKF (`None`, the default).
+    /// The estimator that also learns `Rs`, `ψf` and the load torque (`sensorless_drive::adaptive`, the
+    /// default); `None`: the 4-state EKF (or the 5-state one of [`load_torque`](Self::load_torque)).
     pub adaptive: Option<AdaptiveSettings<f64>>,
     /// The 5-state EKF with the load torque as a state (`sensorless_drive::load`) in place of the
-    /// 4-state one (`None`, the default); not together with [`adaptive`](Self::adaptive).
+    /// 4-state one (`None`, the default); only without [`adaptive`](Self::adaptive), which has the load
+    /// state already.
     pub load_torque: Option<LoadSettings<f64>>,
     /// How many times a fault may restart the detection (0: a fault ends the run's control).
     pub max_restarts: u32,
@@ -230,7 +231,7 @@ impl SimConfig {
             seed: 1,
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
-            adaptive: None,
+            adaptive: Some(AdaptiveSettings::chbeb2009()),
             load_torque: None,
             max_restarts: 2,
             restart_delay: RestartPolicy::<f64>::chbeb2009().delay,
@@ -239,8 +240,9 @@ impl SimConfig {
         }
     }
 
-    /// [`chbeb2009`](Self::chbeb2009) without the saliency tracker: the paper's drive, the EKF at every
-    /// speed. The studies of the paper's figures and of the EKF's own limits run on it.
+    /// [`chbeb2009`](Self::chbeb2009) without the saliency tracker and with the paper's 4-state EKF (no
+    /// adaptation): the paper's drive, the EKF at every speed. The studies of the paper's figures and of
+    /// the EKF's own limits run on it.
     ///
     /// ```
     /// use sensorless_sim::SimConfig;
@@ -248,7 +250,7 @@ impl SimConfig {
     /// assert!(SimConfig::ekf_alone().injection.is_none());
     /// ```
     pub fn ekf_alone() -> Self {
-        Self { injection: None, ..Self::chbeb2009() }
+        Self { injection: None, adaptive: None, ..Self::chbeb2009() }
     }
 
     /// The control period `Ts` (s).
@@ -359,7 +361,8 @@ impl SimConfig {
     /// low-speed current, field weakening, advance and modulation limit kept); the pulse test refitted
     /// (`DetectorConfig::fitted`: its pulses and decay timeout) to the identified winding with the
     /// rated current `rated_torque / (1.5·np·ψf)`; the dead-time compensation given the identified dead
-    /// time. The current limit, the overcurrent trip and the filter's noise settings do not depend on
+    /// time; the adaptive estimator's variances refitted to the identified `Rs` and `ψf`
+    /// (`AdaptiveSettings::refitted`). The current limit, the overcurrent trip and the filter's noise settings do not depend on
     /// the motor's parameters (the limit and the trip are the user's, the noises the sensor's and the
     /// sample's) and are kept.
     ///
@@ -392,6 +395,7 @@ impl SimConfig {
             decay_timeout: fitted.decay_timeout,
             ..self.detector
         };
+        self.adaptive = self.adaptive.map(|a| a.refitted(&self.motor, &m));
         self.identified = Some(identified);
         Ok(self)
     }
@@ -433,7 +437,11 @@ impl SimConfig {
         }
         if let Some(load) = self.load_torque {
             if self.adaptive.is_some() {
-                return Err(ConfigError::new("load_torque", 1.0, "not together with adaptive"));
+                return Err(ConfigError::new(
+                    "load_torque",
+                    1.0,
+                    "not together with adaptive (its own load state: adaptive.load)",
+                ));
             }
             load.validate().map_err(|e| ConfigError::from(e).within("load_torque"))?;
         }

@@ -8,6 +8,7 @@ mod common;
 use common::parallel_map;
 use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, Machine, Tuning};
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec};
+use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::{AlignmentSettings, MonitorConfig, PhaseKind};
 use sensorless_sim::{DetectionMethod, Scenario, SimConfig, SimError, run};
 
@@ -50,6 +51,7 @@ fn spm(alignment: bool) -> SimConfig {
         ..built_in
     };
     cfg.alignment = alignment.then(|| AlignmentSettings::for_current_limit(MAX_CURRENT));
+    cfg.adaptive = Some(AdaptiveSettings::fitted(&cfg.motor, MAX_SPEED_RPM, MAX_CURRENT, RATED_TORQUE));
     cfg
 }
 

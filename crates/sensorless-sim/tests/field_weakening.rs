@@ -156,7 +156,7 @@ fn dc_link_sag_with_wrong_rs_and_psi_f_on_the_adaptive_estimator() {
     println!("dc sag, Rs ×1.3, ψf ×0.9, adaptive: steady {mean:.3}° ± {sd:.3}°");
     assert!((speed - 4000.0).abs() < 5.0, "{speed} rpm");
     assert!(angle < 1.0 && mean.abs() + 2.0 * sd <= 2.0, "{angle}°, {mean}° ± {sd}°");
-    let (t, sag) = sag_run(&drive(true), WRONG);
+    let (t, sag) = sag_run(&SimConfig { adaptive: None, ..drive(true) }, WRONG);
     let late: Vec<&Record> = between(&t.records, sag + 0.02, sag + 0.3).collect();
     let swing = late.iter().map(|r| r.i_d_ref).fold(f64::NEG_INFINITY, f64::max)
         - late.iter().map(|r| r.i_d_ref).fold(f64::INFINITY, f64::min);
@@ -166,10 +166,13 @@ fn dc_link_sag_with_wrong_rs_and_psi_f_on_the_adaptive_estimator() {
 /// The same runs with the constant `Ld` of the nameplate: the estimator reads the rise of the
 /// incremental inductance under the demagnetising current as a speed error, the speed loop answers with
 /// more field weakening, and the drive never settles after the sag; on the way to 8000 rpm it loses the
-/// rotor (the divergence monitor stops it).
+/// rotor (the divergence monitor stops it). On the 4-state EKF, whose model is nothing but the
+/// nameplate's (the adaptive estimator's learned magnet absorbs part of the error: after the sag its d
+/// reference swings over 2.8 A rather than 5).
 #[test]
 fn with_the_constant_ld_the_estimate_and_the_field_weakening_feed_each_other() {
-    let (t, sag) = dc_sag(false);
+    let four_state = SimConfig { adaptive: None, ..drive(false) };
+    let (t, sag) = sag_run(&four_state, Mismatch::NONE);
     let late: Vec<&Record> = between(&t.records, sag + 0.1, sag + 0.3).collect();
     let (lo, hi) = late
         .iter()
@@ -180,7 +183,7 @@ fn with_the_constant_ld_the_estimate_and_the_field_weakening_feed_each_other() {
     );
     assert!(hi - lo > 5.0 && speed_error > 30.0);
 
-    let t = run(&drive(false), &to_twice_base_speed(0.9)).unwrap();
+    let t = run(&four_state, &to_twice_base_speed(0.9)).unwrap();
     println!("constant Ld, 0 → 8000 rpm at 90 % of rated power: faults {:?}", t.summary.faults);
     assert!(!t.summary.faults.is_empty());
 }
