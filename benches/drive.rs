@@ -9,7 +9,7 @@
 //!   it (`exact`: the closed-form solution over the sample, the default, with its exact Jacobian), the
 //!   previous default (`rk4x2`: RK4 with 2 sub-steps, Jacobian of that map) and the forward-Euler
 //!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
-//! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs` and `ψf` as states) through the estimator
+//! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs`, `ψf` and the load torque as states) through the estimator
 //!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
 //! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
@@ -93,7 +93,8 @@ impl<T: Scalar> Replay<T> {
 
 /// An estimator with more states than the 4-state EKF, through the estimator seam, on the same
 /// recording: one update plus one prediction per step, its own gating and bounds included. The
-/// adaptive estimator (6 states, `Rs` and `ψf` learned) and the 5-state EKF with the load torque.
+/// adaptive estimator (7 states: the load torque, `Rs` and `ψf` learned) and the 5-state EKF with the
+/// load torque.
 struct EstimatorReplay<E> {
     inputs: Vec<EstimatorInput<f64>>,
     estimator: E,

@@ -204,30 +204,21 @@ impl<T: Scalar> AdaptiveModel<T> {
         let (y, f, p) = self.at(x).propagate_with_parameters(head, [u[0], u[1]], dt);
         let (a, da) = self.mechanics.acceleration(head, x[TL], x[PSI_F]);
         let half = T::of(0.5) * dt * dt;
-        let jac = SMatrix::<T, N, N>::from_fn(|r, c| {
-            let electrical = if r < 4 && c < 4 {
-                f[r][c]
-            } else if r < 2 && c >= RS {
-                p[r][c - RS]
-            } else if r == c {
-                T::one()
-            } else {
-                T::zero()
-            };
-            // The acceleration's derivatives, by column: iα, iβ, ω, θ, TL, (Rs: none), ψf.
-            let d = if c <= TL {
-                da[c]
-            } else if c == PSI_F {
-                da[5]
-            } else {
-                T::zero()
-            };
-            match r {
-                2 => electrical + dt * d,
-                3 => electrical + half * d,
-                _ => electrical,
+        let mut jac = SMatrix::<T, N, N>::identity();
+        for (r, row) in f.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                jac[(r, c)] = *v;
             }
-        });
+        }
+        for (r, row) in p.iter().enumerate() {
+            jac[(r, RS)] = row[0];
+            jac[(r, PSI_F)] = row[1];
+        }
+        // The acceleration's derivatives, by column: iα, iβ, ω, θ, TL and ψf (`Rs` does not enter).
+        for (c, d) in [0, 1, 2, 3, TL, PSI_F].into_iter().zip(da) {
+            jac[(2, c)] += dt * d;
+            jac[(3, c)] += half * d;
+        }
         let (omega, theta) = Mechanics::advance(x[2], y[3], a, dt);
         (SVector::<T, N>::from([y[0], y[1], omega, theta, x[TL], x[RS], x[PSI_F]]), jac)
     }

@@ -26,11 +26,11 @@
 use ekf::Entry::{Any, One, Zero};
 use ekf::{MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{SMatrix, SVector};
-use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::{non_negative, positive};
 use pmsm_model::frames::wrap_2pi;
 use pmsm_model::params::MotorParams;
+use pmsm_model::series::sin_cos;
 
 use crate::model::{EkfTuning, MotorModel, PmsmModel, Scalar, advanced};
 
@@ -114,7 +114,8 @@ impl<T: Scalar> Mechanics<T> {
     /// magnet flux `psi_f`, and its derivatives with respect to `iα`, `iβ`, `ω`, `θ`, `TL` and `ψf`.
     #[inline]
     pub(crate) fn acceleration(&self, x: [T; 4], tl: T, psi_f: T) -> (T, [T; 6]) {
-        let (s, c) = Float::sin_cos(x[3]);
+        // The series, not the library's call: a third of its cost, within an ulp or two.
+        let (s, c) = sin_cos(x[3]);
         let (i_d, i_q) = (c * x[0] + s * x[1], c * x[1] - s * x[0]);
         let (kf, kr) = (self.k * psi_f, self.k * self.saliency);
         let te = kf * i_q + kr * i_d * i_q;
