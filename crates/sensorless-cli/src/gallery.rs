@@ -55,9 +55,11 @@ fn what_to_see(p: Preset) -> &'static str {
              band, and the windowed NIS mean settles between its bounds once the start-up transient is over."
         }
         Preset::Fig6 => {
-            "Seeded 90° off, the estimate does not recover: the windowed NIS mean climbs through the \
-             divergence limit and the drive faults. After the restart the motion check looks at the rotor \
-             again (close-up), and the second start converges at once."
+            "Seeded 90° off at standstill, the estimate recovers within 20 ms: the equation of motion ties \
+             the speed to the torque of the misplaced current, so the rotor's acceleration is seen. (The \
+             paper's 4-state EKF, `[ekf] adaptive = false`, does not recover: its windowed NIS mean climbs \
+             through the divergence limit and the drive faults, and the restart's motion check finds the \
+             rotor.)"
         }
         Preset::Standstill => {
             "A start from 57° against a load that grows with speed: the detection and the start-up are \
@@ -83,9 +85,11 @@ fn what_to_see(p: Preset) -> &'static str {
              with it."
         }
         Preset::Mismatch => {
-            "With the EKF's magnet flux 10 % high the estimated speed holds the reference while the true \
-             speed runs above it, the angle error settles at a bias of a few degrees, and the NIS mean sits \
-             far above its consistent bounds but below the divergence limit: the drive keeps running."
+            "With the EKF's magnet flux 10 % high, at 1000 rpm (below the split speed, where the adaptive \
+             estimator learns Rs and holds the magnet) the resistance takes up what the magnet's error does \
+             to the q voltage: the angle's bias is a few tenths of a degree and the speed is held. (On the \
+             4-state EKF the bias is a few degrees, the true speed runs above the reference and the NIS \
+             mean sits far above its consistent bounds.)"
         }
         Preset::LowSpeed => {
             "At 100 rpm under rated torque the back-EMF is small: the angle error is noisier than at \

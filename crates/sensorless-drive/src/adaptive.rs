@@ -301,6 +301,8 @@ pub struct AdaptiveEstimator<T: Scalar> {
     nis: Option<T>,
     /// Samples rejected by the innovation gate since the last accepted one.
     rejected: u16,
+    /// `Rs`, `ψf` and their variances at the last seed: what a fault takes the estimates back to.
+    at_seed: [T; 4],
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -329,7 +331,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         );
         let filter =
             Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
-        Ok(Self { model, tuning, settings, nominal, filter, gate, nis: None, rejected: 0 })
+        let at_seed = [motor.rs(), motor.psi_f(), settings.p0_rs, settings.p0_psi_f];
+        Ok(Self { model, tuning, settings, nominal, filter, gate, nis: None, rejected: 0, at_seed })
     }
 
     /// The estimates `(Rs, ψf)` now.
@@ -433,6 +436,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         let p0 = |t: &EkfTuning<T>| Self::covariance(t, settings, sigma, seed.speed_sigma, kept);
         estimator::reset_to_seed(&mut self.filter, &self.model, x0, &self.tuning, p0, seed.currents)?;
         self.nis = None;
+        self.at_seed = [rs, psi, kept.0, kept.1];
         Ok(())
     }
 
@@ -469,12 +473,35 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.filter.reset(x, p)?;
         self.model = model;
         self.nominal = (motor.rs(), motor.psi_f());
+        self.at_seed[0] = motor.rs();
+        self.at_seed[1] = motor.psi_f();
         Ok(())
     }
 
     /// The estimates `(Rs, ψf)`, as [`AdaptiveEstimator::parameters`].
     fn learned_parameters(&self) -> Option<(T, T)> {
         Some(self.parameters())
+    }
+
+    /// Takes `Rs` and `ψf` back to their values and variances at the last seed. A run that ends in a
+    /// fault may have learned the fault: seeded 180° off, the magnet flux read half the motor's, and
+    /// every restart then began from it and diverged again.
+    fn faulted(&mut self) {
+        let [rs, psi, var_rs, var_psi] = self.at_seed;
+        let mut x = *self.filter.state();
+        let mut p = *self.filter.covariance();
+        x[RS] = rs;
+        x[PSI_F] = psi;
+        for (i, var) in [(RS, var_rs), (PSI_F, var_psi)] {
+            for j in 0..N {
+                p[(i, j)] = T::zero();
+                p[(j, i)] = T::zero();
+            }
+            p[(i, i)] = var;
+        }
+        // A covariance the filter accepted, with two rows and columns replaced by positive variances
+        // that couple nothing: still positive definite, and the reset cannot fail.
+        let _ = self.filter.reset(x, p);
     }
 }
 

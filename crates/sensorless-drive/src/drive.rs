@@ -892,6 +892,7 @@ where
     /// Enters the fault phase with `reason` at this step: zero voltage, and the standstill wait starts
     /// with this step's currents.
     fn fault_now(&mut self, reason: FaultReason<T>, i_ab: AlphaBeta<T>) -> Output<T> {
+        self.estimator.faulted();
         let mut wait = StandstillWait::new();
         let hold = self.settings.sample_time();
         if self.catch.is_some() {

@@ -173,6 +173,11 @@ pub trait Estimator<T> {
     fn learned_parameters(&self) -> Option<(T, T)> {
         None
     }
+
+    /// The drive has faulted while this estimator ran: what it learned since its last seed may be the
+    /// fault's doing (a divergence, a wrong polarity) rather than the motor's. The default does
+    /// nothing: an estimator that learns nothing beyond its state has nothing to forget.
+    fn faulted(&mut self) {}
 }
 
 impl<T, E: Estimator<T> + ?Sized> Estimator<T> for &mut E {
@@ -191,6 +196,9 @@ impl<T, E: Estimator<T> + ?Sized> Estimator<T> for &mut E {
     }
     fn learned_parameters(&self) -> Option<(T, T)> {
         (**self).learned_parameters()
+    }
+    fn faulted(&mut self) {
+        (**self).faulted();
     }
 }
 

@@ -153,3 +153,40 @@ fn through_zero_speed_under_rated_load_with_wrong_rs_and_psi_f() {
         assert!(worst <= 10.0, "{}: {worst}°", sc.name);
     }
 }
+
+/// Seeded 180° off (the `wrong-polarity` preset, the monitor on): the run learns the fault (the magnet
+/// flux read at half the motor's), the divergence monitor stops it, and the estimates go back to their
+/// values at the seed (`Estimator::faulted`), so the restart starts as the first start did. Without
+/// that, every restart began from the learned half magnet and diverged again, and the drive ended in
+/// the fault state on every seed.
+#[test]
+fn a_fault_takes_the_learned_parameters_back_and_the_restart_runs() {
+    let seeds: Vec<u64> = (1..=4).collect();
+    let traces = parallel_map_on(threads(), &seeds, |&seed| {
+        run(&SimConfig { seed, ..drive(true) }, &Scenario::wrong_polarity()).unwrap()
+    });
+    for (seed, t) in seeds.iter().zip(&traces) {
+        let s = &t.summary;
+        let last = t.records.last().unwrap();
+        println!(
+            "seed {seed}: {} faults, final {:?} at {:.1} rpm, Rs {:.3} Ω, ψf {:.4} Wb, |mean| + 2σ {:.2}° over the \
+             preset's window (the restart's transient), {:.1}° mech backwards",
+            s.faults.len(),
+            s.final_phase,
+            s.final_speed_rpm,
+            last.rs_hat,
+            last.psi_f_hat,
+            accuracy_of(s),
+            s.max_backward_mech_deg
+        );
+        assert!(!s.faults.is_empty(), "seed {seed}: the wrong polarity is not noticed");
+        assert_eq!(s.final_phase, sensorless_drive::PhaseKind::Run, "seed {seed}");
+        assert!((s.final_speed_rpm / 1000.0 - 1.0).abs() < 0.02, "seed {seed}: {} rpm", s.final_speed_rpm);
+        assert!((last.psi_f_hat / last.psi_f - 1.0).abs() < 0.05, "seed {seed}: ψf {}", last.psi_f_hat);
+    }
+}
+
+/// `|mean| + 2σ` of a summary's steady window, whatever its faults before it (°).
+fn accuracy_of(s: &sensorless_sim::Summary) -> f64 {
+    s.angle_error_mean_deg.zip(s.angle_error_std_deg).map_or(f64::INFINITY, |(m, sd)| m.abs() + 2.0 * sd)
+}
