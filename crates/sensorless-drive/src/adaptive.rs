@@ -7,8 +7,13 @@
 //! one equation for two unknowns, so `Rs` and `ψf` cannot both be estimated at one operating point. The
 //! resistance's share `Rs iq` dominates at low speed and needs current; the flux's `ω ψf` dominates at
 //! speed. So `Rs` adapts below [`AdaptiveSettings::split_speed`] when the current exceeds
-//! [`AdaptiveSettings::min_current`], and `ψf` above that speed; the other is held (its process noise
-//! zero, so it stays where it is, with no transient at the switch). Each absorbs what the other's error
+//! [`AdaptiveSettings::min_current`], and `ψf` above that speed while the demagnetising d current's
+//! flux stays below three quarters of the magnet's (`−Ld·id < 0.75 ψf`); the other is held (its process
+//! noise zero, so it stays where it is, with no transient at the switch). In deep field weakening the d
+//! flux is mostly the current's, on the iron's curve, and a magnet learnt there took up that curve's
+//! errors: at 8000 rpm with the right parameters the angle read −0.37° on average, against −0.02° with
+//! `ψf` held there (at half the magnet, the rated load at 4000 rpm, near the voltage limit, lost its
+//! learning too: 0.34° rather than 0.21° with `ψf` 10 % low). Each absorbs what the other's error
 //! does to the q-axis voltage at the operating point: the model's voltages, and with them the angle,
 //! are right where the drive runs, even when the two values are not both the motor's. The load torque
 //! is seen through the speed's change against the torque the currents make, wherever the speed is.
@@ -303,6 +308,8 @@ pub struct AdaptiveEstimator<T: Scalar> {
     rejected: u16,
     /// `Rs`, `ψf` and their variances at the last seed: what a fault takes the estimates back to.
     at_seed: [T; 4],
+    /// The demagnetising d current (A) beyond which `ψf` is held: `0.75 ψf / Ld` of the nameplate.
+    weakening_current: T,
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -332,7 +339,19 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let filter =
             Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
         let at_seed = [motor.rs(), motor.psi_f(), settings.p0_rs, settings.p0_psi_f];
-        Ok(Self { model, tuning, settings, nominal, filter, gate, nis: None, rejected: 0, at_seed })
+        let weakening_current = T::of(0.75) * motor.psi_f() / motor.ld();
+        Ok(Self {
+            model,
+            tuning,
+            settings,
+            nominal,
+            filter,
+            gate,
+            nis: None,
+            rejected: 0,
+            at_seed,
+            weakening_current,
+        })
     }
 
     /// The estimates `(Rs, ψf)` now.
@@ -398,7 +417,12 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let high = if self.gate.psi_f { w > s.split_speed - band } else { w > s.split_speed + band };
         // Squares rather than `hypot`, a library call: the same decision but for rounding at the limit.
         let current = x[0] * x[0] + x[1] * x[1] > s.min_current * s.min_current;
-        Gate { rs: low && current, psi_f: high }
+        // In deep field weakening the d flux is mostly the d current's, on the iron's curve, whose
+        // errors the magnet would take up: `ψf` is learnt only while that flux is below 3/4 of the magnet.
+        let (sn, cs) = pmsm_model::series::sin_cos(x[3]);
+        let i_d = cs * x[0] + sn * x[1];
+        let magnet = -i_d < self.weakening_current;
+        Gate { rs: low && current, psi_f: high && magnet }
     }
 
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
@@ -475,6 +499,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.nominal = (motor.rs(), motor.psi_f());
         self.at_seed[0] = motor.rs();
         self.at_seed[1] = motor.psi_f();
+        self.weakening_current = T::of(0.75) * motor.psi_f() / motor.ld();
         Ok(())
     }
 
