@@ -277,6 +277,12 @@ impl<T: Scalar> MeasurementModel<T, N, 2> for AdaptiveModel<T> {
     }
 }
 
+/// The demagnetising d current (A) beyond which `ψf` is held: where `−Ld·id` reaches three quarters of
+/// the nameplate's `ψf` (see the module documentation).
+fn weakening_current<T: Scalar>(motor: &MotorParams<T>) -> T {
+    T::of(0.75) * motor.psi_f() / motor.ld()
+}
+
 /// Which parameters adapt now.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Gate {
@@ -339,7 +345,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let filter =
             Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
         let at_seed = [motor.rs(), motor.psi_f(), settings.p0_rs, settings.p0_psi_f];
-        let weakening_current = T::of(0.75) * motor.psi_f() / motor.ld();
+        let weakening_current = weakening_current(motor);
         Ok(Self {
             model,
             tuning,
@@ -499,7 +505,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.nominal = (motor.rs(), motor.psi_f());
         self.at_seed[0] = motor.rs();
         self.at_seed[1] = motor.psi_f();
-        self.weakening_current = T::of(0.75) * motor.psi_f() / motor.ld();
+        self.weakening_current = weakening_current(motor);
         Ok(())
     }
 
