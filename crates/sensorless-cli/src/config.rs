@@ -17,9 +17,12 @@ use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABL
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
 use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_drive::load::LoadSettings;
 use sensorless_drive::model::Discretisation;
-use sensorless_drive::{AlignmentSettings, CommissionSettings, EkfTuning, InjectionSettings, MonitorConfig};
+use sensorless_drive::{
+    AlignmentSettings, CommissionSettings, EkfTuning, InductanceUpdate, InjectionSettings, MonitorConfig,
+};
 use sensorless_sim::{Mismatch, Scenario, SimConfig as DriveConfig, SimError};
 use serde::{Deserialize, Serialize};
 
@@ -140,6 +143,8 @@ pub(crate) struct PulseSection {
     pub(crate) ambiguity_margin: f64,
     pub(crate) polarity_rule: PolarityRuleName,
     pub(crate) angle_method: AngleMethodName,
+    /// Give the estimator the inductances each pulse test measures.
+    pub(crate) inductances: bool,
 }
 
 impl Default for PulseSection {
@@ -148,7 +153,7 @@ impl Default for PulseSection {
         Self {
             short_pulse: None,
             long_pulse: None,
-            short_repeats: d.short_repeats,
+            short_repeats: SHORT_SETS,
             long_repeats: d.long_repeats,
             decay_timeout: None,
             min_current: d.min_current,
@@ -156,6 +161,7 @@ impl Default for PulseSection {
             ambiguity_margin: d.ambiguity_margin,
             polarity_rule: PolarityRuleName::default(),
             angle_method: AngleMethodName::default(),
+            inductances: true,
         }
     }
 }
@@ -822,6 +828,7 @@ impl Config {
         };
         drive.plant.max_substep = self.plant.max_substep;
         drive.commission_resistance = c.commission_resistance.then(CommissionSettings::chbeb2009);
+        drive.pulse_inductances = p.inductances.then(InductanceUpdate::chbeb2009);
         drive.dead_time_compensation = (c.dead_time_band > 0.0).then_some(c.dead_time_band);
         drive.injection = injection;
         drive.adaptive = self.ekf.adaptive.unwrap_or(self.ekf.load_torque != Some(true)).then(|| {
@@ -1173,9 +1180,10 @@ mod tests {
 
     #[test]
     fn the_pulse_test_and_the_trip_follow_a_configured_motor() {
-        // The built-in motor keeps the paper's test and the 18 A trip exactly.
+        // The built-in motor keeps the paper's pulses and the 18 A trip exactly; the drive averages more
+        // short-pulse sets than the paper, for the inductances.
         let d = Config::default().validate().unwrap().drive;
-        assert_eq!(d.detector, DetectorConfig::default());
+        assert_eq!(d.detector, DetectorConfig { short_repeats: SHORT_SETS, ..DetectorConfig::default() });
         assert_eq!(d.monitor.overcurrent, 18.0);
         // Another motor gets the fitted test and a trip at 1.2 times its limit ...
         let v = validate("[motor]\nld = 0.02\nlq = 0.04\nmax_phase_current = 10.0").unwrap();

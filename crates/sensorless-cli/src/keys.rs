@@ -131,6 +131,11 @@ pub(crate) const KEYS: &[Key] = &[
     real("pulse_test.ambiguity_margin", 0.0, 1.0, "polarity margin below which the polarity is ambiguous"),
     typed("pulse_test.polarity_rule", "\"opposite-pairs\" or \"paper\"", "polarity decision"),
     typed("pulse_test.angle_method", "\"closed-form\" or \"table\"", "angle from the short pulses"),
+    typed(
+        "pulse_test.inductances",
+        "true or false",
+        "give the estimator the L_d, L_q each pulse test measures, blended with motor.ld, motor.lq",
+    ),
     real("sensor.noise_rms", 0.0, 10.0, "A rms per phase"),
     int("sensor.adc_bits", 0, 24, "ADC resolution (0: no quantisation)"),
     pos("sensor.full_scale", 0.0, 1e4, "± A"),

@@ -77,10 +77,10 @@ fn run_prints_one_json_document_and_writes_the_outputs() {
     assert!(n("short") >= 1, "{pulses}");
     assert!(pulses.lines().any(|l| l.contains(",pulse,100,")), "{pulses}");
     let csv = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-    // One row per control period once the motion check (≈ 10 ms of shorts at rest) and the ≈ 12 ms
-    // pulse test are over: (80 − 22) ms / 500 µs ≈ 116.
+    // One row per control period once the motion check (≈ 10 ms of shorts at rest) and the ≈ 30 ms
+    // pulse test are over: (80 − 40) ms / 500 µs ≈ 80.
     let rows = csv.lines().count() - 1;
-    assert!((110..=122).contains(&rows), "{rows} rows");
+    assert!((74..=86).contains(&rows), "{rows} rows");
     assert!(csv.contains(",run,"), "no closed-loop row");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -198,13 +198,13 @@ fn config_refuses_what_run_refuses_and_work_is_bounded_before_it_starts() {
 fn a_failed_write_leaves_the_previous_outputs_untouched() {
     let dir = scratch("atomic");
     let out = dir.join("out");
-    let o = sensorless(&["run", "--duration", "0.03", "--out", out.to_str().unwrap()]);
+    let o = sensorless(&["run", "--duration", "0.05", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let before = snapshot(&out);
     assert_eq!(before.len(), 5);
     let summary = out.join("summary.json");
     for bad in [summary.join("new"), summary.clone(), dir.clone()] {
-        let o = sensorless(&["run", "--duration", "0.03", "--seed", "9", "--out", bad.to_str().unwrap()]);
+        let o = sensorless(&["run", "--duration", "0.05", "--seed", "9", "--out", bad.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(1), "{}: {}", bad.display(), stderr(&o));
         assert!(o.stdout.is_empty());
         assert_eq!(snapshot(&out), before, "{} changed the previous outputs", bad.display());
@@ -217,7 +217,7 @@ fn a_failed_write_leaves_the_previous_outputs_untouched() {
     assert_eq!(names, ["out"]);
     // A run that succeeds replaces the directory whole.
     std::fs::remove_file(out.join("figure.svg")).unwrap();
-    let o = sensorless(&["run", "--duration", "0.03", "--seed", "9", "--out", out.to_str().unwrap()]);
+    let o = sensorless(&["run", "--duration", "0.05", "--seed", "9", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let after = snapshot(&out);
     assert_eq!(after.len(), 5);

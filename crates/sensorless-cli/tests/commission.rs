@@ -125,12 +125,13 @@ fn every_salient_preset_is_commissioned_and_starts_from_bad_nameplate_values() {
 
 /// `run` with `controller.commission = true`: the 2.2 kW preset, its nameplate's Rs, ψf, Ld and Lq 30 %
 /// high in the scenario, commissions first and runs the drive on the identified values (the plant stays
-/// the preset's motor); the summary carries what was identified. Without the key the same run faults.
+/// the preset's motor); the summary carries what was identified. Without the key the same run starts
+/// on the inductances the pulse test measures, and faults on the told ones.
 #[test]
 fn run_commissions_first_when_asked() {
     let dir = scratch("commission-first");
     let text = with(&preset("motor-ipm-2200w"), "inverter", "dead_time = 1e-6")
-        + "\n[scenario]\nduration = 0.5\ninitial_angle_deg = 40.0\n\
+        + "\n[scenario]\ninitial_angle_deg = 40.0\n\
            [scenario.ekf_mismatch]\nrs = 1.3\npsi_f = 1.3\nld = 1.3\nlq = 1.3\n";
     let summary = |extra: &str| {
         let f = dir.join("m.toml");
@@ -156,9 +157,14 @@ fn run_commissions_first_when_asked() {
     assert!(number(&id["stator_resistance"]["error_pct"]).abs() < 3.0, "{id}");
     assert_eq!(first["faults"].as_array().map(Vec::len), Some(0), "{first}");
     assert!((number(&first["speed_mean_rpm"]) - 750.0).abs() < 0.02 * 750.0, "{first}");
+    // Without commissioning the pulse test still measures Ld and Lq, and the adaptive estimator learns
+    // Rs and ψf: the same run starts and holds its speed. With the told inductances kept, it faults.
     let plain = summary("");
     assert!(plain.get("identification").is_none());
-    assert!(!plain["faults"].as_array().unwrap().is_empty(), "30 % off runs without fault: {plain}");
+    assert_eq!(plain["faults"].as_array().map(Vec::len), Some(0), "{plain}");
+    assert!((number(&plain["speed_mean_rpm"]) - 750.0).abs() < 0.02 * 750.0, "{plain}");
+    let told = summary("[pulse_test]\ninductances = false\n");
+    assert!(!told["faults"].as_array().unwrap().is_empty(), "30 % off runs without fault: {told}");
 }
 
 /// `sensorless commission` on the surface-PM preset (`Ld ≈ Lq`): the pulse test finds no saliency,

@@ -69,8 +69,9 @@ fn every_figure_of_a_run_and_a_sweep_is_a_plausible_png_and_svg() {
     for label in ["overcurrent", "restart", "detected", "caught at"] {
         assert!(svg.contains(label), "no `{label}` marker in the SVG");
     }
-    // And its close-up has every pulse: the 30 pulses of the test with their switch states.
-    assert!(svg.contains("30 pulses"), "no close-up of the pulse test");
+    // And its close-up has every pulse: the 210 pulses of the test (32 short-pulse sets of six, three
+    // long ones) with their switch states.
+    assert!(svg.contains("210 pulses"), "no close-up of the pulse test");
 
     let out = dir.join("detect");
     let o = sensorless(&[

@@ -247,10 +247,11 @@ fn an_inductance_grid_scales_ld_and_lq_and_keeps_the_configured_rs_and_psi_f() {
         s["cells"].as_array().unwrap().iter().map(|c| FACTORS.map(|f| c[f].as_f64().unwrap())).collect();
     let rs = 1.1;
     assert_eq!(at, [[rs, 1.0, 0.9, 1.0], [rs, 1.0, 0.9, 1.05], [rs, 1.0, 1.1, 1.0], [rs, 1.0, 1.1, 1.05]]);
-    // Lq is the parameter the angle is most sensitive to: a cell with it 5 % high is worse than its
-    // neighbour with it right, for either Ld (with it 10 % high and Ld 10 % low the drive faults).
-    let steady = |k: usize| s["cells"][k]["angle_error_mean_deg"]["mean"].as_f64().unwrap().abs();
-    assert!(steady(1) > steady(0) && steady(3) > steady(2), "{}", s["cells"]);
+    // Lq is the parameter the angle is most sensitive to (0.5° per 1 % at rated load), but the pulse
+    // test measures it before the start: a cell with it told 5 % high reads as its neighbour with it
+    // right, for either Ld.
+    let steady = |k: usize| s["cells"][k]["angle_error_mean_deg"]["mean"].as_f64().unwrap();
+    assert!((steady(1) - steady(0)).abs() < 0.1 && (steady(3) - steady(2)).abs() < 0.1, "{}", s["cells"]);
     assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("true Lq"));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -379,7 +379,8 @@ where
         }
     }
 
-    /// The settings the drive was built with (the motor updated by a commissioned resistance).
+    /// The settings the drive was built with, the motor updated by a commissioned resistance and by the
+    /// inductances the pulse tests measured.
     pub fn settings(&self) -> &DriveSettings<T> {
         &self.settings
     }
@@ -663,12 +664,36 @@ where
             Ok(SequenceStep::Pulse(request)) => return self.output(Command::Pulse(request), None, telemetry),
             Ok(SequenceStep::Done(d)) => {
                 self.detection = Some(d);
+                self.adopt_inductances(&d, s.dc_voltage);
                 (self.after_detection(&d), Some(Event::Detected(d)))
             }
             Err(e) => (Phase::Fault { reason: FaultReason::Detection(e), wait: StandstillWait::new() }, None),
         };
         self.phase = next;
         self.output(Command::Resync, event, telemetry)
+    }
+
+    /// Hands the estimator the inductances pulse test `d` measured at link voltage `dc_voltage` (V),
+    /// blended with the believed ones ([`crate::inductance`]), and believes them from then on. A
+    /// measurement the blend or the estimator refuses changes nothing.
+    fn adopt_inductances(&mut self, d: &Detection<T>, dc_voltage: T) {
+        let Some(update) = self.settings.inductances else { return };
+        let told = self.settings.motor;
+        let Ok(measured) = d.inductances(dc_voltage, told.rs()) else { return };
+        let sigma = crate::inductance::relative_sigma(
+            d,
+            self.detector.config().short_repeats,
+            self.settings.sensor.noise_rms,
+        );
+        let Some((ld, lq)) = update.blend((told.ld(), told.lq()), (measured.ld, measured.lq), sigma) else {
+            return;
+        };
+        let Ok(motor) = pmsm_model::params::MotorParams::new(MotorSpec { ld, lq, ..told.spec() }) else {
+            return;
+        };
+        if self.estimator.set_motor(&motor).is_ok() {
+            self.settings.motor = motor;
+        }
     }
 
     /// The phase that follows a finished pulse test.

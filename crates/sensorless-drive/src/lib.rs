@@ -16,6 +16,7 @@
 //!   `PmsmModel`), and the filter's noise settings.
 //! - [`board`]: the board seam (`PowerStage`) and [`Drive::service`], what a PWM interrupt calls.
 //! - [`commission`]: the standstill resistance measurement.
+//! - [`inductance`]: the inductances each pulse test measures, handed to the estimator.
 //! - [`protection`] and [`fault`]: the checks that stop the drive, the restart policy, and the reasons
 //!   as plain data.
 //! - [`settings`]: everything the drive is told, validated once at construction.
@@ -52,6 +53,7 @@ pub mod drive;
 mod error;
 pub mod estimator;
 pub mod fault;
+pub mod inductance;
 pub mod injection;
 pub mod load;
 pub mod model;
@@ -70,6 +72,7 @@ pub use estimator::{
     Seed,
 };
 pub use fault::{DetectionFailure, FaultReason, PhaseKind, SensorCheck};
+pub use inductance::InductanceUpdate;
 pub use injection::{InjectionSettings, SaliencyTracker};
 pub use model::{Discretisation, EkfTuning, MotorModel, PmsmModel, Scalar};
 pub use protection::{MonitorConfig, NIS_WINDOW, RestartPolicy, SensorSettings};

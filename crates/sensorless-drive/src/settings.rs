@@ -11,6 +11,7 @@ use pulse_position::{Detector, DetectorConfig, Saliency};
 
 use crate::align::AlignmentSettings;
 use crate::commission::CommissionSettings;
+use crate::inductance::InductanceUpdate;
 use crate::injection::InjectionSettings;
 use crate::model::{EkfTuning, Scalar};
 use crate::protection::{MonitorConfig, RestartPolicy, SensorSettings};
@@ -38,6 +39,9 @@ pub struct DriveSettings<T> {
     pub sensor: SensorSettings<T>,
     /// Standstill measurement of `Rs` between the pulse test and the seed; `None` skips it.
     pub commission: Option<CommissionSettings<T>>,
+    /// The inductances each pulse test measures, blended with [`motor`](Self::motor)'s and handed to
+    /// the estimator ([`crate::inductance`]); `None` keeps the told ones.
+    pub inductances: Option<InductanceUpdate<T>>,
     /// When the drive leaves the fault phase by itself.
     pub restart: RestartPolicy<T>,
     /// The check for a turning rotor before any pulse test, and its catch; `None` assumes the rotor
@@ -154,7 +158,7 @@ impl<T: Scalar> DriveSettings<T> {
 
     /// The built-in motor (Table III) with the project's tuning, a 20 mA rms, 12-bit ±20 A current
     /// sensor, the motion check and catch before any pulse test, the paper's pulse test with the robust
-    /// polarity rule, saliency tracking by injection below 153 rpm, MTPA current references with the
+    /// polarity rule and twelve short-pulse sets, whose inductances the estimator is given, saliency tracking by injection below 153 rpm, MTPA current references with the
     /// low-speed d current, no resistance measurement, and two restarts 20 ms after a fault, through the
     /// catch.
     ///
@@ -175,9 +179,13 @@ impl<T: Scalar> DriveSettings<T> {
                 .with_low_speed_current(Some(foc_controller::LowSpeedCurrent::chbeb2009()))
                 .with_field_weakening(Some(foc_controller::FieldWeakening::recommended())),
             monitor: MonitorConfig::chbeb2009(),
-            detector: DetectorConfig::default(),
+            detector: DetectorConfig {
+                short_repeats: crate::inductance::SHORT_SETS,
+                ..DetectorConfig::default()
+            },
             sensor,
             commission: None,
+            inductances: Some(InductanceUpdate::chbeb2009()),
             restart: RestartPolicy::chbeb2009(),
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
@@ -223,6 +231,9 @@ impl<T: Scalar> DriveSettings<T> {
         self.sensor.validate(self.monitor.overcurrent).map_err(|e| e.within("sensor"))?;
         if let Some(c) = &self.commission {
             c.validate(self.foc.max_current).map_err(|e| e.within("commission"))?;
+        }
+        if let Some(u) = &self.inductances {
+            u.validate().map_err(|e| e.within("inductances"))?;
         }
         if let Some(c) = &self.catch {
             c.validate().map_err(|e| e.within("catch"))?;

@@ -3,7 +3,7 @@
 
 use pmsm_model::frames::{Abc, AlphaBeta, angle_diff};
 use pmsm_model::magnetics::{Linear, SaturatingD};
-use pmsm_model::params::MotorParams;
+use pmsm_model::params::{MotorParams, MotorSpec};
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::sim::SimProbe;
 use pulse_position::{Probe, ProbeErrorKind};
@@ -368,4 +368,52 @@ fn with_the_catch_a_fault_turns_the_gates_off_and_restarts_after_the_delay() {
     }
     assert_eq!(restarted_after, Some(40));
     assert!(matches!(d.step(&sample(Abc::default())).command, Command::Short { .. }));
+}
+
+/// The drive without the catch, told the built-in motor with `Ld ×ld` and `Lq ×lq`.
+fn told(ld: f64, lq: f64) -> DriveSettings<f64> {
+    let p = MotorParams::<f64>::chbeb2009();
+    let motor = MotorParams::new(MotorSpec { ld: ld * p.ld(), lq: lq * p.lq(), ..p.spec() }).unwrap();
+    DriveSettings { motor, catch: None, ..DriveSettings::chbeb2009() }
+}
+
+/// The pulse test of `settings` on the saturating built-in motor at rest at 1 rad; the drive after it.
+fn detected(settings: DriveSettings<f64>) -> Drive<f64> {
+    let mut d = Drive::new(settings).unwrap();
+    let mut sim = Simulator::new(MotorParams::chbeb2009(), SaturatingD::chbeb2009(), RotorMode::Locked);
+    sim.set_angle(1.0);
+    let out = pulse_test(&mut d, &mut SimProbe::new(sim, 316.0));
+    assert_eq!(out.phase, PhaseKind::Seed, "{out:?}");
+    d
+}
+
+#[test]
+fn the_pulse_test_gives_the_estimator_the_inductances_it_measured() {
+    let truth = MotorParams::<f64>::chbeb2009();
+    let d = detected(told(0.9, 1.1));
+    let believed = d.settings().motor;
+    // A noiseless probe: what is left is the fit's (the d axis saturates, 0.4 %) and the blend's
+    // (told 10 % off at 5 % against the exact probe's floor, next to nothing).
+    assert!((believed.ld() / truth.ld() - 1.0).abs() < 5e-3, "Ld {}", believed.ld());
+    assert!((believed.lq() / truth.lq() - 1.0).abs() < 5e-3, "Lq {}", believed.lq());
+    let (_, ld, lq, _) = d.estimator().model().parameters();
+    assert_eq!((ld, lq), (believed.ld(), believed.lq()));
+    // The rest of the motor stays as told.
+    assert_eq!(believed.rs(), truth.rs());
+    assert_eq!(believed.psi_f(), truth.psi_f());
+}
+
+#[test]
+fn inductances_far_from_the_told_ones_or_not_wanted_are_not_used() {
+    // Told 40 % high: the measurement is 29 % below it, inside the default ±30 %, and is believed.
+    let near = detected(told(1.0, 1.4));
+    assert!((near.settings().motor.lq() / MotorParams::<f64>::chbeb2009().lq() - 1.0).abs() < 5e-3);
+    // Told 50 % high: 33 % below, outside; the told values stay, in the settings and the estimator.
+    let settings = told(1.0, 1.5);
+    let far = detected(settings);
+    assert_eq!(far.settings().motor, settings.motor);
+    assert_eq!(far.estimator().model().parameters().2, settings.motor.lq());
+    // Not wanted.
+    let settings = DriveSettings { inductances: None, ..told(0.9, 1.1) };
+    assert_eq!(detected(settings).settings().motor, settings.motor);
 }

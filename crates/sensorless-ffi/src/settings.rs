@@ -245,6 +245,7 @@ impl SlSettings {
             },
             sensor: SensorSettings { noise_rms: self.current_noise_rms, full_scale: self.current_full_scale },
             commission: None,
+            inductances: DriveSettings::<f32>::chbeb2009().inductances,
             restart: RestartPolicy {
                 max_restarts: self.max_restarts,
                 delay: self.restart_delay,

@@ -19,10 +19,11 @@ use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, PulseFit, Saliency};
 use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_drive::load::LoadSettings;
 use sensorless_drive::{
-    AlignmentSettings, CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InjectionSettings,
-    MonitorConfig, RestartPolicy, SensorSettings,
+    AlignmentSettings, CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InductanceUpdate,
+    InjectionSettings, MonitorConfig, RestartPolicy, SensorSettings,
 };
 
 use crate::error::ConfigError;
@@ -153,6 +154,9 @@ pub struct SimConfig {
     /// notice. It also takes 40 ms. Turn it on whenever the resistance is not known to better than
     /// about 2 % (copper changes by 0.39 %/K): with it, `Rs` ±30 % runs as if the model were exact.
     pub commission_resistance: Option<CommissionSettings<f64>>,
+    /// The inductances each pulse test measures, blended with the told ones and handed to the
+    /// estimator (`sensorless_drive::inductance`, the default); `None` keeps the told ones.
+    pub pulse_inductances: Option<InductanceUpdate<f64>>,
     /// EKF noise settings.
     pub ekf: EkfTuning<f64>,
     /// Fault limits.
@@ -222,12 +226,13 @@ impl SimConfig {
                 .with_field_weakening(Some(FieldWeakening::recommended())),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
             monitor: MonitorConfig::chbeb2009(),
-            detector: DetectorConfig::default(),
+            detector: DetectorConfig { short_repeats: SHORT_SETS, ..DetectorConfig::default() },
             sensor,
             plant: PlantOptions::default(),
             dead_time_compensation: Some(DEAD_TIME_BAND),
             current_loop: CurrentLoop::DqPi,
             commission_resistance: None,
+            pulse_inductances: Some(InductanceUpdate::chbeb2009()),
             seed: 1,
             catch: Some(CatchSettings::chbeb2009()),
             injection: Some(InjectionSettings::chbeb2009()),
@@ -240,8 +245,9 @@ impl SimConfig {
         }
     }
 
-    /// [`chbeb2009`](Self::chbeb2009) without the saliency tracker and with the paper's 4-state EKF (no
-    /// adaptation): the paper's drive, the EKF at every speed. The studies of the paper's figures and of
+    /// [`chbeb2009`](Self::chbeb2009) without the saliency tracker, with the paper's 4-state EKF (no
+    /// adaptation) and the paper's pulse test (two short-pulse sets, the told inductances kept): the
+    /// paper's drive, the EKF at every speed. The studies of the paper's figures and of
     /// the EKF's own limits run on it.
     ///
     /// ```
@@ -250,7 +256,13 @@ impl SimConfig {
     /// assert!(SimConfig::ekf_alone().injection.is_none());
     /// ```
     pub fn ekf_alone() -> Self {
-        Self { injection: None, adaptive: None, ..Self::chbeb2009() }
+        Self {
+            injection: None,
+            adaptive: None,
+            pulse_inductances: None,
+            detector: DetectorConfig::default(),
+            ..Self::chbeb2009()
+        }
     }
 
     /// The control period `Ts` (s).
@@ -468,6 +480,7 @@ impl SimConfig {
             },
             sensor: SensorSettings { noise_rms: self.sensor.noise_rms, full_scale: self.sensor.full_scale },
             commission: self.commission_resistance,
+            inductances: self.pulse_inductances,
             restart: RestartPolicy {
                 max_restarts: self.max_restarts,
                 delay: self.restart_delay,

@@ -220,6 +220,9 @@ pub struct DetectionSummary {
     pub rotor_movement_mech_deg: f64,
     /// For an alignment, whether the rotor was still at the end of its hold; `None` for a pulse test.
     pub alignment_settled: Option<bool>,
+    /// Errors of the `Ld` and `Lq` the drive believes after the test against the plant's (%): the
+    /// told ones, or the blend with those the pulse test measured (`DriveSettings::inductances`).
+    pub inductance_errors_pct: (f64, f64),
 }
 
 /// The outcome of one standstill resistance measurement ([`sensorless_drive::commission`]).

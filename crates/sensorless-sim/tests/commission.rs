@@ -12,8 +12,8 @@ use sensorless_sim::{CommissioningSummary, Scenario, SimConfig, run};
 /// measurement's summary.
 fn measure(cfg: &SimConfig, deg: f64) -> CommissioningSummary {
     let mut sc = Scenario::standstill(deg.to_radians(), false);
-    // The motion check (10 ms at rest), the pulse test (12 ms) and the 40 ms measurement.
-    sc.duration = 0.08;
+    // The motion check (10 ms at rest), the pulse test (30 ms) and the 40 ms measurement.
+    sc.duration = 0.1;
     let t = run(cfg, &sc).unwrap();
     assert_eq!(t.summary.final_phase, PhaseKind::Run, "{deg}°: {:?}", t.summary.faults);
     t.summary.commissionings[0]

@@ -265,10 +265,11 @@ const LONG_SETS: u16 = 1;
 /// more.
 const MIN_SALIENCY: f64 = 0.05;
 /// Short-pulse sets of the pulse test, averaged. `Ld` and `Lq` come from their peaks, `ψf` through
-/// `Lq` from the shorts, and `J` through `ψf` from the torque: with the drive's two sets the sensor's
+/// `Lq` from the shorts, and `J` through `ψf` from the torque: with the paper's two sets the sensor's
 /// noise left `Lq` 3.7 % off at some angles on the 2.2 kW motor, and `ψf` and `J` followed (3.9 %,
 /// 5.8 %). Twelve sets take a few milliseconds more and hardly turn the rotor (opposite pulses, 10 %
-/// of the rated current).
+/// of the rated current); the drive's start averages more ([`crate::inductance::SHORT_SETS`]), since
+/// its estimator has nothing else to learn `Lq` from.
 const SHORT_SETS: u16 = 12;
 /// The I–f current (of the limit), speed (of the speed limit), ramp and hold (s).
 const SPIN: (f64, f64, f64, f64) = (0.3, 0.15, 0.5, 0.15);
@@ -622,7 +623,8 @@ impl<T: Scalar> Commissioning<T> {
                         commanded_span: T::nan(),
                     })
                 })?;
-                let rel = self.inductance_sigma(&id.detection);
+                let repeats = self.detector.map_or(1, |c| c.short_repeats);
+                let rel = crate::inductance::relative_sigma(&id.detection, repeats, n.noise_rms);
                 id.ld = (l.ld, l.ld * rel.0);
                 id.lq = (l.lq, l.lq * rel.1);
                 self.identified = Some(id);
@@ -937,17 +939,6 @@ impl<T: Scalar> Commissioning<T> {
             .or_else(|_| d.inductances(dc_voltage, T::zero()))
             .map_err(|_| CommissionFailure::Sizing { peak: d.short.mean, duration: d.short_pulse })?;
         Ok((l.ld, l.lq))
-    }
-
-    /// Relative standard deviations of `Ld` and `Lq` from the sensor's noise on the short pulses' peaks:
-    /// each axis admittance is the fit's mean plus or minus its modulation, whose noise adds up to that
-    /// of one axis peak (`σ/√n` for `n` read-backs per axis).
-    fn inductance_sigma(&self, d: &Detection<T>) -> (T, T) {
-        let per_axis =
-            d.vectors.vectors().len() / 3 * usize::from(self.detector.map_or(1, |c| c.short_repeats));
-        let sigma = self.nameplate.noise_rms / Float::sqrt(T::of(per_axis.max(1) as f64));
-        let (lo, hi) = (d.short.mean + d.short.modulation, d.short.mean - d.short.modulation);
-        (sigma / Float::abs(lo), sigma / Float::abs(hi))
     }
 
     fn controller(
