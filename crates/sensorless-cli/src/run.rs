@@ -75,6 +75,9 @@ struct DetectionJson {
     pulses: u16,
     test_time_ms: f64,
     rotor_movement_mech_deg: f64,
+    /// Errors of the `Ld` and `Lq` the drive believes after the test against the plant's (%).
+    ld_error_pct: f64,
+    lq_error_pct: f64,
 }
 
 impl From<&DetectionSummary> for DetectionJson {
@@ -96,6 +99,8 @@ impl From<&DetectionSummary> for DetectionJson {
             pulses: d.pulses,
             test_time_ms: d.test_time * 1e3,
             rotor_movement_mech_deg: d.rotor_movement_mech_deg,
+            ld_error_pct: d.inductance_errors_pct.0,
+            lq_error_pct: d.inductance_errors_pct.1,
         }
     }
 }
