@@ -45,8 +45,8 @@ fn what_to_see(p: Preset) -> &'static str {
     match p {
         Preset::Paper => {
             "The close-up shows the motion check's shorts finding no current (the rotor is at rest), then \
-             the pulse test: short pulses whose peaks differ only by the saliency, and long pulses whose \
-             opposite pairs differ by the magnet's saturation. From the seed on the angle error stays \
+             the pulse test: 32 sets of short pulses whose peaks differ only by the saliency (and give the \
+             estimator Ld and Lq), and long pulses whose opposite pairs differ by the magnet's saturation. From the seed on the angle error stays \
              inside the ±2° band, and the load step at 0.3 s shows in iq and the torque, hardly in the angle \
              error."
         }
