@@ -2,8 +2,8 @@
 //! incremental inductance's turned axis, off the rotor by the shift the magnetic model predicts, until
 //! `InjectionSettings::axis_shift` (fitted from that model) removes it. The drive of
 //! `full_speed_range.rs`: switching inverter, 20 mA rms noise, 12-bit ADC, 1 µs dead time compensated,
-//! the estimator's `Rs` 30 % high and `ψf` 10 % low, seed 1. Run with `-- --nocapture` for the figures
-//! `docs/low-speed.md` reports.
+//! the estimator's `Rs` 30 % high and `ψf` 10 % low, over 20 seeds of the sensor noise. Run with
+//! `-- --nocapture` for the figures `docs/low-speed.md` reports.
 
 use pmsm_model::frames::Dq;
 use pmsm_model::magnetics::MagneticModel;
@@ -25,8 +25,11 @@ fn scenario() -> Scenario {
     s
 }
 
-fn drive(magnetics: Magnetics, axis_shift: f64) -> SimConfig {
-    let mut cfg = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
+/// Seeds of the sensor noise per plant.
+const SEEDS: u64 = 20;
+
+fn drive(magnetics: Magnetics, axis_shift: f64, seed: u64) -> SimConfig {
+    let mut cfg = SimConfig { seed, ..SimConfig::chbeb2009().with_dead_time(1e-6).unwrap() };
     cfg.plant.magnetics = magnetics;
     cfg.injection = cfg.injection.map(|i| InjectionSettings { axis_shift, ..i });
     cfg
@@ -52,59 +55,83 @@ fn errors(name: &str, t: &Trace) -> (Statistics, Statistics) {
     let s = &t.summary;
     assert!(s.faults.is_empty(), "{name}: {:?}", s.faults);
     assert_eq!(s.final_phase, PhaseKind::Run, "{name}");
-    let (idle, held) = (stats(t, UNLOADED, error_deg), stats(t, LOADED, error_deg));
-    println!(
-        "{name}: unloaded {:+.2}° ± {:.2}°, rated load {:+.2}° ± {:.2}° (worst {:.2}°)",
-        idle.mean, idle.std, held.mean, held.std, held.worst
-    );
-    (idle, held)
+    (stats(t, UNLOADED, error_deg), stats(t, LOADED, error_deg))
+}
+
+/// Prints `mean / worst / p95` of one figure over the seeds (`values`, one per run) and returns them.
+fn over_seeds(name: &str, what: &str, values: &[f64]) -> Statistics {
+    let s = Statistics::of(values).expect("finite figures");
+    println!("{name}, {what} over {} seeds: {:+.2}° / {:.2}° / {:.2}°", values.len(), s.mean, s.worst, s.p95);
+    s
+}
+
+/// The runs of `magnetics` with `axis_shift` over the seeds: each seed's unloaded and loaded errors.
+fn runs(name: &str, magnetics: Magnetics, axis_shift: f64) -> (Vec<Trace>, Vec<(Statistics, Statistics)>) {
+    let sc = scenario();
+    let seeds: Vec<u64> = (1..=SEEDS).collect();
+    let traces = parallel_map_on(2, &seeds, |&seed| run(&drive(magnetics, axis_shift, seed), &sc).unwrap());
+    let errs: Vec<_> = traces.iter().map(|t| errors(name, t)).collect();
+    let pick = |f: fn(&(Statistics, Statistics)) -> f64| errs.iter().map(f).collect::<Vec<_>>();
+    over_seeds(name, "unloaded mean", &pick(|e| e.0.mean));
+    over_seeds(name, "rated-load mean", &pick(|e| e.1.mean));
+    over_seeds(name, "rated-load σ", &pick(|e| e.1.std));
+    over_seeds(name, "rated-load worst", &pick(|e| e.1.worst));
+    (traces, errs)
 }
 
 #[test]
 fn the_axis_shift_from_the_magnetic_model_removes_the_cross_saturation_error() {
-    let sc = scenario();
-    let runs = parallel_map_on(2, &[Magnetics::Saturating, Magnetics::CrossSaturating], |&m| {
-        run(&drive(m, 0.0), &sc).unwrap()
-    });
-    let (_, plain) = errors("no cross-saturation", &runs[0]);
-    let (idle, shifted) = errors("cross-saturation, no axis shift", &runs[1]);
+    let (_, plain) = runs("no cross-saturation", Magnetics::Saturating, 0.0);
+    let (crossed, shifted) = runs("cross-saturation, no axis shift", Magnetics::CrossSaturating, 0.0);
 
-    // The shift the plant's model predicts at the mean current it carried under load (the truth).
+    // The shift the plant's model predicts at the mean current each run carried under load (the truth),
+    // against the error's mean over the plant without cross-saturation on the same seed.
     let model = Magnetics::cross_saturating(&SimConfig::chbeb2009().motor).unwrap();
-    let mean = |f: fn(&Record) -> f64| stats(&runs[1], LOADED, f).mean;
-    let current = Dq::new(mean(|r| r.i_d), mean(|r| r.i_q));
-    let predicted = model.saliency_axis_shift(model.flux(current)).to_degrees();
-    let measured = shifted.mean - plain.mean;
-    println!(
-        "at ({:.2} A, {:.2} A): shift predicted {predicted:.2}°, measured {measured:.2}° (the error's mean \
-         against the plant without cross-saturation); unloaded {:+.2}°",
-        current.d, current.q, idle.mean
-    );
-    // The tracker reads the incremental inductance averaged over its ±3 A ripple (seeds 1–8: 0.06° to
-    // 0.18° below the prediction at the mean current), and the noise moves the mean by a few hundredths
-    // of a degree: within 0.3°, and with the model's sign (the estimate leads under motoring load).
-    assert!(predicted > 4.5 && (measured - predicted).abs() < 0.3, "{measured}° against {predicted}°");
-    assert!(idle.mean.abs() < 0.5, "unloaded, nothing turns the axis: {}°", idle.mean);
-    assert!(shifted.worst > 3.0, "uncompensated, the spec's 3° is lost: {}°", shifted.worst);
+    let mean = |t: &Trace, f: fn(&Record) -> f64| stats(t, LOADED, f).mean;
+    let mut gaps = Vec::new();
+    for (k, t) in crossed.iter().enumerate() {
+        let current = Dq::new(mean(t, |r| r.i_d), mean(t, |r| r.i_q));
+        let predicted = model.saliency_axis_shift(model.flux(current)).to_degrees();
+        let measured = shifted[k].1.mean - plain[k].1.mean;
+        // The tracker reads the incremental inductance averaged over its ±3 A ripple, a little below the
+        // prediction at the mean current, and the noise moves the mean by a few hundredths of a degree:
+        // within 0.3°, and with the model's sign (the estimate leads under motoring load).
+        assert!(
+            predicted > 4.5 && (measured - predicted).abs() < 0.3,
+            "seed {}: {measured}° against {predicted}°",
+            k + 1
+        );
+        assert!(shifted[k].0.mean.abs() < 0.5, "unloaded, nothing turns the axis: {}°", shifted[k].0.mean);
+        assert!(shifted[k].1.worst > 3.0, "uncompensated, the spec's 3° is lost: {}°", shifted[k].1.worst);
+        gaps.push(predicted - measured);
+        if k == 0 {
+            println!(
+                "seed 1 at ({:.2} A, {:.2} A): shift predicted {predicted:.2}°, measured {measured:.2}°",
+                current.d, current.q
+            );
+        }
+    }
+    over_seeds("cross-saturation", "prediction less the measured shift", &gaps);
 
     // The drive's compensation, fitted from the model at the operating point it commands under rated
-    // load (what its own current reference reads).
-    let reference = Dq::new(mean(|r| r.i_d_ref), mean(|r| r.i_q_ref));
+    // load (what its own current reference reads, seed 1).
+    let reference = Dq::new(mean(&crossed[0], |r| r.i_d_ref), mean(&crossed[0], |r| r.i_q_ref));
     let axis_shift = InjectionSettings::axis_shift_of(&model, reference).unwrap();
-    let fixed = run(&drive(Magnetics::CrossSaturating, axis_shift), &sc).unwrap();
-    let (_, held) = errors("cross-saturation, axis shift from the model", &fixed);
     println!(
-        "axis shift {:.5} rad/A ({:.2}° at {:.2} A of iq reference): rated-load error {:+.2}° (worst {:.2}°) \
-         against {:+.2}° (worst {:.2}°) without cross-saturation",
-        axis_shift,
+        "axis shift {axis_shift:.5} rad/A ({:.2}° at {:.2} A of iq reference)",
         (axis_shift * reference.q).to_degrees(),
-        reference.q,
-        held.mean,
-        held.worst,
-        plain.mean,
-        plain.worst
+        reference.q
     );
-    // Seeds 1–8: worst 1.89° to 2.28°, the mean within 0.09° of the plant without cross-saturation.
-    assert!(held.worst <= 3.0, "{}°", held.worst);
-    assert!((held.mean - plain.mean).abs() < 0.25, "{}° against {}°", held.mean, plain.mean);
+    let (_, fixed) =
+        runs("cross-saturation, axis shift from the model", Magnetics::CrossSaturating, axis_shift);
+    let left: Vec<f64> = fixed.iter().zip(&plain).map(|(f, p)| f.1.mean - p.1.mean).collect();
+    over_seeds(
+        "cross-saturation, axis shift from the model",
+        "rated-load mean less the plain plant's",
+        &left,
+    );
+    for (k, (f, d)) in fixed.iter().zip(&left).enumerate() {
+        assert!(f.1.worst <= 3.0, "seed {}: {}°", k + 1, f.1.worst);
+        assert!(d.abs() < 0.25, "seed {}: {d}° against the plant without cross-saturation", k + 1);
+    }
 }

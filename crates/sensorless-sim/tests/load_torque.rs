@@ -2,7 +2,8 @@
 //! against the 4-state one, on the same drive, plant and noise (switching inverter, saturating plant,
 //! 20 mA rms, 12-bit ADC), the EKF at every speed:
 //! the angle and speed errors over a rated load step at 1000 rpm, speed steps to 4000 rpm under load,
-//! and a reversal through zero. Run with `-- --nocapture` for the figures.
+//! and a reversal through zero, over 20 seeds of the sensor noise each. Run with `-- --nocapture` for
+//! the figures.
 
 mod common;
 
@@ -11,6 +12,7 @@ use foc_controller::FocController;
 use pmsm_model::params::{MotorParams, MotorSpec};
 use sensorless_drive::load::{LoadSettings, LoadTorqueModel};
 use sensorless_drive::{Drive, EkfEstimator, PhaseKind};
+use sensorless_sim::sweep::Statistics;
 use sensorless_sim::{Mismatch, Record, Scenario, SimConfig, Summary, Trace, run, run_drive};
 
 /// `sc` on the drive of `cfg` with the 5-state EKF, its model told the inertia times `inertia`.
@@ -36,6 +38,23 @@ fn bound(s: &Summary) -> f64 {
     s.angle_error_mean_deg.map_or(f64::NAN, |m| m.abs() + 2.0 * s.angle_error_std_deg.unwrap())
 }
 
+/// Seeds of the sensor noise per case and estimator.
+const SEEDS: u64 = 20;
+
+/// One run's figures: the worst |angle error| and the rms speed-estimate error after the event (°, rpm),
+/// the steady `|mean| + 2σ` (°) and the faults.
+type Figures = (f64, f64, f64, usize);
+
+fn figures(t: &Trace, t0: f64) -> Figures {
+    let (worst, speed) = transient(&t.records, t0);
+    (worst, speed, bound(&t.summary), t.summary.faults.len())
+}
+
+/// `mean / worst / p95` of one figure over the seeds.
+fn stats(runs: &[Figures], f: fn(&Figures) -> f64) -> Statistics {
+    Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap()
+}
+
 #[test]
 fn the_load_state_follows_load_steps_and_speed_steps() {
     let cfg = SimConfig::ekf_alone();
@@ -46,27 +65,36 @@ fn the_load_state_follows_load_steps_and_speed_steps() {
         ("0 → 1000 rpm ramp under viscous load", Scenario::mismatch(Mismatch::NONE), 0.05),
     ];
     let five = SimConfig { load_torque: Some(LoadSettings::for_rated_torque(3.3)), ..cfg.clone() };
-    let runs = parallel_map(&cases, |(_, sc, _)| (run(&cfg, sc).unwrap(), run(&five, sc).unwrap()));
-    for ((name, _, t0), (four, five)) in cases.iter().zip(&runs) {
-        let (w4, s4) = transient(&four.records, *t0);
-        let (w5, s5) = transient(&five.records, *t0);
-        println!(
-            "{name}: 4-state worst {w4:.2}°, speed error {s4:.2} rpm rms, steady {:.3}°, {} faults; \
-             5-state worst {w5:.2}°, speed error {s5:.2} rpm rms, steady {:.3}°, {} faults",
-            bound(&four.summary),
-            four.summary.faults.len(),
-            bound(&five.summary),
-            five.summary.faults.len(),
-        );
-        assert!(four.summary.faults.is_empty() && five.summary.faults.is_empty(), "{name}");
-        // With the right parameters the steady accuracy is no worse (within the seed's scatter).
-        assert!(bound(&five.summary) < bound(&four.summary) + 0.05, "{name}");
-        assert!(w5 < 2.0, "{name}: {w5}°");
+    let items: Vec<(usize, bool, u64)> = (0..cases.len())
+        .flat_map(|k| {
+            [false, true].into_iter().flat_map(move |load| (1..=SEEDS).map(move |seed| (k, load, seed)))
+        })
+        .collect();
+    let results = parallel_map(&items, |&(k, load, seed)| {
+        let base = if load { &five } else { &cfg };
+        figures(&run(&SimConfig { seed, ..base.clone() }, &cases[k].1).unwrap(), cases[k].2)
+    });
+    let of = |k: usize, load: bool| -> Vec<Figures> {
+        items.iter().zip(&results).filter(|((c, l, _), _)| (*c, *l) == (k, load)).map(|(_, r)| *r).collect()
+    };
+    for (k, (name, _, _)) in cases.iter().enumerate() {
+        let (four, five) = (of(k, false), of(k, true));
+        for (label, runs) in [("4-state", &four), ("5-state", &five)] {
+            let (w, sp, st) = (stats(runs, |r| r.0), stats(runs, |r| r.1), stats(runs, |r| r.2));
+            println!(
+                "{name}, {label} over {SEEDS} seeds (mean / worst / p95): worst {:.2}° / {:.2}° / {:.2}°, \
+                 speed error {:.2} / {:.2} / {:.2} rpm rms, steady {:.3}° / {:.3}° / {:.3}°",
+                w.mean, w.worst, w.p95, sp.mean, sp.worst, sp.p95, st.mean, st.worst, st.p95
+            );
+        }
+        assert!(four.iter().chain(&five).all(|r| r.3 == 0), "{name}: faults");
+        // With the right parameters the steady accuracy is no worse (within the seeds' scatter).
+        assert!(stats(&five, |r| r.2).mean < stats(&four, |r| r.2).mean + 0.05, "{name}");
+        assert!(stats(&five, |r| r.0).worst < 2.5, "{name}");
     }
     // Where the speed changes, the speed estimate follows it: the speed steps and the reversal.
     for k in [1, 2] {
-        let (_, s4) = transient(&runs[k].0.records, cases[k].2);
-        let (_, s5) = transient(&runs[k].1.records, cases[k].2);
+        let (s4, s5) = (stats(&of(k, false), |r| r.1).mean, stats(&of(k, true), |r| r.1).mean);
         assert!(s5 < 0.5 * s4, "{}: {s5} against {s4} rpm", cases[k].0);
     }
 }
