@@ -1,10 +1,11 @@
 //! Motor data the pulse test cannot work with is refused with the reason, before anything moves; an
-//! inverse-saliency rotor (`Ld > Lq`) is handled: the drive starts it from every angle.
+//! inverse-saliency rotor (`Ld > Lq`) is handled: the drive starts it from every angle, and the pulse test
+//! reads its inductances on the right axes.
 
 use foc_controller::{CurrentStrategy, FocConfig, Machine, Tuning};
 use pmsm_model::params::{MotorParams, MotorSpec};
 use sensorless_sim::sweep::parallel_map;
-use sensorless_sim::{Scenario, SimConfig, SimError, run};
+use sensorless_sim::{Mismatch, Scenario, SimConfig, SimError, run};
 
 fn with_motor(spec: MotorSpec<f64>) -> SimConfig {
     let mut cfg = SimConfig::chbeb2009();
@@ -23,13 +24,20 @@ fn an_inverse_saliency_rotor_starts_from_every_angle() {
     // that the linear EKF model does not know (its NIS window trips at 51 ms); id = 0 keeps out of it.
     cfg.foc = cfg.foc.with_strategy(CurrentStrategy::ZeroD);
     let angles: Vec<u32> = (0..24).collect();
+    // Every other start with the drive told Ld 10 % high and Lq 10 % low: the pulse test measures them.
     let results = parallel_map(&angles, |&k| {
-        let sc = Scenario::standstill(f64::from(k * 15).to_radians() + 0.1, true);
+        let mut sc = Scenario::standstill(f64::from(k * 15).to_radians() + 0.1, true);
+        if k % 2 == 1 {
+            sc.mismatch = Mismatch { ld: 1.1, lq: 0.9, ..Mismatch::NONE };
+        }
         run(&cfg, &sc).unwrap().summary
     });
     let mut worst: f64 = 0.0;
     for (k, s) in angles.iter().zip(&results) {
         assert!(s.faults.is_empty(), "{}°: {:?}", k * 15, s.faults);
+        // The fit's larger admittance is on d here: the inductances come out on the right axes.
+        let (ld, lq) = s.detections[0].inductance_errors_pct;
+        assert!(ld.abs() < 1.5 && lq.abs() < 1.5, "{}°: Ld {ld:+.2} %, Lq {lq:+.2} %", k * 15);
         let e = s.detections[0].error_deg.unwrap();
         worst = worst.max(e.abs());
         assert!(s.max_backward_mech_deg < 1.0, "{}°: {}° backwards", k * 15, s.max_backward_mech_deg);
