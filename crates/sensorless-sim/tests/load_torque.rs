@@ -100,22 +100,31 @@ fn the_load_state_follows_load_steps_and_speed_steps() {
 }
 
 /// The inertia told 30 % off: part of each acceleration reads as load, and the load state takes it
-/// back; the speed steps still run without fault, the steady error unchanged.
+/// back; the speed steps still run without fault, the steady error unchanged (20 seeds each).
 #[test]
 fn a_wrong_inertia_costs_the_transients_only() {
     let cfg = SimConfig::ekf_alone();
     let sc = Scenario::steps();
     let factors = [0.7, 1.0, 1.3];
-    let runs = parallel_map(&factors, |&f| with_load_state(&cfg, &sc, f));
-    for (f, t) in factors.iter().zip(&runs) {
-        let (worst, speed) = transient(&t.records, 0.3);
+    let items: Vec<(usize, u64)> =
+        (0..factors.len()).flat_map(|k| (1..=SEEDS).map(move |s| (k, s))).collect();
+    let results = parallel_map(&items, |&(k, seed)| {
+        figures(&with_load_state(&SimConfig { seed, ..cfg.clone() }, &sc, factors[k]), 0.3)
+    });
+    let of = |k: usize| -> Vec<Figures> {
+        items.iter().zip(&results).filter(|((c, _), _)| *c == k).map(|(_, r)| *r).collect()
+    };
+    let right = stats(&of(1), |r| r.2);
+    for (k, f) in factors.iter().enumerate() {
+        let runs = of(k);
+        let (w, sp, st) = (stats(&runs, |r| r.0), stats(&runs, |r| r.1), stats(&runs, |r| r.2));
         println!(
-            "J ×{f}: worst {worst:.2}°, speed error {speed:.2} rpm rms, steady {:.3}°, {} faults",
-            bound(&t.summary),
-            t.summary.faults.len()
+            "J ×{f} over {SEEDS} seeds (mean / worst / p95): worst {:.2}° / {:.2}° / {:.2}°, speed error \
+             {:.2} / {:.2} / {:.2} rpm rms, steady {:.3}° / {:.3}° / {:.3}°",
+            w.mean, w.worst, w.p95, sp.mean, sp.worst, sp.p95, st.mean, st.worst, st.p95
         );
-        assert!(t.summary.faults.is_empty());
-        assert!(worst < 2.0, "J ×{f}: {worst}°");
-        assert!(bound(&t.summary) < bound(&runs[1].summary) + 0.05, "J ×{f}");
+        assert!(runs.iter().all(|r| r.3 == 0), "J ×{f}: faults");
+        assert!(w.worst < 2.0, "J ×{f}: {}°", w.worst);
+        assert!(st.mean < right.mean + 0.05, "J ×{f}");
     }
 }
