@@ -688,6 +688,9 @@ where
         let Some((ld, lq)) = update.blend((told.ld(), told.lq()), (measured.ld, measured.lq), sigma) else {
             return;
         };
+        if (ld, lq) == (told.ld(), told.lq()) {
+            return;
+        }
         let Ok(motor) = pmsm_model::params::MotorParams::new(MotorSpec { ld, lq, ..told.spec() }) else {
             return;
         };

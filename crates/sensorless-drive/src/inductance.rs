@@ -9,9 +9,11 @@
 //! modulation of the peaks are `(2/3)·Vdc·t·(1/Ld ± 1/Lq)/2` ([`Detection::inductances`]), whatever the
 //! angle.
 //!
-//! How: each axis is the inverse-variance blend of the told value (relative standard deviation
-//! [`InductanceUpdate::told_sigma`]) and the measured one (relative standard deviation from the
-//! sensor's noise on the peaks, [`relative_sigma`]). A measurement farther from the told value than
+//! How: on each axis a measurement within [`InductanceUpdate::agreement`] of its own standard deviations
+//! (from the sensor's noise on the peaks, [`relative_sigma`]) of the told value does not contradict it,
+//! and the told value stays: believing the measurement there would only add its noise (0.3 % of `Lq`,
+//! 0.15° of angle). Beyond, the axis is the inverse-variance blend of the told value (relative standard
+//! deviation [`InductanceUpdate::told_sigma`]) and the measured one. A measurement farther from the told value than
 //! [`InductanceUpdate::max_deviation`] on either axis is not used: a pulse test that read it was
 //! disturbed (a rotor not quite still, a sensor fault), or the motor is not the one described, and
 //! neither is fixed by believing it. The drive hands the result to its estimator through
@@ -48,15 +50,19 @@ pub struct InductanceUpdate<T> {
     pub told_sigma: T,
     /// Largest relative difference between a measured and a told inductance that the drive believes.
     pub max_deviation: T,
+    /// A measurement within this many of its own standard deviations of the told value does not
+    /// contradict it, and the told value is kept on that axis.
+    pub agreement: T,
 }
 
 impl<T: Scalar> InductanceUpdate<T> {
     /// Told values within ±10 % at two standard deviations (`told_sigma` 5 %); measurements within
-    /// ±30 % of them believed. With [`SHORT_SETS`] on the built-in motor the pulse test measures `Lq`
-    /// to 0.3 % (one standard deviation, 20 mA of sensor noise), so the blend takes 99.6 % of the
-    /// measured value.
+    /// ±30 % of them believed, and kept from within two of their standard deviations. With
+    /// [`SHORT_SETS`] on the built-in motor the pulse test measures `Lq` to 0.3 % (one standard
+    /// deviation, 20 mA of sensor noise): told right, 19 starts in 20 keep it; told more than 0.6 % off,
+    /// the blend takes 99.6 % of the measured value.
     pub fn chbeb2009() -> Self {
-        Self { told_sigma: T::of(0.05), max_deviation: T::of(0.3) }
+        Self { told_sigma: T::of(0.05), max_deviation: T::of(0.3), agreement: T::of(2.0) }
     }
 
     /// Checks the settings; the error names the field.
@@ -68,16 +74,19 @@ impl<T: Scalar> InductanceUpdate<T> {
     /// ```
     ///
     /// # Errors
-    /// `told_sigma` not finite and positive, or `max_deviation` outside `(0, 1)`.
+    /// `told_sigma` not finite and positive, `max_deviation` outside `(0, 1)`, or `agreement` negative
+    /// or not finite.
     pub fn validate(&self) -> Result<(), FieldError> {
         check("told_sigma", self.told_sigma, |s| s > T::zero() && s.is_finite(), "finite and > 0")?;
         check("max_deviation", self.max_deviation, |d| d > T::zero() && d < T::one(), "in (0, 1)")?;
+        check("agreement", self.agreement, |a| a >= T::zero() && a.is_finite(), "finite and >= 0")?;
         Ok(())
     }
 
     /// The inductances `(Ld, Lq)` (H) to believe, from the told ones `told` and the pulse test's
-    /// measurement `measured` of relative standard deviations `sigma`; `None` when the measurement is
-    /// not believed (see the module documentation).
+    /// measurement `measured` of relative standard deviations `sigma`: per axis the told value where the
+    /// measurement agrees with it, else the blend; `None` when the measurement is not believed (see the
+    /// module documentation).
     ///
     /// ```
     /// let u = sensorless_drive::InductanceUpdate::<f64>::chbeb2009();
@@ -94,6 +103,9 @@ impl<T: Scalar> InductanceUpdate<T> {
             let deviation = measured / told - T::one();
             if !(Float::abs(deviation) <= self.max_deviation) || !sigma.is_finite() {
                 return None;
+            }
+            if Float::abs(deviation) <= self.agreement * sigma {
+                return Some(told);
             }
             let (vt, vm) = (self.told_sigma * self.told_sigma, sigma * sigma);
             Some(told * (T::one() + deviation * vt / (vt + vm)))
@@ -154,7 +166,7 @@ mod tests {
 
     #[test]
     fn the_blend_weighs_each_axis_by_inverse_variance() {
-        let u = InductanceUpdate { told_sigma: 0.05, max_deviation: 0.3 };
+        let u = InductanceUpdate { told_sigma: 0.05, max_deviation: 0.3, agreement: 0.0 };
         // Agreement changes nothing.
         assert_eq!(u.blend((5e-3, 7e-3), (5e-3, 7e-3), (0.01, 0.02)), Some((5e-3, 7e-3)));
         // Equal uncertainties: half way, in relative terms.
@@ -163,6 +175,16 @@ mod tests {
         // A measurement four times as precise takes 16/17 of the way.
         let (_, lq) = u.blend((5e-3, 7e-3), (5e-3, 6.3e-3), (0.01, 0.0125)).unwrap();
         assert!((lq - (7e-3 - 0.7e-3 * 16.0 / 17.0)).abs() < 1e-15, "{lq}");
+    }
+
+    #[test]
+    fn a_measurement_that_agrees_with_the_told_value_keeps_it() {
+        let u = InductanceUpdate::<f64>::chbeb2009();
+        // 1.9 and 2.1 standard deviations off on Lq: kept, then blended; Ld agrees.
+        assert_eq!(u.blend((5e-3, 7e-3), (5.001e-3, 7e-3 * 1.019), (0.01, 0.01)), Some((5e-3, 7e-3)));
+        let (ld, lq) = u.blend((5e-3, 7e-3), (5.001e-3, 7e-3 * 1.021), (0.01, 0.01)).unwrap();
+        assert_eq!(ld, 5e-3);
+        assert!((lq - 7e-3 * (1.0 + 0.021 * 25.0 / 26.0)).abs() < 1e-15, "{lq}");
     }
 
     #[test]
@@ -180,10 +202,11 @@ mod tests {
     #[test]
     fn settings_out_of_range_name_the_field() {
         for (u, field) in [
-            (InductanceUpdate { told_sigma: 0.0, max_deviation: 0.3 }, "told_sigma"),
-            (InductanceUpdate { told_sigma: f64::NAN, max_deviation: 0.3 }, "told_sigma"),
-            (InductanceUpdate { told_sigma: 0.05, max_deviation: 1.0 }, "max_deviation"),
-            (InductanceUpdate { told_sigma: 0.05, max_deviation: f64::NAN }, "max_deviation"),
+            (InductanceUpdate { told_sigma: 0.0, max_deviation: 0.3, agreement: 2.0 }, "told_sigma"),
+            (InductanceUpdate { told_sigma: f64::NAN, max_deviation: 0.3, agreement: 2.0 }, "told_sigma"),
+            (InductanceUpdate { told_sigma: 0.05, max_deviation: 1.0, agreement: 2.0 }, "max_deviation"),
+            (InductanceUpdate { told_sigma: 0.05, max_deviation: f64::NAN, agreement: 2.0 }, "max_deviation"),
+            (InductanceUpdate { told_sigma: 0.05, max_deviation: 0.3, agreement: -1.0 }, "agreement"),
         ] {
             assert_eq!(u.validate().unwrap_err().field, field);
         }

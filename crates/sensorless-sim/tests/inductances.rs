@@ -4,6 +4,7 @@
 //! blend weighs them by. Switching inverter, saturating plant, 20 mA noise, 12-bit ADC. Run with
 //! `-- --nocapture` for the figures `docs/results.md` reports.
 
+use sensorless_drive::InductanceUpdate;
 use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_sim::sweep::{Statistics, parallel_map_on};
 use sensorless_sim::{Mismatch, Scenario, SimConfig, Trace, run};
@@ -89,7 +90,9 @@ fn inductances_ten_percent_off_are_measured_and_the_angle_stays_within_one_degre
 
 #[test]
 fn the_measured_inductances_spread_as_the_sensor_noise_predicts() {
-    let cfg = SimConfig::chbeb2009();
+    // Every measurement believed, the told values right: what the drive believes is what it measured.
+    let mut cfg = SimConfig::chbeb2009();
+    cfg.pulse_inductances = cfg.pulse_inductances.map(|u| InductanceUpdate { agreement: 0.0, ..u });
     let seeds: Vec<u64> = (1..=40).collect();
     let believed = parallel_map_on(threads(), &seeds, |&seed| {
         let mut sc = Scenario::preset("paper").unwrap();
