@@ -33,9 +33,10 @@ use crate::model::Scalar;
 /// Short-pulse sets the drive's pulse test averages (the paper's test has two). The peaks' noise falls
 /// as the square root of the sets, and every 1 % of `Lq` costs about 0.5° of angle at rated load on the
 /// built-in motor, and, with `Rs` learned at 800 rpm, about 1.4 % of `Rs`. With 20 mA of sensor noise
-/// (one standard deviation): `Lq` to 1.2 % from two sets, 0.45 % from twelve and 0.3 % from 32. Twelve
-/// still let the thermal scenario's worst seed read `Rs` 3.9 % off (the issue allows 3 %) with `Lq`
-/// measured 1.2 % high; 32 keep it within 2.9 %. The test then takes 30 ms on the built-in motor
+/// (one standard deviation): `Lq` to 1.2 % from two sets, 0.45 % from twelve and 0.3 % from 32. With
+/// every measurement believed, twelve still let the thermal scenario's worst seed read `Rs` 3.9 % off
+/// (the issue allows 3 %) with `Lq` measured 1.2 % high; 32 keep it within 2.9 % (2.7 % with the told
+/// value kept where the measurement agrees with it). The test then takes 30 ms on the built-in motor
 /// instead of 12.5 ms, 88 ms on the 2.2 kW preset, and hardly turns the rotor: opposite pulses follow
 /// each other, at 10 % of the current limit.
 pub const SHORT_SETS: u16 = 32;
