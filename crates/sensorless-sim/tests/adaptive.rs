@@ -4,9 +4,12 @@
 //! inverter, saturating plant, 20 mA noise, 12-bit ADC, 1 µs dead time compensated. Run with
 //! `-- --nocapture` for the tables `docs/results.md` reports.
 
+mod common;
+
+use common::{accuracy, threads};
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_sim::sweep::parallel_map_on;
-use sensorless_sim::{Mismatch, Scenario, SimConfig, Trace, run};
+use sensorless_sim::{Mismatch, Scenario, SimConfig, run};
 
 fn drive(adaptive: bool) -> SimConfig {
     let cfg = SimConfig::chbeb2009().with_dead_time(1e-6).unwrap();
@@ -19,20 +22,6 @@ fn wrong(rs: f64, psi_f: f64) -> Mismatch {
 
 /// The corners of the range and the right parameters.
 const CELLS: [(f64, f64); 5] = [(1.0, 1.0), (0.7, 0.9), (0.7, 1.1), (1.5, 0.9), (1.5, 1.1)];
-
-fn threads() -> usize {
-    std::thread::available_parallelism().map_or(2, |n| n.get())
-}
-
-/// `|mean| + 2σ` of the steady angle error (°), infinite for a run without a steady window or with a
-/// fault.
-fn accuracy(t: &Trace) -> f64 {
-    let s = &t.summary;
-    match (s.angle_error_mean_deg, s.angle_error_std_deg) {
-        (Some(m), Some(sd)) if s.faults.is_empty() => m.abs() + 2.0 * sd,
-        _ => f64::INFINITY,
-    }
-}
 
 #[test]
 fn steady_angle_within_one_degree_at_rated_load_with_wrong_rs_and_psi_f() {

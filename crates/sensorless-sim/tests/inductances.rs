@@ -4,26 +4,15 @@
 //! blend weighs them by. Switching inverter, saturating plant, 20 mA noise, 12-bit ADC. Run with
 //! `-- --nocapture` for the figures `docs/results.md` reports.
 
+mod common;
+
+use common::{accuracy, threads};
 use sensorless_drive::InductanceUpdate;
 use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_sim::sweep::{Statistics, parallel_map_on};
 use sensorless_sim::{Mismatch, Scenario, SimConfig, Trace, run};
 
 const SEEDS: u64 = 20;
-
-fn threads() -> usize {
-    std::thread::available_parallelism().map_or(2, |n| n.get())
-}
-
-/// `|mean| + 2σ` of the steady angle error (°), infinite for a run without a steady window or with a
-/// fault.
-fn accuracy(t: &Trace) -> f64 {
-    let s = &t.summary;
-    match (s.angle_error_mean_deg, s.angle_error_std_deg) {
-        (Some(m), Some(sd)) if s.faults.is_empty() => m.abs() + 2.0 * sd,
-        _ => f64::INFINITY,
-    }
-}
 
 /// The paper scenario on `cfg` with the estimator told `Ld ×ld`, `Lq ×lq`, sensor seed `seed`.
 fn paper(cfg: &SimConfig, ld: f64, lq: f64, seed: u64) -> Trace {

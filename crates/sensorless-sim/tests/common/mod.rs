@@ -3,11 +3,27 @@
 
 use sensorless_sim::{Scenario, SimConfig, Summary, Trace, run};
 
+#[allow(unused_imports)] // not every test file sweeps
 pub(crate) use sensorless_sim::sweep::parallel_map;
 
 /// Runs a scenario on the paper's drive: the default one, the EKF at every speed (no saliency tracker).
 pub(crate) fn run_default(s: &Scenario) -> Trace {
     run(&SimConfig::ekf_alone(), s).expect("valid scenario")
+}
+
+/// The worker threads of a sweep: one per core.
+pub(crate) fn threads() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// `|mean| + 2σ` of the steady angle error (°), infinite for a run without a steady window or with a
+/// fault.
+pub(crate) fn accuracy(t: &Trace) -> f64 {
+    let s = &t.summary;
+    match (s.angle_error_mean_deg, s.angle_error_std_deg) {
+        (Some(m), Some(sd)) if s.faults.is_empty() => m.abs() + 2.0 * sd,
+        _ => f64::INFINITY,
+    }
 }
 
 /// `|mean| + 2σ` of the steady angle error (degrees electrical).
