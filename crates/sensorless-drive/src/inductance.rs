@@ -18,6 +18,8 @@
 //! disturbed (a rotor not quite still, a sensor fault), or the motor is not the one described, and
 //! neither is fixed by believing it. The drive hands the result to its estimator through
 //! [`Estimator::set_motor`](crate::Estimator::set_motor), as it does with a commissioned resistance.
+//! A start by the catch (a turning rotor, no pulse test) keeps the inductances the drive believes: the
+//! told ones, or those of its last pulse test.
 //!
 //! The d-axis pulses saturate the iron on one side and not on the other; the axis peaks average a pulse
 //! and its opposite, so the measured `Ld` is the incremental one at the magnet's flux to the third
