@@ -19,7 +19,6 @@ use pmsm_model::params::{InverterParams, MotorParams};
 use pmsm_model::sensor::{CurrentSensor, CurrentSensorSpec};
 use pulse_position::{DetectorConfig, PulseFit, Saliency};
 use sensorless_drive::adaptive::AdaptiveSettings;
-use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_drive::load::LoadSettings;
 use sensorless_drive::{
     AlignmentSettings, CatchSettings, CommissionSettings, DriveSettings, EkfTuning, InductanceUpdate,
@@ -226,7 +225,8 @@ impl SimConfig {
                 .with_field_weakening(Some(FieldWeakening::recommended())),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, sensor.lsb()),
             monitor: MonitorConfig::chbeb2009(),
-            detector: DetectorConfig { short_repeats: SHORT_SETS, ..DetectorConfig::default() },
+            // The core's pulse test: the paper's pulses, more short-pulse sets for the inductances.
+            detector: DriveSettings::<f64>::chbeb2009().detector,
             sensor,
             plant: PlantOptions::default(),
             dead_time_compensation: Some(DEAD_TIME_BAND),

@@ -384,11 +384,11 @@ where
     fn note_events(&mut self, out: &Output<f64>, before: (f64, f64, f64), moved_from: f64) {
         let sim = self.board.simulator();
         let np = self.motor.np();
-        let believed = self.drive.settings().motor;
-        let inductance_errors_pct = (
-            100.0 * (believed.ld() / self.motor.ld() - 1.0),
-            100.0 * (believed.lq() / self.motor.lq() - 1.0),
-        );
+        // The inductances the drive believes now, against the plant's (%); read only for a detection.
+        let inductance_errors_pct = || {
+            let believed = self.drive.settings().motor;
+            (100.0 * (believed.ld() / self.motor.ld() - 1.0), 100.0 * (believed.lq() / self.motor.lq() - 1.0))
+        };
         let r = &mut self.recorder;
         match out.event {
             Some(Event::Detected(d)) => {
@@ -408,7 +408,7 @@ where
                     test_time: d.test_time,
                     rotor_movement_mech_deg: (sim.angle_unwrapped() - moved_from).abs().to_degrees() / np,
                     alignment_settled: None,
-                    inductance_errors_pct,
+                    inductance_errors_pct: inductance_errors_pct(),
                 });
             }
             Some(Event::Seeded(seed)) => {
@@ -496,7 +496,7 @@ where
                 test_time: 0.0,
                 rotor_movement_mech_deg: 0.0,
                 alignment_settled: None,
-                inductance_errors_pct,
+                inductance_errors_pct: inductance_errors_pct(),
             });
         }
         if out.phase != PhaseKind::Align && !matches!(out.event, Some(Event::Aligned(_))) {
