@@ -18,8 +18,8 @@ use pmsm_model::sensor::CurrentSensorSpec;
 use pmsm_model::{FieldError, FieldPath};
 use pulse_position::{DetectorConfig, Saliency};
 use sensorless_drive::{
-    CatchSettings, DriveError, DriveSettings, EkfTuning, InjectionSettings, MonitorConfig, RestartPolicy,
-    SensorSettings,
+    CatchSettings, DriveError, DriveSettings, EkfTuning, InductanceUpdate, InjectionSettings, MonitorConfig,
+    RestartPolicy, SensorSettings,
 };
 
 use crate::codes::{SL_STRATEGY_MTPA, SL_STRATEGY_ZERO_D};
@@ -245,7 +245,7 @@ impl SlSettings {
             },
             sensor: SensorSettings { noise_rms: self.current_noise_rms, full_scale: self.current_full_scale },
             commission: None,
-            inductances: DriveSettings::<f32>::chbeb2009().inductances,
+            inductances: Some(InductanceUpdate::chbeb2009()),
             restart: RestartPolicy {
                 max_restarts: self.max_restarts,
                 delay: self.restart_delay,
