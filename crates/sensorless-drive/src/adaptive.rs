@@ -181,6 +181,12 @@ pub struct AdaptiveModel<T: Copy> {
 }
 
 impl<T: Scalar> AdaptiveModel<T> {
+    /// The 4-state electrical model at the nameplate's `Rs` and `ψf` (the state's replace them at each
+    /// step): where the inductances the drive believes are.
+    pub fn nameplate(&self) -> &PmsmModel<T> {
+        &self.nominal
+    }
+
     fn of(motor: &MotorParams<T>, tuning: &EkfTuning<T>) -> Result<Self, FieldError> {
         Ok(Self { nominal: PmsmModel::tuned(motor, tuning)?, mechanics: Mechanics::of(motor) })
     }
@@ -380,6 +386,11 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     /// The filter.
     pub fn filter(&self) -> &Ekf<T, N, 2> {
         &self.filter
+    }
+
+    /// The seven-state model.
+    pub fn model(&self) -> &AdaptiveModel<T> {
+        &self.model
     }
 
     fn process_noise(t: &EkfTuning<T>, s: &AdaptiveSettings<T>, g: Gate) -> SMatrix<T, N, N> {

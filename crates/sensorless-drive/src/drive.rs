@@ -59,17 +59,14 @@ use pulse_position::{Detection, DetectionSequence, Detector, PhaseCurrents, Prob
 use crate::align::{Alignment, AlignmentReport};
 use crate::commission::{ResistanceEstimate, ResistanceMeasurement};
 use crate::error::DriveError;
-use crate::estimator::{EkfEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
+use crate::estimator::{DefaultEstimator, Estimate, Estimator, EstimatorError, EstimatorInput, Seed};
 use crate::fault::{FaultReason, PhaseKind};
 use crate::injection::{InjectionSettings, SaliencyTracker};
-use crate::model::{PmsmModel, Scalar};
+use crate::model::Scalar;
 use crate::protection::{
     Divergence, MotionMonitor, SensorMonitor, StandstillWait, current_fault, sample_fault,
 };
 use crate::settings::{CatchSettings, DriveSettings};
-
-/// The drive's default estimator: the 4-state salient-PMSM EKF.
-pub type DefaultEstimator<T> = EkfEstimator<T, PmsmModel<T>, 4>;
 
 /// What the board measured at a sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -301,15 +298,16 @@ pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
 }
 
 impl<T: Scalar> Drive<T> {
-    /// The drive with the default estimator (the EKF on the 4-state model of `settings.motor`) and the
-    /// dq PI current controller, in the detect phase.
+    /// The drive with the estimator `settings.adaptive` chooses ([`DefaultEstimator`]: by default the
+    /// EKF that learns `Rs`, `ψf` and the load) and the dq PI current controller, in the detect phase.
     ///
     /// # Errors
-    /// [`DriveError::Config`] naming the setting (`ekf.*`, `foc.*`, `monitor.*`, `detector.*`, ...), or
-    /// [`DriveError::Filter`] when the noise matrices are rejected.
+    /// [`DriveError::Config`] naming the setting (`ekf.*`, `adaptive.*`, `foc.*`, `monitor.*`,
+    /// `detector.*`, ...), or [`DriveError::Filter`] when the noise matrices are rejected.
     pub fn new(settings: DriveSettings<T>) -> Result<Self, DriveError> {
-        let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+        // The controller first: the adaptive settings follow from its current limit.
         let foc = FocController::new(settings.foc).map_err(|e| e.within("foc"))?;
+        let estimator = DefaultEstimator::new(&settings)?;
         Self::with_parts(settings, estimator, foc)
     }
 }

@@ -9,6 +9,7 @@ use pmsm_model::params::MotorParams;
 use pulse_position::motion::{MotionConfig, ShortCircuit};
 use pulse_position::{Detector, DetectorConfig, Saliency};
 
+use crate::adaptive::AdaptiveSettings;
 use crate::align::AlignmentSettings;
 use crate::commission::CommissionSettings;
 use crate::inductance::InductanceUpdate;
@@ -28,6 +29,11 @@ pub struct DriveSettings<T> {
     pub motor: MotorParams<T>,
     /// EKF noise settings.
     pub ekf: EkfTuning<T>,
+    /// How the estimator learns `Rs`, `ψf` and the load torque ([`crate::adaptive`]); `None` runs the
+    /// 4-state EKF on [`motor`](Self::motor) as told. Fit it to your motor with
+    /// [`AdaptiveSettings::fitted`]: its variances scale with the nameplate's `Rs` and `ψf`, its split
+    /// with the maximum speed.
+    pub adaptive: Option<AdaptiveSettings<T>>,
     /// The field-oriented controller; its `sample_time` is the control period `Ts` the loops are tuned
     /// for, and its `dc_voltage` the nominal link (the measured one is used every sample).
     pub foc: FocConfig<T>,
@@ -156,11 +162,12 @@ impl<T: Scalar> DriveSettings<T> {
         Ok(())
     }
 
-    /// The built-in motor (Table III) with the project's tuning, a 20 mA rms, 12-bit ±20 A current
-    /// sensor, the motion check and catch before any pulse test, the paper's pulse test with the robust
-    /// polarity rule and twelve short-pulse sets, whose inductances the estimator is given, saliency tracking by injection below 153 rpm, MTPA current references with the
-    /// low-speed d current, no resistance measurement, and two restarts 20 ms after a fault, through the
-    /// catch.
+    /// The built-in motor (Table III) with the project's tuning and the adaptive estimator
+    /// ([`AdaptiveSettings::chbeb2009`]), a 20 mA rms, 12-bit ±20 A current sensor, the motion check
+    /// and catch before any pulse test, the paper's pulse test with the robust polarity rule and 32
+    /// short-pulse sets, whose inductances the estimator is given, saliency tracking by injection
+    /// below 153 rpm, MTPA current references with the low-speed d current, no resistance
+    /// measurement, and two restarts 20 ms after a fault, through the catch.
     ///
     /// ```
     /// let s = sensorless_drive::DriveSettings::<f32>::chbeb2009();
@@ -174,6 +181,7 @@ impl<T: Scalar> DriveSettings<T> {
         Self {
             motor: MotorParams::chbeb2009(),
             ekf: EkfTuning::chbeb2009(sensor.noise_rms, lsb),
+            adaptive: Some(AdaptiveSettings::chbeb2009()),
             foc: FocConfig::chbeb2009()
                 .with_strategy(foc_controller::CurrentStrategy::Mtpa)
                 .with_low_speed_current(Some(foc_controller::LowSpeedCurrent::chbeb2009()))
@@ -212,6 +220,9 @@ impl<T: Scalar> DriveSettings<T> {
     /// The first [`FieldError`] found.
     pub fn validate(&self) -> Result<(), FieldError> {
         self.ekf.validate().map_err(|e| e.within("ekf"))?;
+        if let Some(a) = &self.adaptive {
+            a.validate().map_err(|e| e.within("adaptive"))?;
+        }
         self.monitor.validate().map_err(|e| e.within("monitor"))?;
         Detector::new(self.detector).map_err(|e| e.within("detector"))?;
         match &self.alignment {

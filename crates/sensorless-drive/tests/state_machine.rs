@@ -8,8 +8,8 @@ use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::sim::SimProbe;
 use pulse_position::{Probe, ProbeErrorKind};
 use sensorless_drive::{
-    Command, Drive, DriveError, DriveSettings, Estimator, Event, FaultReason, Output, PhaseKind,
-    PulseResponse, Sample,
+    Command, DefaultEstimator, Drive, DriveError, DriveSettings, Estimator, Event, FaultReason, Output,
+    PhaseKind, PulseResponse, Sample,
 };
 
 const TS: f64 = 500e-6;
@@ -18,6 +18,27 @@ const TS: f64 = 500e-6;
 /// fault (the catch has tests of its own below).
 fn drive() -> Drive<f64> {
     Drive::new(DriveSettings { catch: None, ..DriveSettings::chbeb2009() }).unwrap()
+}
+
+/// The estimator's state and covariance, whichever filter it is.
+fn filter_state(d: &Drive<f64>) -> Vec<f64> {
+    match d.estimator() {
+        DefaultEstimator::FourState(e) => {
+            e.filter().state().iter().chain(e.filter().covariance().iter()).copied().collect()
+        }
+        DefaultEstimator::Adaptive(e) => {
+            e.filter().state().iter().chain(e.filter().covariance().iter()).copied().collect()
+        }
+    }
+}
+
+/// The inductances `(Ld, Lq)` in the estimator's model.
+fn estimator_inductances(d: &Drive<f64>) -> (f64, f64) {
+    let (_, ld, lq, _) = match d.estimator() {
+        DefaultEstimator::FourState(e) => e.model().parameters(),
+        DefaultEstimator::Adaptive(e) => e.model().nameplate().parameters(),
+    };
+    (ld, lq)
 }
 
 fn sample(currents: Abc<f64>) -> Sample<f64> {
@@ -65,7 +86,7 @@ fn detect_seed_run_on_the_saturating_motor() {
     // The seed's uncertainty: the detection's noise floor is zero here (sensor_noise = 20 mA, but the
     // probe is exact), so at least the configured floor.
     assert!(seed.sigma >= d.settings().ekf.min_seed_sigma);
-    assert!((d.estimator().state()[3] - angle).abs() < 1e-9);
+    assert!((d.estimator().estimate().theta - angle).abs() < 1e-9);
     assert!(matches!(out.command, Command::Duties(_)));
 }
 
@@ -162,13 +183,13 @@ fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
     ] {
         let mut d = drive();
         d.seed(0.0, 0.01).unwrap();
-        let before = *d.estimator().state();
+        let before = filter_state(&d);
         d.step(&bad);
         match d.fault() {
             Some(FaultReason::InvalidSample { input: i, .. }) => assert_eq!(*i, input),
             other => panic!("{input}: {other:?}"),
         }
-        assert_eq!(*d.estimator().state(), before);
+        assert_eq!(filter_state(&d), before);
     }
 }
 
@@ -396,8 +417,10 @@ fn the_pulse_test_gives_the_estimator_the_inductances_it_measured() {
     // (told 10 % off at 5 % against the exact probe's floor, next to nothing).
     assert!((believed.ld() / truth.ld() - 1.0).abs() < 5e-3, "Ld {}", believed.ld());
     assert!((believed.lq() / truth.lq() - 1.0).abs() < 5e-3, "Lq {}", believed.lq());
-    let (_, ld, lq, _) = d.estimator().model().parameters();
-    assert_eq!((ld, lq), (believed.ld(), believed.lq()));
+    assert_eq!(estimator_inductances(&d), (believed.ld(), believed.lq()));
+    // The 4-state EKF is given them too.
+    let four = detected(DriveSettings { adaptive: None, ..told(0.9, 1.1) });
+    assert_eq!(estimator_inductances(&four), (four.settings().motor.ld(), four.settings().motor.lq()));
     // The rest of the motor stays as told.
     assert_eq!(believed.rs(), truth.rs());
     assert_eq!(believed.psi_f(), truth.psi_f());
@@ -412,7 +435,7 @@ fn inductances_far_from_the_told_ones_or_not_wanted_are_not_used() {
     let settings = told(1.0, 1.5);
     let far = detected(settings);
     assert_eq!(far.settings().motor, settings.motor);
-    assert_eq!(far.estimator().model().parameters().2, settings.motor.lq());
+    assert_eq!(estimator_inductances(&far).1, settings.motor.lq());
     // Not wanted.
     let settings = DriveSettings { inductances: None, ..told(0.9, 1.1) };
     assert_eq!(detected(settings).settings().motor, settings.motor);

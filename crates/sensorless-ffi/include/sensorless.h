@@ -42,7 +42,7 @@ extern "C" {
 #endif
 
 /* ABI version of this header; sl_abi_version() returns the library's. */
-#define SL_ABI_VERSION 2
+#define SL_ABI_VERSION 3
 
 /* ---- Status codes (returned by the int functions) ---------------------------------------------- */
 
@@ -187,7 +187,7 @@ extern "C" {
 
 /* Bytes and alignment of sl_drive_t: enough for the drive on every target the library builds for
  * (the library does not compile if they are not). */
-#define SL_DRIVE_SIZE 2304
+#define SL_DRIVE_SIZE 2816
 #define SL_DRIVE_ALIGN 8
 
 /* Storage of one drive, owned by the caller (a static, a struct member). Opaque: only the library
@@ -286,6 +286,14 @@ typedef struct {
     /* 1: field weakening and MTPV above base speed, on the DC link measured every sample; 0: the MTPA
      * or id = 0 reference at every speed. */
     uint32_t field_weakening;
+    /* 1: the EKF also learns Rs, psi_f and the load torque, each where it is observable (7 states);
+     * 0: the 4-state EKF on the parameters above as told. */
+    uint32_t adaptive;
+    /* Top speed of the motor (rpm, mechanical): the adaptive EKF learns Rs below 30 % of it and psi_f
+     * above. */
+    float max_speed_rpm;
+    /* Rated torque (N m): the scale of the adaptive EKF's load-torque state. */
+    float rated_torque;
 } sl_settings_t;
 
 /* ---- Step input and output -------------------------------------------------------------------- */

@@ -46,9 +46,9 @@ macro_rules! header_constants {
 
 header_constants! {
     /// Version of the ABI: the header's `SL_ABI_VERSION`, returned by `sl_abi_version()`.
-    SL_ABI_VERSION: u32 = 2;
+    SL_ABI_VERSION: u32 = 3;
     /// Bytes of `sl_drive_t`, the caller-owned storage of one drive.
-    SL_DRIVE_SIZE: usize = 2304;
+    SL_DRIVE_SIZE: usize = 2816;
     /// Alignment of `sl_drive_t` (bytes).
     SL_DRIVE_ALIGN: usize = 8;
 

@@ -17,6 +17,7 @@ use pmsm_model::params::{MotorParams, MotorSpec};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pmsm_model::{FieldError, FieldPath};
 use pulse_position::{DetectorConfig, Saliency};
+use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_drive::{
     CatchSettings, DriveError, DriveSettings, EkfTuning, InductanceUpdate, InjectionSettings, MonitorConfig,
     RestartPolicy, SensorSettings,
@@ -112,8 +113,20 @@ c_struct! {
         /// 1: field weakening and MTPV above base speed (`FieldWeakening::recommended`), on the DC link
         /// measured every sample; 0: the MTPA or `id = 0` reference at every speed.
         pub field_weakening: u32,
+        /// 1: the EKF also learns `Rs`, `ψf` and the load torque, each where it is observable
+        /// (`AdaptiveEstimator`, 7 states); 0: the 4-state EKF on the parameters above as told.
+        pub adaptive: u32,
+        /// Top speed of the motor (rpm, mechanical): the adaptive EKF learns `Rs` below 30 % of it and
+        /// `ψf` above.
+        pub max_speed_rpm: f32,
+        /// Rated torque (N m): the scale of the adaptive EKF's load-torque state.
+        pub rated_torque: f32,
     }
 }
+
+/// The top speed (rpm) and rated torque (N m) the preset's adaptive EKF is fitted to
+/// ([`AdaptiveSettings::chbeb2009`]).
+const PRESET_SPEED_AND_TORQUE: (f32, f32) = (4000.0, 3.3);
 
 /// The current strategies by their codes.
 const STRATEGIES: [(u32, CurrentStrategy); 2] =
@@ -170,6 +183,9 @@ impl SlSettings {
             injection_on_below: d.injection.map_or(0.0, |i| i.on_below),
             injection_off_above: d.injection.map_or(1.0, |i| i.off_above),
             field_weakening: u32::from(foc.field_weakening.is_some()),
+            adaptive: u32::from(d.adaptive.is_some()),
+            max_speed_rpm: PRESET_SPEED_AND_TORQUE.0,
+            rated_torque: PRESET_SPEED_AND_TORQUE.1,
         }
     }
 
@@ -217,13 +233,24 @@ impl SlSettings {
         // The EKF folds the ADC step into its measurement noise with a `max`, which would let a NaN
         // through; nothing downstream checks it again.
         let lsb = non_negative("current_lsb", self.current_lsb)?;
+        // The preset's noises are random walks per sample of its period; another period rescales them.
+        let preset_period = FocConfig::<f32>::chbeb2009().sample_time;
+        let adaptive = match self.adaptive {
+            0 => None,
+            1 => Some(
+                AdaptiveSettings::fitted(&motor, self.max_speed_rpm, self.max_current, self.rated_torque)
+                    .resampled(preset_period, self.sample_time),
+            ),
+            n => return Err(FieldError::new("adaptive", f64::from(n), "0 or 1")),
+        };
         let repeats = |field: &'static str, n: u32| {
             u16::try_from(n)
                 .map_err(|_| FieldError::new(field, f64::from(n), "at most 65535").within("detector"))
         };
         Ok(DriveSettings {
             motor,
-            ekf: EkfTuning::chbeb2009(self.current_noise_rms, lsb),
+            ekf: EkfTuning::chbeb2009(self.current_noise_rms, lsb).resampled(preset_period, self.sample_time),
+            adaptive,
             foc,
             monitor: MonitorConfig {
                 nis_limit: self.nis_limit,
@@ -311,6 +338,10 @@ const C_FIELDS: &[(&str, &CStr)] = &[
     ("injection", c"injection_voltage"),
     ("field_weakening", c"field_weakening"),
     ("foc.field_weakening", c"field_weakening"),
+    ("adaptive.split_speed", c"max_speed_rpm"),
+    ("adaptive.load", c"rated_torque"),
+    ("adaptive.min_current", c"max_current"),
+    ("adaptive", c"adaptive"),
 ];
 
 /// The name of the `sl_settings_t` field whose value the core rejected, or `"settings"` for a
@@ -411,7 +442,7 @@ mod tests {
     #[test]
     fn each_rejected_field_is_named() {
         type Spoil = fn(&mut SlSettings);
-        let cases: [(Spoil, &CStr); 32] = [
+        let cases: [(Spoil, &CStr); 35] = [
             (|s| s.pole_pairs = 0, c"pole_pairs"),
             (|s| s.rs = 0.0, c"rs"),
             (|s| s.ld = f32::NAN, c"ld"),
@@ -445,6 +476,9 @@ mod tests {
             (|s| s.pulse_max_current = 0.0, c"pulse_max_current"),
             (|s| s.restart_delay = f32::NAN, c"restart_delay"),
             (|s| s.standstill_current = 0.0, c"standstill_current"),
+            (|s| s.adaptive = 2, c"adaptive"),
+            (|s| s.max_speed_rpm = 0.0, c"max_speed_rpm"),
+            (|s| s.rated_torque = f32::NAN, c"rated_torque"),
             // Valid on its own, but the current gains computed from it are not finite.
             (|s| s.rs = 1e-38, c"settings"),
         ];

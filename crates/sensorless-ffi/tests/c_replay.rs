@@ -31,7 +31,7 @@ use sensorless_drive::{
     PulseResponse, Sample,
 };
 use sensorless_ffi::{CStruct, SL_OK, SlOutput, SlSample};
-use sensorless_sim::SimBoard;
+use sensorless_sim::{SimBoard, SinglePrecision};
 
 const TS: f32 = 500e-6;
 const RPM: f64 = 1000.0;
@@ -42,7 +42,7 @@ const STACK_BOUND: usize = 16 * 1024;
 
 /// The simulated board seen in f32, recording each sample `service` builds from what it measures.
 struct Recorder {
-    board: SimBoard<SaturatingD<f64>>,
+    board: SinglePrecision<SaturatingD<f64>>,
     /// The last pulse asked for (its duration) and how far it got, until the next measurement.
     pulse: Option<(f32, Pulse)>,
     samples: Vec<Sample<f32>>,
@@ -68,6 +68,15 @@ impl Recorder {
         };
         Sample { currents: m.currents, dc_voltage: m.dc_voltage, dt, pulse, fault_input: m.fault_input }
     }
+
+    /// Notes a pulse or short of `duration` and how it went, until its decay.
+    fn applied(&mut self, duration: f32, peak: &Result<PhaseCurrents<f32>, SimProbeError>) {
+        let state = match peak {
+            Ok(i) => Pulse::Peak(Abc::new(i.a, i.b, i.c)),
+            Err(e) => Pulse::Answered(PulseResponse::Failed(e.kind())),
+        };
+        self.pulse = Some((duration, state));
+    }
 }
 
 impl PowerStage<f32> for Recorder {
@@ -75,19 +84,13 @@ impl PowerStage<f32> for Recorder {
 
     fn measure(&mut self) -> Result<Measurement<f32>, Infallible> {
         let m = self.board.measure()?;
-        let c = m.currents;
-        let m = Measurement {
-            currents: Abc::new(c.a as f32, c.b as f32, c.c as f32),
-            dc_voltage: m.dc_voltage as f32,
-            fault_input: m.fault_input,
-        };
         let sample = self.sample_of(m);
         self.samples.push(sample);
         Ok(m)
     }
 
     fn set_duties(&mut self, d: Abc<f32>) -> Result<(), Infallible> {
-        self.board.set_duties(Abc::new(f64::from(d.a), f64::from(d.b), f64::from(d.c)))
+        self.board.set_duties(d)
     }
 
     fn disable(&mut self) -> Result<(), Infallible> {
@@ -103,29 +106,19 @@ impl Probe<f32> for Recorder {
     type Error = SimProbeError;
 
     fn pulse(&mut self, vector: SwitchVector, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
-        let peak = self.board.pulse(vector, f64::from(duration));
-        let peak = peak.map(|i| PhaseCurrents::new(i.a as f32, i.b as f32, i.c as f32));
-        let state = match &peak {
-            Ok(i) => Pulse::Peak(Abc::new(i.a, i.b, i.c)),
-            Err(e) => Pulse::Answered(PulseResponse::Failed(e.kind())),
-        };
-        self.pulse = Some((duration, state));
+        let peak = self.board.pulse(vector, duration);
+        self.applied(duration, &peak);
         peak
     }
 
     fn short(&mut self, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
-        let peak = self.board.short(f64::from(duration));
-        let peak = peak.map(|i| PhaseCurrents::new(i.a as f32, i.b as f32, i.c as f32));
-        let state = match &peak {
-            Ok(i) => Pulse::Peak(Abc::new(i.a, i.b, i.c)),
-            Err(e) => Pulse::Answered(PulseResponse::Failed(e.kind())),
-        };
-        self.pulse = Some((duration, state));
+        let peak = self.board.short(duration);
+        self.applied(duration, &peak);
         peak
     }
 
     fn decay(&mut self, timeout: f32) -> Result<f32, SimProbeError> {
-        let decay = self.board.decay(f64::from(timeout)).map(|t| t as f32);
+        let decay = self.board.decay(timeout);
         if let Some((_, state @ Pulse::Peak(_))) = self.pulse.as_mut() {
             let Pulse::Peak(peak) = *state else { unreachable!() };
             *state = Pulse::Answered(match &decay {
@@ -160,7 +153,7 @@ fn record() -> (Vec<Step>, f64) {
         false,
     )
     .expect("a valid sensor");
-    let mut rec = Recorder { board, pulse: None, samples: Vec::new() };
+    let mut rec = Recorder { board: SinglePrecision(board), pulse: None, samples: Vec::new() };
     let speed_ref = rpm_to_electrical(&motor, RPM) as f32;
     let mut drive = Drive::new(DriveSettings::<f32>::chbeb2009()).expect("the preset is valid");
     // Per service call: the index of its last sample and what it returned.
@@ -175,10 +168,10 @@ fn record() -> (Vec<Step>, f64) {
         serviced.push((rec.samples.len() - 1, out));
         // After the carrier restart the board is already at the next sampling instant.
         if out.command != DriveCommand::Resync {
-            rec.board.hold(f64::from(TS));
+            rec.board.0.hold(f64::from(TS));
         }
     }
-    let rpm = rec.board.simulator().speed_mech() * 30.0 / std::f64::consts::PI;
+    let rpm = rec.board.0.simulator().speed_mech() * 30.0 / std::f64::consts::PI;
 
     // The same samples through a fresh drive, one step each.
     let mut replay = Drive::new(DriveSettings::<f32>::chbeb2009()).expect("the preset is valid");

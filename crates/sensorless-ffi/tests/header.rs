@@ -56,7 +56,7 @@ fn the_storage_holds_the_drive() {
 fn drive_state_breakdown() {
     let parts = [
         ("settings (DriveSettings<f32>)", size_of::<sensorless_drive::DriveSettings<f32>>()),
-        ("estimator (EKF, 4 states)", size_of::<sensorless_drive::DefaultEstimator<f32>>()),
+        ("estimator (adaptive EKF, 7 states)", size_of::<sensorless_drive::DefaultEstimator<f32>>()),
         ("controller (FOC, dq PI)", size_of::<foc_controller::FocController<f32>>()),
         ("pulse test in progress (DetectionSequence)", size_of::<pulse_position::DetectionSequence<f32>>()),
         ("its result (Option<Detection>)", size_of::<Option<pulse_position::Detection<f32>>>()),

@@ -346,3 +346,83 @@ impl<M: MagneticModel<f64>> Probe<f64> for SimBoard<M> {
         self.logged(PulseKind::Short, duration, |p| p.short(duration))
     }
 }
+
+/// The simulated board seen by an `f32` drive (what a microcontroller runs): the plant stays in `f64`,
+/// and every number crosses the seam rounded to `f32`, as an ADC reading or a timer value would.
+///
+/// ```
+/// use pmsm_model::magnetics::SaturatingD;
+/// use pmsm_model::params::{InverterParams, MotorParams};
+/// use pmsm_model::inverter::PwmMode;
+/// use pmsm_model::sensor::CurrentSensorSpec;
+/// use pmsm_model::sim::{RotorMode, Simulator};
+/// use sensorless_drive::{Drive, DriveSettings, PhaseKind};
+/// use sensorless_sim::{SimBoard, SinglePrecision};
+///
+/// let sim = Simulator::new(MotorParams::chbeb2009(), SaturatingD::chbeb2009(), RotorMode::Free);
+/// let spec = CurrentSensorSpec::adc12(0.02);
+/// let board = SimBoard::new(sim, InverterParams::chbeb2009(), PwmMode::Averaged, spec, 1, false)?;
+/// let mut board = SinglePrecision(board);
+/// let mut drive = Drive::new(DriveSettings::<f32>::chbeb2009())?;
+/// // The motion check, then the pulse test on the f64 plant, through the f32 seam.
+/// while drive.service(&mut board, 500e-6).unwrap().phase != PhaseKind::Run {
+///     board.0.hold(500e-6);
+/// }
+/// let found = drive.detection().and_then(|d| d.angle()).unwrap();
+/// let error = pmsm_model::frames::angle_diff(f64::from(found), board.0.simulator().angle());
+/// assert!(error.abs() < 3f64.to_radians(), "{}", error.to_degrees());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct SinglePrecision<M>(pub SimBoard<M>);
+
+/// `i` rounded to `f32`.
+fn single(i: Abc<f64>) -> Abc<f32> {
+    Abc::new(i.a as f32, i.b as f32, i.c as f32)
+}
+
+/// A phase-current reading rounded to `f32`.
+fn single_phases(i: PhaseCurrents<f64>) -> PhaseCurrents<f32> {
+    PhaseCurrents::new(i.a as f32, i.b as f32, i.c as f32)
+}
+
+impl<M: MagneticModel<f64>> PowerStage<f32> for SinglePrecision<M> {
+    type Error = Infallible;
+
+    fn measure(&mut self) -> Result<Measurement<f32>, Infallible> {
+        let m = self.0.measure()?;
+        Ok(Measurement {
+            currents: single(m.currents),
+            dc_voltage: m.dc_voltage as f32,
+            fault_input: m.fault_input,
+        })
+    }
+
+    fn set_duties(&mut self, d: Abc<f32>) -> Result<(), Infallible> {
+        self.0.set_duties(Abc::new(f64::from(d.a), f64::from(d.b), f64::from(d.c)))
+    }
+
+    fn disable(&mut self) -> Result<(), Infallible> {
+        self.0.disable()
+    }
+
+    fn resync(&mut self) -> Result<(), Infallible> {
+        self.0.resync()
+    }
+}
+
+impl<M: MagneticModel<f64>> Probe<f32> for SinglePrecision<M> {
+    type Error = SimProbeError;
+
+    fn pulse(&mut self, vector: SwitchVector, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
+        self.0.pulse(vector, f64::from(duration)).map(single_phases)
+    }
+
+    fn decay(&mut self, timeout: f32) -> Result<f32, SimProbeError> {
+        self.0.decay(f64::from(timeout)).map(|t| t as f32)
+    }
+
+    fn short(&mut self, duration: f32) -> Result<PhaseCurrents<f32>, SimProbeError> {
+        self.0.short(f64::from(duration)).map(single_phases)
+    }
+}

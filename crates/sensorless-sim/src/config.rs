@@ -471,6 +471,7 @@ impl SimConfig {
         let settings = DriveSettings {
             motor,
             ekf: self.ekf,
+            adaptive: self.adaptive,
             foc: self.foc_config(),
             monitor: self.monitor,
             // The simulated user tells the detector the side of the saliency they believe in.

@@ -4,7 +4,8 @@
 //! - [`config`]: [`SimConfig`], the plant's truth and the drive settings a user would write for it.
 //! - [`scenario`]: what a run does (references, load, start, the estimator's parameter errors) and the
 //!   named presets.
-//! - [`board`]: [`SimBoard`], the plant, inverter and current sensor as a `PowerStage` and a `Probe`.
+//! - [`board`]: [`SimBoard`], the plant, inverter and current sensor as a `PowerStage` and a `Probe`
+//!   ([`SinglePrecision`]: the same for an `f32` drive).
 //! - [`runner`]: [`Runner`], the co-simulation loop, and [`run()`] for the default drive.
 //! - [`trace`]: per-period [`Record`]s, every pulse and short ([`PulseRecord`]), events and the
 //!   [`Summary`].
@@ -35,7 +36,7 @@ pub mod scenario;
 pub mod sweep;
 pub mod trace;
 
-pub use board::SimBoard;
+pub use board::{SimBoard, SinglePrecision};
 pub use config::{CurrentLoop, DEAD_TIME_BAND, Identified, Magnetics, PlantOptions, SimConfig};
 pub use error::{ConfigError, SimError};
 pub use runner::{Runner, run, run_drive};

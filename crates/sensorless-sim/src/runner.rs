@@ -24,7 +24,6 @@ use pmsm_model::params::MotorParams;
 use pmsm_model::sensor::CurrentSensor;
 use pmsm_model::sim::{RotorMode, Simulator};
 use pulse_position::motion::Motion;
-use sensorless_drive::adaptive::AdaptiveEstimator;
 use sensorless_drive::load::LoadTorqueModel;
 use sensorless_drive::{
     Command, DefaultEstimator, Drive, DriveSettings, EkfEstimator, Estimator, Event, Output, PhaseKind,
@@ -60,19 +59,15 @@ pub fn run(config: &SimConfig, scenario: &Scenario) -> Result<Trace, SimError> {
     if scenario.ekf_alone {
         settings.injection = None;
     }
-    match (config.adaptive, config.load_torque) {
-        (Some(a), _) => {
-            let estimator = AdaptiveEstimator::new(&settings.motor, settings.ekf, a)?;
-            with_estimator(config, scenario, settings, estimator)
-        }
-        (None, Some(l)) => {
+    match config.load_torque {
+        Some(l) => {
             let model = LoadTorqueModel::new(&settings.motor, &settings.ekf, l)
                 .map_err(|e| ConfigError::from(e).within("load_torque"))?;
             let estimator = EkfEstimator::new(model, settings.ekf)?;
             with_estimator(config, scenario, settings, estimator)
         }
-        (None, None) => {
-            let estimator = EkfEstimator::pmsm(&settings.motor, settings.ekf)?;
+        None => {
+            let estimator = DefaultEstimator::new(&settings)?;
             with_estimator(config, scenario, settings, estimator)
         }
     }
