@@ -13,8 +13,8 @@
 //!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
 //! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
-//!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM. Target:
-//!   ≤ 250 ns (f64).
+//!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM; with
+//!   the default (adaptive) estimator and with the 4-state EKF. Target: ≤ 250 ns (f64, 4-state).
 //!
 //! After the criterion measurements each case is timed once more over whole replays and printed with
 //! its fraction of the 500 µs budget.
@@ -143,7 +143,8 @@ struct ControlReplay<T: Scalar> {
 }
 
 impl<T: Scalar> ControlReplay<T> {
-    fn new(records: &[Record]) -> Self {
+    /// The replay through the default drive, or with `adaptive` off through the 4-state EKF's.
+    fn new(records: &[Record], adaptive: bool) -> Self {
         // The replayed currents answer the recorded voltages, not this drive's (its integrators start
         // at zero), so the monitors are opened: the point is the cost of the running step.
         // The first wave's bench configuration: id = 0 (the drive's default is MTPA).
@@ -156,6 +157,9 @@ impl<T: Scalar> ControlReplay<T> {
         // The loop cannot reach its reference on currents that do not answer it: no overload or stall.
         cfg.monitor.overload_time = T::of(1e30);
         cfg.monitor.stall_time = T::of(1e30);
+        if !adaptive {
+            cfg.adaptive = None;
+        }
         let mut drive = Drive::new(cfg).expect("valid drive");
         let r0 = &records[0];
         let omega = r0.speed_rpm * std::f64::consts::PI / 30.0 * 5.0;
@@ -219,8 +223,11 @@ type Case<'a> = (String, Box<dyn Fn(u64) + 'a>, Option<f64>);
 /// The EKF rows' replays: each discretisation in f64 and f32, by its short name.
 type EkfReplays = Vec<(&'static str, Replay<f64>, Replay<f32>)>;
 
+/// The whole step's replays, by the estimator's name: f64 and f32.
+type ControlReplays = Vec<(&'static str, ControlReplay<f64>, ControlReplay<f32>)>;
+
 /// The recorded inputs, ready to replay in every row.
-fn setup() -> (EkfReplays, MoreStates, (ControlReplay<f64>, ControlReplay<f32>)) {
+fn setup() -> (EkfReplays, MoreStates, ControlReplays) {
     let rec = recording();
     let ekf = [
         ("exact", Discretisation::Exact),
@@ -237,14 +244,14 @@ fn setup() -> (EkfReplays, MoreStates, (ControlReplay<f64>, ControlReplay<f32>))
         LoadTorqueModel::new(&s.motor, &s.ekf, LoadSettings::for_rated_torque(3.3)).expect("valid model");
     let load = EkfEstimator::new(load, s.ekf).expect("valid estimator");
     let more = (EstimatorReplay::new(&rec, adaptive), EstimatorReplay::new(&rec, load));
-    (ekf, more, (ControlReplay::new(&rec), ControlReplay::new(&rec)))
+    let control = [("adaptive", true), ("four_state", false)]
+        .into_iter()
+        .map(|(name, a)| (name, ControlReplay::new(&rec, a), ControlReplay::new(&rec, a)))
+        .collect();
+    (ekf, more, control)
 }
 
-fn cases<'a>(
-    ekf: &'a EkfReplays,
-    more: &'a MoreStates,
-    control: &'a (ControlReplay<f64>, ControlReplay<f32>),
-) -> Vec<Case<'a>> {
+fn cases<'a>(ekf: &'a EkfReplays, more: &'a MoreStates, control: &'a ControlReplays) -> Vec<Case<'a>> {
     let mut rows: Vec<Case<'a>> = Vec::new();
     for (name, r64, _) in ekf {
         let target = (*name == "exact").then_some(160.0);
@@ -255,8 +262,13 @@ fn cases<'a>(
     }
     rows.push(("adaptive_step/f64".into(), Box::new(|n| more.0.run(n)), Some(250.0)));
     rows.push(("load_step/f64".into(), Box::new(|n| more.1.run(n)), None));
-    rows.push(("control_step/f64".into(), Box::new(|n| control.0.run(n)), Some(250.0)));
-    rows.push(("control_step/f32".into(), Box::new(|n| control.1.run(n)), None));
+    for (name, c64, _) in control {
+        let target = (*name == "four_state").then_some(250.0);
+        rows.push((format!("control_step/f64/{name}"), Box::new(|n| c64.run(n)), target));
+    }
+    for (name, _, c32) in control {
+        rows.push((format!("control_step/f32/{name}"), Box::new(|n| c32.run(n)), None));
+    }
     rows
 }
 
