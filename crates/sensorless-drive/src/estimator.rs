@@ -5,8 +5,9 @@
 //! style of embedded-hal: each implementation has its own error type exposing a generic
 //! [`EstimatorErrorKind`]. [`EkfEstimator`] is the sensorless implementation, an extended Kalman filter
 //! on any [`MotorModel`] (the 4-state [`PmsmModel`] by default); an encoder, an injection tracker or a
-//! fusion of several estimators can stand behind the same trait. [`DefaultEstimator`] is what
-//! [`Drive::new`](crate::Drive::new) builds: the adaptive EKF, or the 4-state one, as the settings say.
+//! fusion of several estimators can stand behind the same trait. What
+//! [`Drive::new`](crate::Drive::new) builds is [`DefaultEstimator`](crate::DefaultEstimator): the
+//! adaptive EKF, or the 4-state one, as the settings say.
 
 use ekf::{Ekf, Gated, Innovation, MeasurementModel, ProcessModel, Quantity};
 use nalgebra::{SMatrix, SVector};
@@ -15,10 +16,8 @@ use pmsm_model::FieldError;
 use pmsm_model::frames::AlphaBeta;
 use pmsm_model::params::MotorParams;
 
-use crate::adaptive::AdaptiveEstimator;
 use crate::error::DriveError;
 use crate::model::{EkfTuning, MotorModel, PmsmModel, Scalar};
-use crate::settings::DriveSettings;
 
 /// What an estimator is given at a sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -441,82 +440,5 @@ impl<T: Scalar, M: MotorModel<T, N> + Clone, const N: usize> Estimator<T> for Ek
         model.set_motor(motor).map_err(|e| EkfEstimatorError::Motor(e.within("model")))?;
         self.model = model;
         Ok(())
-    }
-}
-
-/// The estimator [`Drive::new`](crate::Drive::new) builds, chosen at run time by
-/// [`DriveSettings::adaptive`]: the 7-state EKF that learns `Rs`, `ψf` and the load torque
-/// ([`AdaptiveEstimator`], the default), or the 4-state EKF on the parameters it is told. Both report
-/// through the same [`EkfEstimatorError`]; the choice costs one branch per sample.
-///
-/// ```
-/// use sensorless_drive::{DefaultEstimator, DriveSettings, Estimator};
-/// let mut s = DriveSettings::<f32>::chbeb2009();
-/// let adaptive = DefaultEstimator::new(&s)?;
-/// assert!(matches!(adaptive, DefaultEstimator::Adaptive(_)));
-/// assert_eq!(adaptive.learned_parameters(), Some((s.motor.rs(), s.motor.psi_f())));
-/// s.adaptive = None;
-/// assert!(DefaultEstimator::new(&s)?.learned_parameters().is_none());
-/// # Ok::<(), sensorless_drive::DriveError>(())
-/// ```
-#[derive(Debug, Clone)]
-pub enum DefaultEstimator<T: Scalar> {
-    /// The 4-state EKF on [`DriveSettings::motor`] as told.
-    FourState(EkfEstimator<T, PmsmModel<T>, 4>),
-    /// The 7-state EKF that adapts `Rs` and `ψf` where each is observable.
-    Adaptive(AdaptiveEstimator<T>),
-}
-
-impl<T: Scalar> DefaultEstimator<T> {
-    /// The estimator `settings` ask for, on `settings.motor` with `settings.ekf`.
-    ///
-    /// # Errors
-    /// [`DriveError::Config`] naming the `ekf.*` or `adaptive.*` setting, or [`DriveError::Filter`]
-    /// when the noise matrices are rejected.
-    pub fn new(settings: &DriveSettings<T>) -> Result<Self, DriveError> {
-        Ok(match settings.adaptive {
-            Some(a) => Self::Adaptive(AdaptiveEstimator::new(&settings.motor, settings.ekf, a)?),
-            None => Self::FourState(EkfEstimator::pmsm(&settings.motor, settings.ekf)?),
-        })
-    }
-}
-
-/// `body` with `e` bound to whichever estimator `this` holds.
-macro_rules! either {
-    ($this:expr, $e:ident => $body:expr) => {
-        match $this {
-            DefaultEstimator::FourState($e) => $body,
-            DefaultEstimator::Adaptive($e) => $body,
-        }
-    };
-}
-
-impl<T: Scalar> Estimator<T> for DefaultEstimator<T> {
-    type Error = EkfEstimatorError;
-
-    fn seed(&mut self, seed: Seed<T>) -> Result<(), Self::Error> {
-        either!(self, e => e.seed(seed))
-    }
-
-    #[inline]
-    fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
-        either!(self, e => e.update(input))
-    }
-
-    #[inline]
-    fn estimate(&self) -> Estimate<T> {
-        either!(self, e => e.estimate())
-    }
-
-    fn set_motor(&mut self, motor: &MotorParams<T>) -> Result<(), Self::Error> {
-        either!(self, e => e.set_motor(motor))
-    }
-
-    fn learned_parameters(&self) -> Option<(T, T)> {
-        either!(self, e => e.learned_parameters())
-    }
-
-    fn faulted(&mut self) {
-        either!(self, e => e.faulted());
     }
 }

@@ -63,11 +63,13 @@ pub mod settings;
 pub use align::{Alignment, AlignmentReport, AlignmentSettings};
 pub use board::{Measurement, PowerStage, PowerStageError, PowerStageErrorKind, ServiceError};
 pub use commission::{CommissionSettings, ResistanceEstimate, ResistanceMeasurement};
-pub use drive::{Command, Drive, Event, Output, PulseRequest, PulseResponse, Sample, Telemetry};
+pub use drive::{
+    Command, DefaultEstimator, Drive, Event, Output, PulseRequest, PulseResponse, Sample, Telemetry,
+};
 pub use error::DriveError;
 pub use estimator::{
-    DefaultEstimator, EkfEstimator, EkfEstimatorError, Estimate, Estimator, EstimatorError,
-    EstimatorErrorKind, EstimatorInput, Seed,
+    EkfEstimator, EkfEstimatorError, Estimate, Estimator, EstimatorError, EstimatorErrorKind, EstimatorInput,
+    Seed,
 };
 pub use fault::{DetectionFailure, FaultReason, PhaseKind, SensorCheck};
 pub use inductance::InductanceUpdate;
