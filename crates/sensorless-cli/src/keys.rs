@@ -469,6 +469,9 @@ pub(crate) const INTERNAL: &[Internal] = &[
     via("load_torque.q_load", "ekf.load_torque", &["motor.rated_torque"]),
     via("load_torque.p0_load", "ekf.load_torque", &["motor.rated_torque"]),
     // So do the adaptive estimator's load state's (the default estimator's).
+    // The estimator's settings are fitted to the motor, the told one is the mismatched one.
+    via("adaptive.p0_rs", "scenario.ekf_mismatch.rs", &["motor.stator_resistance", "ekf.adaptive"]),
+    via("adaptive.p0_psi_f", "scenario.ekf_mismatch.psi_f", &["motor.torque_constant", "ekf.adaptive"]),
     via("adaptive.load.q_load", "motor.rated_torque", &["ekf.adaptive"]),
     via("adaptive.load.p0_load", "motor.rated_torque", &["ekf.adaptive"]),
     // The filter refusing its noise matrices names no field.

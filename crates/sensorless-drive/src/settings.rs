@@ -98,6 +98,47 @@ impl<T: Scalar> CatchSettings<T> {
 }
 
 impl<T: Scalar> DriveSettings<T> {
+    /// Whether the adaptive settings were fitted to a motor like [`motor`](Self::motor): their initial
+    /// uncertainties are absolute (Ω, Wb), so settings fitted to another motor would allow far too much
+    /// or too little. The bounds are wide, so that a study of a badly told motor (`Rs` down to a
+    /// seventh, `ψf` to a sixth of the motor's, with settings fitted to the motor) still runs; they
+    /// catch the settings of a motor some ten times off. (Even within them the fit matters: the
+    /// built-in motor's settings on a 48 V, 0.25 Ω motor read its `ψf` 4 % low and the angle 1.28°,
+    /// |mean| + 2σ at 2250 rpm, where settings fitted to it gave 1.1 % and 0.72°.)
+    ///
+    /// ```
+    /// use pmsm_model::params::{MotorParams, MotorSpec};
+    /// use sensorless_drive::adaptive::AdaptiveSettings;
+    /// let mut s = sensorless_drive::DriveSettings::<f64>::chbeb2009();
+    /// s.motor = MotorParams::new(MotorSpec { rs: 0.1, ..s.motor.spec() }).unwrap();
+    /// assert_eq!(s.validate().unwrap_err().field, "adaptive.p0_rs");
+    /// s.adaptive = Some(AdaptiveSettings::fitted(&s.motor, 4000.0, 15.0, 3.3));
+    /// assert!(s.validate().is_ok());
+    /// ```
+    fn adaptive_fits_motor(&self, a: &AdaptiveSettings<T>) -> Result<(), FieldError> {
+        use num_traits::Float;
+        let relative = |variance: T, value: T| Float::sqrt(variance) / value;
+        let rs = relative(a.p0_rs, self.motor.rs());
+        if !(rs >= T::of(0.05) && rs <= T::of(2.5)) {
+            return Err(FieldError::new(
+                "p0_rs",
+                a.p0_rs.to_f64(),
+                "a standard deviation of 5 % to 250 % of motor.rs: settings fitted to this motor \
+                 (AdaptiveSettings::fitted)",
+            ));
+        }
+        let psi = relative(a.p0_psi_f, self.motor.psi_f());
+        if !(psi >= T::of(0.03) && psi <= T::one()) {
+            return Err(FieldError::new(
+                "p0_psi_f",
+                a.p0_psi_f.to_f64(),
+                "a standard deviation of 3 % to 100 % of motor.psi_f: settings fitted to this motor \
+                 (AdaptiveSettings::fitted)",
+            ));
+        }
+        Ok(())
+    }
+
     /// Whether the pulse test can work on this motor and link, in closed form on the linear model
     /// (a pulse of `t` along an axis of inductance `L` from rest reaches about `(2/3) Vdc t / L`):
     /// - the saliency must be there, and on the side the detector is told;
@@ -222,6 +263,7 @@ impl<T: Scalar> DriveSettings<T> {
         self.ekf.validate().map_err(|e| e.within("ekf"))?;
         if let Some(a) = &self.adaptive {
             a.validate().map_err(|e| e.within("adaptive"))?;
+            self.adaptive_fits_motor(a).map_err(|e| e.within("adaptive"))?;
         }
         self.monitor.validate().map_err(|e| e.within("monitor"))?;
         Detector::new(self.detector).map_err(|e| e.within("detector"))?;
