@@ -183,8 +183,8 @@ fn motor_48v() -> MotorParams<f64> {
 /// What a firmware engineer writes for that motor, told `motor`: the data sheet, the 48 V link and
 /// its limits (−30 %/+30 % about the nominal link, overcurrent at 1.2 × the 16 A limit), the pulse
 /// test fitted to the motor (`sensorless config` with the file: 60.4 µs and 472.5 µs pulses, a 3.04 ms
-/// decay, the read-back limit at the motor's 16 A), the low-speed d current of 1 A to 300 rad/s, the injection scaled to the link (60 V on
-/// 316 V: 9 V), a 50 mA sensor; `adaptive` on or off.
+/// decay, the read-back limit at the motor's 16 A), the low-speed d current of 1 A to 300 rad/s, the
+/// injection scaled to the link (60 V on 316 V: 9 V), a 50 mA sensor; `adaptive` on or off.
 fn settings_48v(motor: &MotorParams<f64>, adaptive: bool) -> SlSettings {
     let m = motor.spec();
     SlSettings {
