@@ -325,8 +325,9 @@ pub(crate) struct ControllerSection {
     /// `None`: the library's speed (300 rad/s electrical).
     pub(crate) low_speed_rpm: Option<f64>,
     pub(crate) field_weakening: bool,
-    /// 0 turns the saliency tracker off.
-    pub(crate) injection_voltage: f64,
+    /// 0 turns the saliency tracker off; `None`: the built-in motor's share of its link, 60 V of 316 V
+    /// (a square wave the link can apply on any motor).
+    pub(crate) injection_voltage: Option<f64>,
     /// `None`: the library's hand-over speed (80 rad/s electrical); the hand-back is at half of it.
     pub(crate) injection_handover_rpm: Option<f64>,
 }
@@ -347,7 +348,7 @@ impl Default for ControllerSection {
             low_speed_current: LowSpeedCurrent::<f64>::chbeb2009().current,
             low_speed_rpm: None,
             field_weakening: true,
-            injection_voltage: InjectionSettings::<f64>::chbeb2009().voltage,
+            injection_voltage: None,
             injection_handover_rpm: None,
         }
     }
@@ -769,15 +770,12 @@ impl Config {
             }
         });
         foc.field_weakening = c.field_weakening.then(FieldWeakening::recommended);
-        let injection = (c.injection_voltage > 0.0).then(|| {
-            let built_in = InjectionSettings::chbeb2009();
+        let built_in = InjectionSettings::chbeb2009();
+        let injection_voltage =
+            c.injection_voltage.unwrap_or(built_in.voltage * inverter.dc_voltage() / TABLE_III.dc_voltage);
+        let injection = (injection_voltage > 0.0).then(|| {
             let off_above = speed_key(c.injection_handover_rpm, built_in.off_above, np);
-            InjectionSettings {
-                voltage: c.injection_voltage,
-                off_above,
-                on_below: 0.5 * off_above,
-                ..built_in
-            }
+            InjectionSettings { voltage: injection_voltage, off_above, on_below: 0.5 * off_above, ..built_in }
         });
         let p = &self.pulse_test;
         let (short_pulse, long_pulse, decay_timeout) = pulse_durations(m, inv, p);
@@ -1016,6 +1014,10 @@ impl Config {
                 low_speed_rpm: self.controller.low_speed_rpm.or(foc
                     .low_speed_current
                     .map(|l| l.speed / (std::f64::consts::PI / 30.0 * drive.motor.np()))),
+                injection_voltage: self
+                    .controller
+                    .injection_voltage
+                    .or(Some(drive.injection.map_or(0.0, |i| i.voltage))),
                 injection_handover_rpm: self.controller.injection_handover_rpm.or(drive
                     .injection
                     .map(|i| i.off_above / (std::f64::consts::PI / 30.0 * drive.motor.np()))),

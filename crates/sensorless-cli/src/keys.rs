@@ -183,7 +183,7 @@ pub(crate) const KEYS: &[Key] = &[
         "controller.injection_voltage",
         0.0,
         10000.0,
-        "V: the saliency tracker's square wave at low speed; 0 turns it off (the EKF at every speed)",
+        "V: the saliency tracker's square wave at low speed; 0 turns it off (the EKF at every speed); default 60 V × inverter.dc_voltage / 316 V",
     ),
     pos(
         "controller.injection_handover_rpm",
