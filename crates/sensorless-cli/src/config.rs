@@ -386,6 +386,9 @@ pub(crate) struct ProtectionSection {
     /// Default: the built-in window's fractions of the built-in link, applied to `inverter.dc_voltage`.
     pub(crate) min_dc_voltage: Option<f64>,
     pub(crate) max_dc_voltage: Option<f64>,
+    /// Default: the library's 10 rad/s electrical. A speed change of this much against the torque at its
+    /// limit is an overload; a large value turns the check off.
+    pub(crate) overload_speed_rpm: Option<f64>,
 }
 
 impl Default for ProtectionSection {
@@ -398,6 +401,7 @@ impl Default for ProtectionSection {
             nis_limit: d.monitor.nis_limit,
             min_dc_voltage: None,
             max_dc_voltage: None,
+            overload_speed_rpm: None,
         }
     }
 }
@@ -855,6 +859,9 @@ impl Config {
                 .unwrap_or(built_in.overcurrent / TABLE_III.max_phase_current * m.max_phase_current),
             min_dc_voltage: link(pr.min_dc_voltage, built_in.min_dc_voltage),
             max_dc_voltage: link(pr.max_dc_voltage, built_in.max_dc_voltage),
+            overload_speed: pr
+                .overload_speed_rpm
+                .map_or(built_in.overload_speed, |r| r * std::f64::consts::PI / 30.0 * np),
             ..drive.monitor
         };
         drive.max_restarts = pr.max_restarts;
@@ -960,6 +967,10 @@ impl Config {
                 overcurrent: Some(drive.monitor.overcurrent),
                 min_dc_voltage: Some(drive.monitor.min_dc_voltage),
                 max_dc_voltage: Some(drive.monitor.max_dc_voltage),
+                // The file's rpm as written, so that reading the output back gives the same rad/s.
+                overload_speed_rpm: self.protection.overload_speed_rpm.or(Some(
+                    drive.monitor.overload_speed / (std::f64::consts::PI / 30.0 * drive.motor.np()),
+                )),
                 ..self.protection.clone()
             },
             ekf: EkfSection {

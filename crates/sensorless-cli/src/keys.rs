@@ -228,6 +228,12 @@ pub(crate) const KEYS: &[Key] = &[
         "phase-current trip, A; default 1.2 × motor.max_phase_current (18 A built in)",
     ),
     pos("protection.nis_limit", 0.0, 1e9, "mean NIS over 40 samples that counts as divergence"),
+    pos(
+        "protection.overload_speed_rpm",
+        0.0,
+        1e9,
+        "a speed change against the torque at its limit that is an overload (mechanical); default 10 rad/s electrical",
+    ),
     pos("protection.min_dc_voltage", 0.0, 1e5, "V; default 60 % of inverter.dc_voltage"),
     pos(
         "protection.max_dc_voltage",
@@ -491,7 +497,7 @@ pub(crate) const INTERNAL: &[Internal] = &[
     to("monitor.offset", "protection"),
     to("monitor.offset_time", "protection"),
     to("monitor.check_speed", "protection"),
-    to("monitor.overload_speed", "protection"),
+    to("monitor.overload_speed", "protection.overload_speed_rpm"),
     to("monitor.overload_time", "protection"),
     to("monitor.stall_time", "protection"),
     // Also the pulse test's fit to the motor and the link: a measurable short-pulse current below
