@@ -26,11 +26,13 @@
 //! It needs `J` (a wrong one reads part of an acceleration as load; a steady load is right whatever
 //! `J`), which commissioning identifies.
 //!
-//! [`AdaptiveEstimator`] implements the drive's [`Estimator`] seam; [`Drive::with_parts`] takes it in
-//! place of the 4-state [`EkfEstimator`](crate::EkfEstimator). The parameters it has learned survive
-//! a reseed (a restart after a fault keeps them); the load starts again from zero.
+//! [`AdaptiveEstimator`] implements the drive's [`Estimator`] seam; [`Drive::new`] builds it by default
+//! ([`DriveSettings::adaptive`]), in place of the 4-state [`EkfEstimator`](crate::EkfEstimator). The
+//! parameters it has learned survive a reseed (a restart after a fault keeps them); the load starts
+//! again from zero.
 //!
-//! [`Drive::with_parts`]: crate::Drive::with_parts
+//! [`Drive::new`]: crate::Drive::new
+//! [`DriveSettings::adaptive`]: crate::DriveSettings::adaptive
 
 use ekf::Entry::{Any, One, Zero};
 use ekf::{Ekf, MeasurementModel, Pattern, ProcessModel};
