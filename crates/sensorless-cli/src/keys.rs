@@ -67,7 +67,7 @@ pub(crate) const KEYS: &[Key] = &[
         1e3,
         "I_m, A peak: the current limit of the controller and of the pulse test",
     ),
-    pos("motor.rated_torque", 0.0, 1e4, "T_r, N m (data sheet): the presets' loads scale with it"),
+    real("motor.rated_torque", 1e-4, 1e4, "T_r, N m (data sheet): the presets' loads scale with it"),
     pos("motor.max_speed_rpm", 0.0, 1e5, "mechanical rpm (data sheet): the presets' speeds scale with it"),
     real("motor.torque_constant", 1e-4, 100.0, "K_t, N m per A peak; the magnet flux is K_t / (1.5 n_p)"),
     real("motor.inertia", 1e-7, 100.0, "J, kg m²"),
