@@ -56,18 +56,7 @@ fn told(motor: &MotorParams<f64>, rs: f64, psi_f: f64, l: f64) -> MotorParams<f6
 
 /// `DriveSettings::chbeb2009` in `T`, with the estimator told `motor`.
 fn settings<T: Scalar>(motor: &MotorParams<f64>) -> DriveSettings<T> {
-    let m = motor.spec();
-    let spec = MotorSpec {
-        pole_pairs: m.pole_pairs,
-        rs: T::of(m.rs),
-        ld: T::of(m.ld),
-        lq: T::of(m.lq),
-        psi_f: T::of(m.psi_f),
-        inertia: T::of(m.inertia),
-        friction: T::of(m.friction),
-        leakage: T::of(m.leakage),
-    };
-    DriveSettings { motor: MotorParams::new(spec).expect("a valid motor"), ..DriveSettings::chbeb2009() }
+    DriveSettings { motor: motor.cast(), ..DriveSettings::chbeb2009() }
 }
 
 /// Runs `drive` at `rpm` with `torque` (N m) from [`LOAD_ON`] on `board`'s plant, whose motor is
