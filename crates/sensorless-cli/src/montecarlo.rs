@@ -163,7 +163,7 @@ fn describe(m: &Mismatch) -> String {
 }
 
 /// The figures reported per run, in the order of `runs.csv` and of each cell's statistics.
-const FIGURES: [&str; 11] = [
+const FIGURES: [&str; 14] = [
     "angle_error_mean_deg",
     "angle_error_std_deg",
     "mean_abs_plus_2sigma_deg",
@@ -175,6 +175,9 @@ const FIGURES: [&str; 11] = [
     "detection_error_deg",
     "max_backward_mech_deg",
     "convergence_time_s",
+    "worst_through_zero_deg",
+    "rs_error_end_pct",
+    "psi_f_error_end_pct",
 ];
 
 /// The index of `mean_abs_plus_2sigma_deg` in [`FIGURES`].
@@ -397,6 +400,34 @@ fn worst_after_start(trace: &Trace) -> Option<f64> {
     )
 }
 
+/// The speed (rpm) below which the rotor counts as passing through zero.
+const THROUGH_ZERO_RPM: f64 = 100.0;
+
+/// The largest |angle error| (degrees) in closed-loop control while the rotor turns slower than
+/// [`THROUGH_ZERO_RPM`], once it has turned faster: a reversal's or a catch's passage through zero,
+/// not the start from standstill. `None` for a run that never comes back below that speed.
+fn worst_through_zero(trace: &Trace) -> Option<f64> {
+    let t0 = trace.summary.run_start?;
+    let mut fast = false;
+    let mut worst = None;
+    for r in trace.records.iter().filter(|r| r.t >= t0) {
+        let slow = r.speed_rpm.abs() < THROUGH_ZERO_RPM;
+        fast |= !slow;
+        if fast && slow && r.phase == PhaseKind::Run {
+            worst = Some(f64::max(worst.unwrap_or(0.0), r.angle_error.abs().to_degrees()));
+        }
+    }
+    worst
+}
+
+/// The estimator's last `Rs` and `ψf` against the plant's, in per cent: `(Rs, ψf)`; `None` for an
+/// estimator that does not learn them.
+fn learned_errors(trace: &Trace) -> (Option<f64>, Option<f64>) {
+    let Some(r) = trace.records.last() else { return (None, None) };
+    let pct = |hat: f64, truth: f64| (hat.is_finite() && truth > 0.0).then(|| 100.0 * (hat / truth - 1.0));
+    (pct(r.rs_hat, r.rs), pct(r.psi_f_hat, r.psi_f))
+}
+
 /// The mean of speed minus reference over the steady window `window` (s from the start of the closed
 /// loop), on the records the summary's steady figures use: the speed held, whatever the reference.
 fn speed_offset(trace: &Trace, window: Option<(f64, f64)>) -> Option<f64> {
@@ -413,6 +444,7 @@ fn speed_offset(trace: &Trace, window: Option<(f64, f64)>) -> Option<f64> {
 fn row(cell: usize, mismatch: Mismatch, seed: u64, window: Option<(f64, f64)>, trace: &Trace) -> RunRow {
     let s = &trace.summary;
     let steady = s.angle_error_mean_deg.zip(s.angle_error_std_deg);
+    let (rs, psi_f) = learned_errors(trace);
     RunRow {
         cell,
         mismatch,
@@ -433,6 +465,9 @@ fn row(cell: usize, mismatch: Mismatch, seed: u64, window: Option<(f64, f64)>, t
             s.detections.first().and_then(|d| d.error_deg),
             Some(s.max_backward_mech_deg),
             s.convergence_time,
+            worst_through_zero(trace),
+            rs,
+            psi_f,
         ],
     }
 }

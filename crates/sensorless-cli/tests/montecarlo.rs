@@ -35,7 +35,7 @@ fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
-const FIGURES: [&str; 11] = [
+const FIGURES: [&str; 14] = [
     "angle_error_mean_deg",
     "angle_error_std_deg",
     "mean_abs_plus_2sigma_deg",
@@ -47,6 +47,9 @@ const FIGURES: [&str; 11] = [
     "detection_error_deg",
     "max_backward_mech_deg",
     "convergence_time_s",
+    "worst_through_zero_deg",
+    "rs_error_end_pct",
+    "psi_f_error_end_pct",
 ];
 
 /// The estimator's factors every row and cell carries.
@@ -154,6 +157,13 @@ fn seeds_give_one_json_document_whose_statistics_are_the_csv_rows() {
         assert_eq!(cell[figure]["count"], 3, "{figure}");
         assert!(cell[figure]["worst"].as_f64().unwrap() < bound, "{figure}: {}", cell[figure]);
     }
+    // The default estimator learns Rs and ψf: told the motor's, it ends within 2 % and 0.1 % of them
+    // (0.5–0.9 % and under 0.002 % measured); the paper's run never comes back below 100 rpm.
+    for (figure, bound) in [("rs_error_end_pct", 2.0), ("psi_f_error_end_pct", 0.1)] {
+        assert_eq!(cell[figure]["count"], 3, "{figure}");
+        assert!(cell[figure]["worst"].as_f64().unwrap() < bound, "{figure}: {}", cell[figure]);
+    }
+    assert_eq!(cell["worst_through_zero_deg"]["count"], 0);
     let png = std::fs::read(out.join("montecarlo.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
     assert!(std::fs::read_to_string(out.join("montecarlo.svg")).unwrap().contains("<svg"));
@@ -202,6 +212,7 @@ fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
         cells.iter().map(|c| (c["rs"].as_f64().unwrap(), c["psi_f"].as_f64().unwrap())).collect();
     assert_eq!(at, [(1.0, 1.0), (1.0, 1.05), (1.5, 1.0), (1.5, 1.05)]);
     assert_eq!(cells[0]["faulted"], 0);
+    assert_eq!(cells[0]["rs_error_end_pct"]["count"], 0, "the 4-state EKF learns no Rs");
     assert!(cells[2]["faulted"].as_u64().unwrap() > 0, "{}", cells[2]);
     assert!(s["not_running"].as_u64().unwrap() > 0);
     assert!(stderr(&o).contains("do not end in closed-loop control"), "{}", stderr(&o));
