@@ -9,7 +9,8 @@
 //! speed. So `Rs` adapts below [`AdaptiveSettings::split_speed`] when the current exceeds
 //! [`AdaptiveSettings::min_current`], and `ψf` above that speed while the demagnetising d current's
 //! flux stays below three quarters of the magnet's (`−Ld·id < 0.75 ψf`); the other is held (its process
-//! noise zero, so it stays where it is, with no transient at the switch). In deep field weakening the d
+//! noise zero: no random walk and no transient at the switch, though it still moves through its
+//! correlation with the measured states, see *What the noise does*). In deep field weakening the d
 //! flux is mostly the current's, on the iron's curve, and a magnet learnt there took up that curve's
 //! errors: at 8000 rpm with the right parameters the angle read −0.37° on average, against −0.02° with
 //! `ψf` held there (at half the magnet, the rated load at 4000 rpm, near the voltage limit, lost its
@@ -17,6 +18,14 @@
 //! does to the q-axis voltage at the operating point: the model's voltages, and with them the angle,
 //! are right where the drive runs, even when the two values are not both the motor's. The load torque
 //! is seen through the speed's change against the torque the currents make, wherever the speed is.
+//!
+//! **What the noise does.** Told the right values, the learnt parameters drift with the sensor's noise,
+//! and only with it: at 1000 rpm without load, `Rs` (held there, below the current threshold) ends
+//! some 15 % high after 10 s, and 0.4 % without noise; a linear plant on an averaged inverter drifts as
+//! much. The drift runs along the direction the voltages cannot see (`Rs` up, `ψf` down, their effects
+//! on `vq` cancelling where the drive runs), so the angle feels it where the operating point moves: after
+//! a DC-link sag and through zero speed. A second-order correction of the prediction does not change it.
+//! The figures, and what was tried, are in `docs/results.md` ("With the right parameters").
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
