@@ -24,8 +24,10 @@
 //! some 15 % high after 10 s, and 0.4 % without noise; a linear plant on an averaged inverter drifts as
 //! much. The drift runs along the direction the voltages cannot see (`Rs` up, `ψf` down, their effects
 //! on `vq` cancelling where the drive runs), so the angle feels it where the operating point moves: after
-//! a DC-link sag and through zero speed. A second-order correction of the prediction does not change it.
-//! The figures, and what was tried, are in `docs/results.md` ("With the right parameters").
+//! a DC-link sag and through zero speed. A second-order correction of the prediction does not change
+//! it; linearising about a smoothed estimate halves it (the gains then no longer carry the noise of the
+//! innovation just taken) but lags a catch. The figures, and what was tried, are in `docs/results.md`
+//! ("With the right parameters").
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
