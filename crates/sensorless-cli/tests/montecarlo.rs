@@ -293,3 +293,22 @@ fn bad_grids_and_too_much_work_are_refused_before_anything_runs() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every study file of the repository's `data/montecarlo/` (the files the documentation's campaigns
+/// run) is a configuration the program accepts, so that a renamed or narrowed key cannot leave one
+/// behind.
+#[test]
+fn every_study_file_is_accepted() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/montecarlo");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() > 30, "{} files in {}", files.len(), dir.display());
+    for f in &files {
+        let o = sensorless(&["--config", f.to_str().unwrap(), "config"]);
+        assert_eq!(o.status.code(), Some(0), "{}: {}", f.display(), stderr(&o));
+    }
+}
