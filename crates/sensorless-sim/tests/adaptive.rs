@@ -8,7 +8,7 @@ mod common;
 
 use common::{accuracy, threads};
 use sensorless_drive::adaptive::AdaptiveSettings;
-use sensorless_sim::sweep::parallel_map_on;
+use sensorless_sim::sweep::{Statistics, parallel_map_on};
 use sensorless_sim::{Mismatch, Scenario, SimConfig, run};
 
 fn drive(adaptive: bool) -> SimConfig {
@@ -81,31 +81,45 @@ fn steady_angle_within_one_degree_at_rated_load_with_wrong_rs_and_psi_f() {
 /// Seeds of the sensor noise the comparison with the right parameters is averaged over.
 const SEEDS: u64 = 12;
 
+/// From every 5° with `Rs` ×1.5, `ψf` ×0.9 and with `Rs` ×0.7, `ψf` ×1.1 wrong in the estimator, each
+/// angle on 20 seeds of the sensor noise (2880 starts): no fault, 1000 rpm reached, and the steady
+/// `|mean| + 2σ` within 1°.
 #[test]
 fn starts_from_72_rotor_angles_with_wrong_rs_and_psi_f() {
+    const START_SEEDS: u64 = 20;
     let mut items = Vec::new();
     for (rs, psi_f) in [(1.5, 0.9), (0.7, 1.1)] {
-        for k in 0..72 {
-            items.push((rs, psi_f, f64::from(k) * 5.0));
+        for k in 0..72_u32 {
+            for seed in 1..=START_SEEDS {
+                items.push((rs, psi_f, f64::from(k) * 5.0, u64::from(k) * START_SEEDS + seed));
+            }
         }
     }
-    let results = parallel_map_on(threads(), &items, |&(rs, psi_f, deg)| {
+    let results = parallel_map_on(threads(), &items, |&(rs, psi_f, deg, seed)| {
         let mut sc = Scenario::paper();
         sc.initial_angle = deg.to_radians();
         sc.mismatch = wrong(rs, psi_f);
-        let t = run(&drive(true), &sc).unwrap();
+        let t = run(&SimConfig { seed, ..drive(true) }, &sc).unwrap();
         (t.summary.faults.len(), t.summary.speed_mean_rpm.unwrap_or(0.0), accuracy(&t))
     });
     let faults: usize = results.iter().map(|r| r.0).sum();
     let slowest = results.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
-    let worst = results.iter().map(|r| r.2).fold(0.0, f64::max);
+    let steady: Vec<f64> = results.iter().map(|r| r.2).collect();
+    let s = Statistics::of(&steady).expect("every start has a steady window");
     println!(
-        "144 starts (Rs ×1.5 ψf ×0.9, Rs ×0.7 ψf ×1.1; every 5°): {faults} faults, slowest {slowest:.1} rpm, worst \
-         |mean| + 2σ {worst:.2}°"
+        "{} starts (Rs ×1.5 ψf ×0.9, Rs ×0.7 ψf ×1.1; every 5°; {START_SEEDS} seeds each): {faults} faults, \
+         slowest {slowest:.1} rpm, |mean| + 2σ {:.3}° / {:.3}° / {:.3}° (mean / worst / p95)",
+        items.len(),
+        s.mean,
+        s.worst,
+        s.p95
     );
+    for ((rs, psi_f, deg, seed), r) in items.iter().zip(&results).filter(|(_, r)| r.0 > 0 || r.2 > 1.0) {
+        println!("  Rs ×{rs} ψf ×{psi_f} at {deg}° seed {seed}: {r:?}");
+    }
     assert_eq!(faults, 0);
     assert!((slowest - 1000.0).abs() < 5.0);
-    assert!(worst <= 1.0);
+    assert!(s.worst <= 1.0);
 }
 
 /// Where the 4-state filter trips its divergence monitor with `Rs` 30 % high and `ψf` 10 % low

@@ -104,32 +104,42 @@ fn wrong_polarity_seed_turns_the_rotor_backwards() {
     assert!(lost_the_rotor(&monitored.faults[0].reason), "{:?}", monitored.faults);
 }
 
+/// From every 5°, unloaded and loaded, each on 20 seeds of the sensor noise (2880 starts, the paper's
+/// drive): no fault, the detection within 10°, no backward turn beyond 1° mechanical, 1000 rpm reached.
 #[test]
 fn standstill_starts_at_every_angle_with_and_without_load() {
-    let cases: Vec<(u32, bool)> = (0..72).flat_map(|k| [(k, false), (k, true)]).collect();
-    let results = parallel_map(&cases, |&(k, loaded)| {
+    const SEEDS: u64 = 20;
+    let cases: Vec<(u32, bool, u64)> = (0..72)
+        .flat_map(|k| [(k, false), (k, true)])
+        .flat_map(|(k, loaded)| {
+            let case = u64::from(k) * 2 + u64::from(loaded);
+            (1..=SEEDS).map(move |seed| (k, loaded, case * SEEDS + seed))
+        })
+        .collect();
+    let results = parallel_map(&cases, |&(k, loaded, seed)| {
         let mut cfg = SimConfig::ekf_alone();
-        cfg.seed = u64::from(k) * 2 + u64::from(loaded);
+        cfg.seed = seed;
         let sc = Scenario::standstill(f64::from(k * 5).to_radians(), loaded);
         run(&cfg, &sc).unwrap().summary
     });
-    let mut worst_back: f64 = 0.0;
-    let mut worst_detection: f64 = 0.0;
-    let mut worst_bound: f64 = 0.0;
-    for ((k, loaded), s) in cases.iter().zip(&results) {
-        let ctx = format!("start at {}° (loaded: {loaded})", k * 5);
+    for ((k, loaded, seed), s) in cases.iter().zip(&results) {
+        let ctx = format!("start at {}° (loaded: {loaded}, seed {seed})", k * 5);
         assert!(s.faults.is_empty(), "{ctx}: {:?}", s.faults);
         let d = s.detections[0].error_deg.unwrap();
         assert!(d.abs() < 10.0, "{ctx}: detection error {d}°");
         assert!(s.max_backward_mech_deg < 1.0, "{ctx}: backwards {}°", s.max_backward_mech_deg);
         assert!((s.final_speed_rpm - 1000.0).abs() < 20.0, "{ctx}: {} rpm", s.final_speed_rpm);
-        worst_back = worst_back.max(s.max_backward_mech_deg);
-        worst_detection = worst_detection.max(d.abs());
-        worst_bound = worst_bound.max(angle_bound(s));
     }
+    let stats = |f: fn(&Summary) -> f64| {
+        let s = Statistics::of(&results.iter().map(f).collect::<Vec<_>>()).expect("finite figures");
+        format!("{:.3} / {:.3} / {:.3}", s.mean, s.worst, s.p95)
+    };
     println!(
-        "144 starts: worst detection error {worst_detection:.2}°, worst backward rotation {worst_back:.4}° mech, \
-         worst steady |mean|+2σ {worst_bound:.3}°"
+        "{} starts (mean / worst / p95): detection error {}°, backward rotation {}° mech, steady |mean|+2σ {}°",
+        cases.len(),
+        stats(|s| s.detections[0].error_deg.unwrap()),
+        stats(|s| s.max_backward_mech_deg),
+        stats(angle_bound),
     );
 }
 
