@@ -6,6 +6,7 @@ mod common;
 
 use common::parallel_map;
 use sensorless_drive::{CommissionSettings, PhaseKind};
+use sensorless_sim::sweep::Statistics;
 use sensorless_sim::{CommissioningSummary, Scenario, SimConfig, run};
 
 /// Pulse test and resistance measurement from standstill at `deg` electrical on `cfg`; the first
@@ -19,6 +20,11 @@ fn measure(cfg: &SimConfig, deg: f64) -> CommissioningSummary {
     t.summary.commissionings[0]
 }
 
+/// Seeds of the sensor noise per rotor angle.
+const SEEDS: u64 = 20;
+
+/// From 72 rotor angles, each on 20 seeds of the noise (1440 measurements per plant): the measured `Rs`
+/// without a systematic error and within 1.5 %, the rotor moved less than 0.6° mechanical.
 #[test]
 fn measured_resistance_over_the_rotor_angle() {
     let settings = CommissionSettings::chbeb2009();
@@ -27,24 +33,25 @@ fn measured_resistance_over_the_rotor_angle() {
     let dead_time = nominal.clone().with_dead_time(1e-6).unwrap();
     let true_rs = nominal.motor.rs();
     for (name, cfg) in [("no dead time", &nominal), ("1 µs dead time, compensated", &dead_time)] {
-        let angles: Vec<(u64, f64)> = (0..72).map(|k| (k, f64::from(k as u32 * 5))).collect();
-        let results = parallel_map(&angles, |&(k, deg)| {
+        let runs: Vec<(u64, f64)> =
+            (0..72_u64).flat_map(|k| (1..=SEEDS).map(move |s| (k * SEEDS + s, (k * 5) as f64))).collect();
+        let results = parallel_map(&runs, |&(seed, deg)| {
             let mut cfg = cfg.clone();
-            cfg.seed = k + 1;
+            cfg.seed = seed;
             measure(&cfg, deg)
         });
         let errors: Vec<f64> = results.iter().map(|c| c.rs.unwrap() / true_rs - 1.0).collect();
-        let n = errors.len() as f64;
-        let mean = errors.iter().sum::<f64>() / n;
-        let std = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
-        let worst = errors.iter().fold(0.0f64, |w, e| w.max(e.abs()));
+        let e = Statistics::of(&errors).expect("finite errors");
+        let (mean, worst) = (e.mean, e.worst);
         let moved = results.iter().fold(0.0f64, |w, c| w.max(c.rotor_movement_mech_deg));
         println!(
-            "{name}: Rs error {:+.3} % ± {:.3} %, worst {:.3} %, time {:.1} ms, worst rotor movement \
-             {moved:.4}° mech",
+            "{name}, {} measurements: Rs error {:+.3} % ± {:.3} %, worst {:.3} %, p95 {:.3} %, time {:.1} ms, \
+             worst rotor movement {moved:.4}° mech",
+            runs.len(),
             100.0 * mean,
-            100.0 * std,
+            100.0 * e.std,
             100.0 * worst,
+            100.0 * e.p95,
             1e3 * results[0].duration
         );
         // The noise of 16 averaged samples per level, without a systematic error: a 1 % error of Rs
