@@ -373,6 +373,9 @@ pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     /// The current reference of the last sample (A): the tracker's mechanical model and axis shift
     /// follow it.
     last_i_ref: Dq<T>,
+    /// That reference in the stator frame at the coming sample (A), zero while no loop runs: the open
+    /// phase check asks whether a quiet phase was meant to carry current.
+    wanted: AlphaBeta<T>,
     /// How long the estimate has been below the injection's hand-back speed (s).
     slow_for: T,
 }
@@ -438,6 +441,7 @@ where
             detection: None,
             tracker: None,
             last_i_ref: Dq::default(),
+            wanted: AlphaBeta::default(),
             slow_for: T::zero(),
         };
         drive.begin_start();
@@ -850,6 +854,7 @@ where
             .filter(|i| Float::abs(seed.omega) < i.off_above)
             .map(|i| self.new_tracker(i, seed.angle, seed.omega));
         self.last_i_ref = Dq::default();
+        self.wanted = AlphaBeta::default();
         self.slow_for = T::zero();
         self.foc.reset();
         self.divergence.clear();
@@ -867,7 +872,10 @@ where
         let omega = self.estimator.estimate().omega;
         if let Some(reason) = current_fault(s.currents, limits.overcurrent)
             .or_else(|| sample_fault(s.dc_voltage, s.dt, limits))
-            .or_else(|| self.sensors.check(limits, self.settings.sensor.full_scale, s.currents, omega, s.dt))
+            .or_else(|| {
+                let full_scale = self.settings.sensor.full_scale;
+                self.sensors.check(limits, full_scale, s.currents, self.wanted, omega, s.dt)
+            })
         {
             return self.fault_now(reason, i_ab);
         }
@@ -901,6 +909,7 @@ where
         self.commanded = out.v_ab;
         self.driving = true;
         self.last_i_ref = out.i_dq_ref;
+        self.wanted = out.i_dq_ref.to_alpha_beta(estimate.theta + estimate.omega * s.dt);
         if let (Some(tracker), Some(v_dq)) = (&mut self.tracker, out.v_dq) {
             tracker.applied(v_dq - v_injection);
         }
@@ -947,10 +956,9 @@ where
         let estimate =
             self.estimator.update(&EstimatorInput { i_ab, v_ab, dt: s.dt }).map_err(estimator_fault)?;
         if let Some(reason) = estimate.nis.and_then(|nis| self.divergence.push(nis)) {
-            // An open phase makes the estimator diverge too, and may do so before the sensor monitor has
-            // seen its eighth of a period: with a phase quiet for half that (twice as long as a
-            // sinusoid stays below a tenth of its peak at a zero crossing), the open phase is the cause.
-            let open = self.sensors.quiet_for(T::of(0.0625), estimate.omega, s.dt);
+            // An open phase makes the estimator diverge too, before the sensor monitor has seen its
+            // eighth of a period.
+            let open = self.sensors.open_at_divergence(estimate.omega, s.dt);
             return Err(open.map_or(reason, |phase| FaultReason::OpenPhase { phase }));
         }
         // Down through the band, and slow for a while (a reversal at full torque crosses zero too fast

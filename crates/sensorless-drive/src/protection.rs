@@ -8,7 +8,7 @@ use ekf::NisMonitor;
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::{check, non_negative, positive};
-use pmsm_model::frames::Abc;
+use pmsm_model::frames::{Abc, AlphaBeta};
 
 use crate::fault::{FaultReason, SensorCheck};
 use crate::model::Scalar;
@@ -227,7 +227,11 @@ pub(crate) fn sample_fault<T: Scalar>(
 ///   (with `A` the amplitude's recent peak): 0.6 A is found at 236 rad/s and 7 A, 0.3 A at 2094 rad/s.
 /// - **Open phase**: a healthy phase stays below a tenth of the current vector's length for 3 % of an
 ///   electrical period at each zero crossing; one that stays there for an eighth of a period (and three
-///   samples) carries nothing.
+///   samples), while the loops have wanted at least half their current's length in it, carries
+///   nothing. The loops' wish tells a controlled transient from a broken wire: in a catch at −300 rpm
+///   the current vector stood still in the stator frame for 6 ms, a healthy phase near zero all along,
+///   with the reference wanting at most a quarter of its length there. A broken wire stops a phase
+///   whose reference turns on: an eighth of a period after a zero crossing it wants 0.7 of it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SensorMonitor<T> {
     phase_sum_count: u16,
@@ -248,12 +252,20 @@ struct Channel<T> {
     mean: [T; 2],
     /// Time the phase has stayed near zero, while turning (s).
     quiet: T,
+    /// Whether, in that time, the loops have wanted at least half their current's length in it.
+    demanded: bool,
+    /// Time it has carried less than a tenth of the current's recent peak since the loops wanted at
+    /// least 0.3 of that peak there (s).
+    starved: T,
+    /// The size of the current the loops want in it at this sample (A).
+    wanted: T,
 }
 
 impl<T: Scalar> SensorMonitor<T> {
     pub(crate) fn new() -> Self {
         let z = T::zero();
-        let channel = Channel { last: z, unchanged: 0, mean: [z; 2], quiet: z };
+        let channel =
+            Channel { last: z, unchanged: 0, mean: [z; 2], quiet: z, demanded: false, starved: z, wanted: z };
         Self { phase_sum_count: 0, channels: [channel; 3], turning: z, peak: z }
     }
 
@@ -285,13 +297,38 @@ impl<T: Scalar> SensorMonitor<T> {
         (0..3).find(|&k| quiet(self.channels[k].quiet)).map(|k| k as u8)
     }
 
-    /// Checks one sample of finite currents `i_abc` against `limits`, with the estimated electrical speed
-    /// `omega` and the time step `dt`.
+    /// The phase to blame for a diverging estimator, at electrical speed `omega` and time step `dt`: one
+    /// quiet for a sixteenth of a period, or one starved: below a tenth of the current's recent peak
+    /// since the loops wanted 0.3 of that peak there. An open phase makes the estimator diverge within a
+    /// sample or two (its model drives current where none can flow), before the sensor check's eighth
+    /// of a period, and may take the other phases' current down with it (below the check's
+    /// `turning` level); a lost rotor leaves the currents following their reference.
+    pub(crate) fn open_at_divergence(&self, omega: T, dt: T) -> Option<u8> {
+        // When the open phase takes the others' current down too, more than one is starved: the open
+        // one has been for longest, and at the first sample it is the one the loops wanted most in.
+        let c = &self.channels;
+        let deficit = |k: usize| c[k].wanted - Float::abs(c[k].last);
+        let worse = |j: usize, k: usize| {
+            c[j].starved > c[k].starved || (c[j].starved == c[k].starved && deficit(j) > deficit(k))
+        };
+        let starved = (0..3)
+            .filter(|&k| c[k].starved > T::zero())
+            .reduce(|j, k| if worse(k, j) { k } else { j })
+            .map(|k| k as u8);
+        // A phase opened at its reference's zero crossing is not starved yet when the estimator has
+        // diverged, but quiet.
+        self.quiet_for(T::of(0.0625), omega, dt).or(starved)
+    }
+
+    /// Checks one sample of finite currents `i_abc` against `limits`, with the current the loops want
+    /// at this sample `wanted` (zero while no loop runs), the estimated electrical speed `omega` and the
+    /// time step `dt`.
     pub(crate) fn check(
         &mut self,
         limits: &MonitorConfig<T>,
         full_scale: T,
         i_abc: Abc<T>,
+        wanted: AlphaBeta<T>,
         omega: T,
         dt: T,
     ) -> Option<FaultReason<T>> {
@@ -307,13 +344,28 @@ impl<T: Scalar> SensorMonitor<T> {
         let turning = Float::abs(omega) > limits.check_speed && amplitude > T::of(0.05) * limits.overcurrent;
         let k_mean = Float::min(dt / limits.offset_time, T::one());
         self.peak = Float::max(amplitude, self.peak - k_mean * self.peak);
-        for (c, &x) in self.channels.iter_mut().zip(&i) {
+        // Whether the loops wanted a quiet phase to carry current tells a broken wire from a current
+        // vector that stands still in the stator frame for a while (its q current growing as the rotor
+        // turns under it, in a catch's transient), which leaves a healthy phase near zero for longer
+        // than an eighth of a period, but with the loops wanting it near zero too.
+        let w = wanted.to_abc().to_array();
+        let wanted_amplitude = Float::sqrt(wanted.alpha * wanted.alpha + wanted.beta * wanted.beta);
+        for ((c, &x), &w) in self.channels.iter_mut().zip(&i).zip(&w) {
             c.unchanged = if turning && x == c.last { c.unchanged + 1 } else { 0 };
             c.last = x;
             c.mean[0] = c.mean[0] + k_mean * (x - c.mean[0]);
             c.mean[1] = c.mean[1] + k_mean * (c.mean[0] - c.mean[1]);
             let near_zero = Float::abs(x) < T::of(0.1) * amplitude;
-            c.quiet = if turning && near_zero { c.quiet + dt } else { T::zero() };
+            let quiet = turning && near_zero;
+            c.quiet = if quiet { c.quiet + dt } else { T::zero() };
+            // Against the amplitude's recent peak: an open phase may take the others' current and the
+            // loops' reference down with it, and a lost rotor swings the reference about (a tenth of
+            // the peak one sample, the whole the next).
+            let starving = Float::abs(x) < T::of(0.1) * self.peak
+                && (c.starved > T::zero() || Float::abs(w) > T::of(0.3) * self.peak);
+            c.starved = if starving { c.starved + dt } else { T::zero() };
+            c.wanted = Float::abs(w);
+            c.demanded = quiet && (c.demanded || Float::abs(w) > T::of(0.5) * wanted_amplitude);
         }
         let sum = i[0] + i[1] + i[2];
         self.phase_sum_count = if Float::abs(sum) > limits.phase_sum { self.phase_sum_count + 1 } else { 0 };
@@ -329,7 +381,9 @@ impl<T: Scalar> SensorMonitor<T> {
                 value: i[k],
             });
         }
-        if let Some(k) = self.quiet_for(T::of(0.125), omega, dt) {
+        if let Some(k) = self.quiet_for(T::of(0.125), omega, dt)
+            && self.channels[usize::from(k)].demanded
+        {
             return Some(FaultReason::OpenPhase { phase: k });
         }
         // What of the fundamental gets through the means: a change of the current's amplitude leaves a
@@ -499,12 +553,13 @@ mod tests {
         let mut m = SensorMonitor::new();
         (0..(seconds / TS) as usize).find_map(|k| {
             let t = k as f64 * TS;
-            let i =
-                AlphaBeta::new(amplitude(t) * (omega * t).cos(), amplitude(t) * (omega * t).sin()).to_abc();
+            // The loops get the current they want.
+            let wanted = AlphaBeta::new(amplitude(t) * (omega * t).cos(), amplitude(t) * (omega * t).sin());
+            let i = wanted.to_abc();
             // Quantised as a 12-bit ADC over ±20 A would: every reading moves from sample to sample.
             let q = |x: f64| (x / (40.0 / 4096.0)).round() * (40.0 / 4096.0);
             let i = Abc::new(q(i.a + offset), q(i.b - 0.5 * offset), q(i.c - 0.5 * offset));
-            m.check(&limits, 20.0, i, omega, TS).map(|f| (t, f))
+            m.check(&limits, 20.0, i, wanted, omega, TS).map(|f| (t, f))
         })
     }
 
@@ -561,5 +616,29 @@ mod tests {
         for _ in 0..half {
             assert_eq!(m.check(&limits, 520.0, 100.0, true, 15.0, TS), None);
         }
+    }
+
+    /// A 10 A current vector at `angle` (rad) in the stator frame.
+    fn vector(angle: f64) -> AlphaBeta<f64> {
+        AlphaBeta::new(10.0 * angle.cos(), 10.0 * angle.sin())
+    }
+
+    /// 10 A at 150 rad/s (an eighth of a period is 5.2 ms) whose vector stands still in the stator frame
+    /// for 20 ms at −30°, perpendicular to phase c's axis (c carries nothing, a and b ±8.7 A), the loops
+    /// wanting `wanted(t)`; the first fault.
+    fn standing_vector(wanted: impl Fn(f64) -> AlphaBeta<f64>) -> Option<FaultReason<f64>> {
+        let limits = MonitorConfig::<f64>::chbeb2009();
+        let mut m = SensorMonitor::new();
+        let still = vector((-30f64).to_radians()).to_abc();
+        (0..40).find_map(|k| m.check(&limits, 20.0, still, wanted(k as f64 * TS), 150.0, TS))
+    }
+
+    #[test]
+    fn a_quiet_phase_is_open_only_if_the_loops_wanted_current_in_it() {
+        // A controlled transient: the reference stands still too, and the phase is quiet by design.
+        assert_eq!(standing_vector(|_| vector((-30f64).to_radians())), None);
+        // A broken wire: the reference turns on at 150 rad/s while the current cannot follow.
+        let turning = |t: f64| vector((-30f64).to_radians() + 150.0 * t);
+        assert_eq!(standing_vector(turning), Some(FaultReason::OpenPhase { phase: 2 }));
     }
 }

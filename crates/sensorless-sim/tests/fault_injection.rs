@@ -1,8 +1,9 @@
 //! Faults injected into the simulated board and motor: each ends in its named fault within a stated
 //! time, and the rotor never turns the wrong way by more than 1° mechanical before the drive notices.
 //!
-//! Every case starts from standstill through the pulse test, runs at 1000 rpm against a load
-//! proportional to speed (rated torque at 1000 rpm), and gets its fault at 0.2 s of closed loop.
+//! Every case starts from standstill through the pulse test, runs against a load proportional to speed
+//! (at 1000 rpm with rated torque there, but for the open-phase sweep's speeds and loads), and gets its
+//! fault from 0.2 s of closed loop on.
 
 use pmsm_model::mechanics::Load;
 use sensorless_drive::{FaultReason, SensorCheck};
@@ -94,4 +95,64 @@ fn each_injected_fault_ends_in_its_named_fault_in_time() {
             s.backward_before_fault_mech_deg
         );
     }
+}
+
+/// Noise seeds per case of the open-phase sweep.
+const SEEDS: u64 = 20;
+
+/// A phase opened at 300, 1000 and 3000 rpm, under rated and a third of rated torque, in each of the
+/// three phases, at six moments a sixth of a period apart and on 20 seeds of the sensor noise (2160
+/// runs): each is named an open phase of the right winding within an electrical period, before the
+/// rotor turns 1° mechanical backwards. Before the check asked what the loops wanted, 92 of the 108
+/// cases of one seed were named a divergence: the estimator, whose model drives current where none can
+/// flow, diverged within a sample or two, before any phase had been quiet for long.
+#[test]
+fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
+    let mut cases = Vec::new();
+    for rpm in [300.0, 1000.0, 3000.0] {
+        let period = 60.0 / (rpm * f64::from(SimConfig::chbeb2009().motor.pole_pairs()));
+        for torque in [RATED_TORQUE, RATED_TORQUE / 3.0] {
+            for phase in 0..3u8 {
+                for (k, seed) in (0..6).flat_map(|k| (1..=SEEDS).map(move |seed| (k, seed))) {
+                    let at = AT + f64::from(k) * period / 6.0;
+                    let mut s = base("open_phase");
+                    s.speed_profile = vec![(0.0, rpm)];
+                    s.load_profile = vec![(0.0, viscous_load(torque, rpm))];
+                    s.injections = vec![(at, Injection::OpenPhase { phase })];
+                    s.duration = 0.2 + at;
+                    let mut cfg = SimConfig::chbeb2009();
+                    cfg.seed = seed;
+                    cases.push((rpm, torque, phase, at, period, s, cfg));
+                }
+            }
+        }
+    }
+    let results: Vec<Summary> = parallel_map(&cases, |c| run(&c.6, &c.5).unwrap().summary);
+    let mut worst: f64 = 0.0;
+    let mut wrong = Vec::new();
+    for ((rpm, torque, phase, at, period, _, cfg), s) in cases.iter().zip(&results) {
+        let case = format!("{rpm} rpm, {torque:.2} N m, phase {phase}, at {at:.4} s, seed {}", cfg.seed);
+        let Some(first) = s.faults.first() else {
+            wrong.push(format!("{case}: no fault"));
+            continue;
+        };
+        let delay = first.t - s.run_start.unwrap() - at;
+        worst = worst.max(delay / period);
+        let named = matches!(first.reason, FaultReason::OpenPhase { phase: p } if p == *phase);
+        if !named || !(0.0..=*period).contains(&delay) || s.backward_before_fault_mech_deg >= 1.0 {
+            let back = s.backward_before_fault_mech_deg;
+            wrong.push(format!("{case}: {} after {:.2} ms, {back:.3}° backwards", first.reason, 1e3 * delay));
+        }
+    }
+    for rpm in [300.0, 1000.0, 3000.0] {
+        let delays = cases
+            .iter()
+            .zip(&results)
+            .filter(|(c, _)| c.0 == rpm)
+            .filter_map(|(c, s)| Some(1e3 * (s.faults.first()?.t - s.run_start? - c.3)));
+        let (mean, n, most) = delays.fold((0.0, 0.0, 0.0_f64), |(m, n, w), d| (m + d, n + 1.0, w.max(d)));
+        println!("open phase at {rpm} rpm: found after {:.2} ms on average, {most:.2} ms at worst", mean / n);
+    }
+    println!("open phase: found within {worst:.2} of an electrical period at worst");
+    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
 }

@@ -69,11 +69,10 @@ fn catch(rpm: f64, deg: f64, seed: u64) -> Catch {
 const SEEDS: u64 = 20;
 
 /// From every coasting speed in ±(50…4000) rpm and every angle on a 30° grid, on 20 seeds of the
-/// sensor noise each (2880 catches): control within 50 ms, no pulse test, and, but for one catch, the
-/// current below the motor's limit, no fault and the angle within 5° from 20 ms of control on. The one
-/// (−300 rpm, 270°, seed 1388) trips the divergence monitor 14 ms after a good seed (0.3°): the
-/// start's transient pulls the magnet flux, still at its initial uncertainty, 13 % low within 2 ms. The
-/// 4-state EKF catches all 2880.
+/// sensor noise each (2880 catches): control within 50 ms, no pulse test, no fault, the current below
+/// the motor's limit and the angle within 5° from 20 ms of control on. One catch (−300 rpm, 270°,
+/// seed 1388) once tripped the open-phase check: the current vector stood still in the stator frame
+/// for 6 ms as the speed loop took up the catch, a healthy phase near zero all along.
 #[test]
 fn every_coasting_rotor_is_caught() {
     let speeds = [50.0, 100.0, 300.0, 1000.0, 2000.0, 4000.0];
@@ -90,11 +89,11 @@ fn every_coasting_rotor_is_caught() {
     let results = parallel_map(&cases, |&(n, deg, seed)| catch(n, deg, seed));
     let limit = drive().foc.max_current;
     println!(
-        "over 12 angles × {SEEDS} seeds × both directions, the catches without a fault: mean / worst / p95\n\
+        "over 12 angles × {SEEDS} seeds × both directions: mean / worst / p95\n\
          rpm     control ms              peak A              seed err °          err first 20 ms °      after 20 ms °"
     );
     for &n in &speeds {
-        let row: Vec<&Catch> = results.iter().filter(|c| c.rpm.abs() == n && c.faults == 0).collect();
+        let row: Vec<&Catch> = results.iter().filter(|c| c.rpm.abs() == n).collect();
         let stats = |f: fn(&Catch) -> f64| {
             let s = Statistics::of(&row.iter().map(|c| f(c)).collect::<Vec<_>>()).expect("finite figures");
             format!("{:>6.2} / {:>6.2} / {:>6.2}", s.mean, s.worst, s.p95)
@@ -108,24 +107,13 @@ fn every_coasting_rotor_is_caught() {
             stats(|c| c.error_after_20ms),
         );
     }
-    let faulted: Vec<&Catch> = results.iter().filter(|c| c.faults > 0).collect();
-    for c in &faulted {
-        println!("faulted: {} rpm, {}°: {c:?}", c.rpm, c.deg);
-    }
-    assert!(
-        faulted.len() <= 1,
-        "{} of {} catches faulted (one known, see the test's doc)",
-        faulted.len(),
-        results.len()
-    );
     for c in &results {
         let at = format!("{} rpm, {}°: {c:?}", c.rpm, c.deg);
+        assert_eq!(c.faults, 0, "{at}");
         assert_eq!(c.detections, 0, "a pulse test on a turning rotor: {at}");
         assert!(c.control_after <= 0.05, "{at}");
-        if c.faults == 0 {
-            assert!(c.peak_current < limit, "{at}");
-            assert!(c.error_after_20ms <= 5.0, "{at}");
-        }
+        assert!(c.peak_current < limit, "{at}");
+        assert!(c.error_after_20ms <= 5.0, "{at}");
     }
 }
 
