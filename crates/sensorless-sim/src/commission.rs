@@ -66,7 +66,8 @@ impl CommissionRun {
     /// identified motor and dead time, when the sequence finished with values the motor model accepts.
     pub fn identified(&self) -> Option<Identified> {
         let r = self.report.as_ref()?;
-        Some(Identified { motor: r.motor().ok()?, dead_time: r.dead_time.0 })
+        let inductance_sigma = (r.ld.1 / r.ld.0).max(r.lq.1 / r.lq.0);
+        Some(Identified { motor: r.motor().ok()?, dead_time: r.dead_time.0, inductance_sigma })
     }
 }
 

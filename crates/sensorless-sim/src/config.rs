@@ -194,14 +194,18 @@ pub struct SimConfig {
     pub alignment: Option<AlignmentSettings<f64>>,
 }
 
-/// What commissioning identified and the drive is then told: the motor (every parameter) and the
-/// inverter's equivalent dead time, which its compensation is given.
+/// What commissioning identified and the drive is then told: the motor (every parameter), the
+/// inverter's equivalent dead time, which its compensation is given, and how well the inductances are
+/// known.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Identified {
     /// The identified motor.
     pub motor: MotorParams<f64>,
     /// The identified equivalent dead time (s).
     pub dead_time: f64,
+    /// The relative standard deviation of the identified `Ld` and `Lq` (the larger of the two): the
+    /// weight of the told inductances against each pulse test's ([`InductanceUpdate::told_sigma`]).
+    pub inductance_sigma: f64,
 }
 
 impl SimConfig {
@@ -374,12 +378,14 @@ impl SimConfig {
     /// (`DetectorConfig::fitted`: its pulses and decay timeout) to the identified winding with the
     /// rated current `rated_torque / (1.5·np·ψf)`; the dead-time compensation given the identified dead
     /// time; the adaptive estimator's variances refitted to the identified `Rs` and `ψf`
-    /// (`AdaptiveSettings::refitted`). The current limit, the overcurrent trip and the filter's noise settings do not depend on
+    /// (`AdaptiveSettings::refitted`); the told inductances weighed against each pulse test's with
+    /// their identified standard deviation (`InductanceUpdate::told_sigma`). The current limit, the overcurrent trip and the filter's noise settings do not depend on
     /// the motor's parameters (the limit and the trip are the user's, the noises the sensor's and the
     /// sample's) and are kept.
     ///
     /// # Errors
-    /// `identified.dead_time` outside `[0, 1/(2 fc))`, `rated_torque` not finite and positive, or a
+    /// `identified.dead_time` outside `[0, 1/(2 fc))`, `identified.inductance_sigma` not finite and
+    /// positive, `rated_torque` not finite and positive, or a
     /// setting the tuning or the pulse-test fit refuses (`foc.*`).
     pub fn with_identified(mut self, identified: Identified, rated_torque: f64) -> Result<Self, ConfigError> {
         let td = identified.dead_time;
@@ -408,6 +414,14 @@ impl SimConfig {
             ..self.detector
         };
         self.adaptive = self.adaptive.map(|a| a.refitted(&self.motor, &m));
+        // The identified inductances are known about as well as a start's pulse test measures them,
+        // not to a nameplate's 5 %: told so, a start whose measurement fell beyond two of its standard
+        // deviations (one in twenty) replaced a right `Lq` by one 2 % off (1° of angle at rated load).
+        let sigma = identified.inductance_sigma;
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return Err(ConfigError::new("identified.inductance_sigma", sigma, "finite and > 0"));
+        }
+        self.pulse_inductances = self.pulse_inductances.map(|u| InductanceUpdate { told_sigma: sigma, ..u });
         self.identified = Some(identified);
         Ok(self)
     }
