@@ -159,7 +159,7 @@ pub(crate) const KEYS: &[Key] = &[
     typed(
         "controller.commission",
         "true or false",
-        "commission the motor from its nameplate before `run` (as `sensorless commission`) and run the drive on the identified values; the plant stays [motor], and the scenario's ekf_mismatch, a nameplate's error, is what commissioning replaces",
+        "commission the motor from its nameplate before `run`, and before each seed of `montecarlo` with that seed's noise (as `sensorless commission`) and run the drive on the identified values; the plant stays [motor], and the scenario's ekf_mismatch, a nameplate's error, is what commissioning replaces",
     ),
     real("controller.dead_time_band", 0.0, 15.0, "A; 0 turns the dead-time compensation off"),
     real(

@@ -495,6 +495,13 @@ pub(crate) fn main(path: Option<&PathBuf>, mut args: Args) -> Result<ExitCode, S
             i64::MAX
         ));
     }
+    if v.effective.controller.commission && grid.is_some() {
+        return Err(
+            "`controller.commission` with `--grid`: commissioning replaces the told values the grid \
+                    makes wrong, so every cell would be the same; drop one of the two"
+                .to_string(),
+        );
+    }
     let cells = cells(&v, grid.as_ref());
     // Every cell's estimator is checked before the first run, so that a factor the motor model refuses
     // costs nothing.
@@ -545,11 +552,17 @@ fn campaign(
     let window = v.scenario.steady_window;
     let done = parallel_map_on(threads, &items, |&(c, seed)| {
         let mismatch = cells[c].mismatch;
-        let mut drive = v.drive.clone();
-        drive.seed = seed;
-        let mut scenario = v.scenario.clone();
-        scenario.mismatch = mismatch;
-        let r = sensorless_sim::run(&drive, &scenario)
+        let mut run = v.clone();
+        run.drive.seed = seed;
+        run.scenario.mismatch = mismatch;
+        // Each seed commissions the motor with its own noise, as each start of a drive would.
+        let commissioned = if v.effective.controller.commission {
+            crate::commission::before_run(&mut run).map(|_| ())
+        } else {
+            Ok(())
+        };
+        let r = commissioned
+            .and_then(|()| sensorless_sim::run(&run.drive, &run.scenario).map_err(|e| e.to_string()))
             .map(|trace| row(c, mismatch, seed, window, &trace))
             .map_err(|e| format!("the run of seed {seed} ({}): {e}", describe(&mismatch)));
         progress.tick();

@@ -312,3 +312,58 @@ fn every_study_file_is_accepted() {
         assert_eq!(o.status.code(), Some(0), "{}: {}", f.display(), stderr(&o));
     }
 }
+
+/// `controller.commission` commissions the motor before every seed's run: told `Rs` 30 % high, the
+/// 4-state EKF does not start (the runs fault); commissioned, the estimator runs on the identified
+/// values and every seed starts and holds. With `--grid` it is refused: commissioning replaces the told
+/// values the grid makes wrong.
+#[test]
+fn commissioning_runs_before_every_seed() {
+    let dir = scratch("montecarlo-commission");
+    let told = "[scenario]\npreset = \"standstill\"\nekf_mismatch = { rs = 1.3 }\n[ekf]\nadaptive = false\n";
+    let plain = dir.join("plain.toml");
+    std::fs::write(&plain, told).unwrap();
+    let commissioned = dir.join("commissioned.toml");
+    std::fs::write(&commissioned, format!("{told}[controller]\ncommission = true\n")).unwrap();
+    let run = |config: &Path, name: &str| {
+        let out = dir.join(name);
+        let args = [
+            "--config",
+            config.to_str().unwrap(),
+            "montecarlo",
+            "--seeds",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        (sensorless(&args), out)
+    };
+    let (r, _) = run(&plain, "plain");
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(json(&r)["not_running"].as_u64().unwrap() > 0);
+    let (r, out) = run(&commissioned, "commissioned");
+    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
+    let s = json(&r);
+    assert_eq!(s["not_running"].as_u64(), Some(0), "{s}");
+    let rows = csv(&out.join("runs.csv"));
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        let bound: f64 = row["mean_abs_plus_2sigma_deg"].parse().unwrap();
+        assert!(bound < 1.0, "seed {}: {bound}°", row["seed"]);
+    }
+    let grid = dir.join("grid");
+    let args = [
+        "--config",
+        commissioned.to_str().unwrap(),
+        "montecarlo",
+        "--grid",
+        "mismatch",
+        "--out",
+        grid.to_str().unwrap(),
+    ];
+    let r = sensorless(&args);
+    assert_eq!(r.status.code(), Some(1));
+    assert!(stderr(&r).contains("controller.commission"), "{}", stderr(&r));
+    assert!(!grid.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
