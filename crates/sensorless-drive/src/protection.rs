@@ -254,7 +254,7 @@ struct Channel<T> {
     quiet: T,
     /// Whether, in that time, the loops have wanted at least half their current's length in it.
     demanded: bool,
-    /// Time it has carried less than a tenth of the current's recent peak since the loops wanted at
+    /// Time it has carried less than a fifth of the current's recent peak since the loops wanted at
     /// least 0.3 of that peak there (s).
     starved: T,
     /// The size of the current the loops want in it at this sample (A).
@@ -298,7 +298,7 @@ impl<T: Scalar> SensorMonitor<T> {
     }
 
     /// The phase to blame for a diverging estimator, at electrical speed `omega` and time step `dt`: one
-    /// quiet for a sixteenth of a period, or one starved: below a tenth of the current's recent peak
+    /// quiet for a sixteenth of a period, or one starved: below a fifth of the current's recent peak
     /// since the loops wanted 0.3 of that peak there. An open phase makes the estimator diverge within a
     /// sample or two (its model drives current where none can flow), before the sensor check's eighth
     /// of a period, and may take the other phases' current down with it (below the check's
@@ -360,9 +360,15 @@ impl<T: Scalar> SensorMonitor<T> {
             c.quiet = if quiet { c.quiet + dt } else { T::zero() };
             // Against the amplitude's recent peak: an open phase may take the others' current and the
             // loops' reference down with it, and a lost rotor swings the reference about (a tenth of
-            // the peak one sample, the whole the next).
-            let starving = Float::abs(x) < T::of(0.1) * self.peak
-                && (c.starved > T::zero() || Float::abs(w) > T::of(0.3) * self.peak);
+            // the peak one sample, the whole the next). A fifth, not a tenth: a winding opened by a
+            // bad contact may still leak as it opens (500 Ω left 12 % of a light load's current at 540 V, and a
+            // tenth named only 411 of 540 open phases on the 2.2 kW motor, against 507). A tenth to
+            // begin with, so that a phase only passing through zero is not starved at once.
+            let starving = if c.starved > T::zero() {
+                Float::abs(x) < T::of(0.2) * self.peak
+            } else {
+                Float::abs(x) < T::of(0.1) * self.peak && Float::abs(w) > T::of(0.3) * self.peak
+            };
             c.starved = if starving { c.starved + dt } else { T::zero() };
             c.wanted = Float::abs(w);
             c.demanded = quiet && (c.demanded || Float::abs(w) > T::of(0.5) * wanted_amplitude);

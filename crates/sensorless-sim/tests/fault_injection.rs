@@ -9,6 +9,10 @@ use pmsm_model::mechanics::Load;
 use sensorless_drive::{FaultReason, SensorCheck};
 use sensorless_sim::scenario::{RATED_TORQUE, viscous_load};
 use sensorless_sim::sweep::parallel_map;
+
+mod common;
+
+use common::salient_presets;
 use sensorless_sim::{Injection, Scenario, SimConfig, Summary, run};
 
 const AT: f64 = 0.2;
@@ -97,7 +101,7 @@ fn each_injected_fault_ends_in_its_named_fault_in_time() {
     }
 }
 
-/// Noise seeds per case of the open-phase sweep.
+/// Noise seeds per case of the open-phase sweep on the built-in drive.
 const SEEDS: u64 = 20;
 
 /// A phase opened at 300, 1000 and 3000 rpm, under rated and a third of rated torque, in each of the
@@ -108,19 +112,65 @@ const SEEDS: u64 = 20;
 /// flow, diverged within a sample or two, before any phase had been quiet for long.
 #[test]
 fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
+    let built_in = SimConfig::chbeb2009();
+    let (n, wrong) = open_phase_sweep("built-in", &built_in, RATED_TORQUE, 4000.0, SEEDS);
+    assert!(wrong.is_empty(), "{} of {n}:\n{}", wrong.len(), wrong.join("\n"));
+}
+
+/// The same sweep on the other salient presets of `data/` (1 µs of dead time compensated; the speeds
+/// and loads scaled to each motor, 5 seeds: 540 runs each). Not all is right there, and the test holds
+/// what is: of the runs still in control when the phase opens, at least 90 % are named the open phase of
+/// the right winding (2.2 kW: 507 of 540; 48 V: 489 of 504). The misnamed ones are divergences, mostly
+/// at 225 rpm, where the simulated open phase (500 Ω in series) still carries 0.36 A at 540 V, 12 % of
+/// a third of the rated current; and on the 48 V motor at 225 rpm under a third of rated torque the
+/// phase is found only after 33–42 ms, the rotor turned 1.3–3.8° mechanical backwards by then. 36 of
+/// its runs at 225 rpm under rated torque diverge before the phase opens.
+#[test]
+fn an_open_phase_is_named_on_the_other_salient_presets() {
+    for (name, cfg, torque, rpm) in salient_presets().into_iter().skip(1) {
+        let (n, wrong) = open_phase_sweep(name, &cfg, torque, rpm, 5);
+        let before = wrong.iter().filter(|w| w.contains("after -")).count();
+        for w in &wrong {
+            println!("  {w}");
+        }
+        let running = n - before;
+        let named = n - wrong.len();
+        println!("{name}: {named} of the {running} runs in control when the phase opened named it right");
+        assert!(10 * named >= 9 * running, "{name}: {named} of {running}");
+    }
+}
+
+/// Opens each phase of `cfg`'s drive at 7.5, 25 and 75 % of `max_rpm` (300, 1000 and 3000 rpm on the
+/// built-in motor) under `rated_torque` and a third of it, at six moments a sixth of a period apart, on
+/// `seeds` seeds; asserts the named open phase within an electrical period and no backward turn.
+fn open_phase_sweep(
+    name: &str,
+    cfg: &SimConfig,
+    rated_torque: f64,
+    max_rpm: f64,
+    seeds: u64,
+) -> (usize, Vec<String>) {
+    let limit = cfg.foc.max_current;
     let mut cases = Vec::new();
-    for rpm in [300.0, 1000.0, 3000.0] {
-        let period = 60.0 / (rpm * f64::from(SimConfig::chbeb2009().motor.pole_pairs()));
-        for torque in [RATED_TORQUE, RATED_TORQUE / 3.0] {
+    for fraction in [0.075, 0.25, 0.75] {
+        let rpm = fraction * max_rpm;
+        let period = 60.0 / (rpm * f64::from(cfg.motor.pole_pairs()));
+        for torque in [rated_torque, rated_torque / 3.0] {
             for phase in 0..3u8 {
-                for (k, seed) in (0..6).flat_map(|k| (1..=SEEDS).map(move |seed| (k, seed))) {
+                for (k, seed) in (0..6).flat_map(|k| (1..=seeds).map(move |seed| (k, seed))) {
                     let at = AT + f64::from(k) * period / 6.0;
                     let mut s = base("open_phase");
-                    s.speed_profile = vec![(0.0, rpm)];
-                    s.load_profile = vec![(0.0, viscous_load(torque, rpm))];
-                    s.injections = vec![(at, Injection::OpenPhase { phase })];
-                    s.duration = 0.2 + at;
-                    let mut cfg = SimConfig::chbeb2009();
+                    // In the built-in motor's units, then scaled to this one.
+                    s.speed_profile = vec![(0.0, fraction * 4000.0)];
+                    s.load_profile =
+                        vec![(0.0, viscous_load(torque / rated_torque * RATED_TORQUE, fraction * 4000.0))];
+                    let s = s.for_motor(rated_torque, max_rpm, limit).for_link(cfg.inverter.dc_voltage());
+                    let s = Scenario {
+                        injections: vec![(at, Injection::OpenPhase { phase })],
+                        duration: 0.2 + at,
+                        ..s
+                    };
+                    let mut cfg = cfg.clone();
                     cfg.seed = seed;
                     cases.push((rpm, torque, phase, at, period, s, cfg));
                 }
@@ -131,7 +181,8 @@ fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
     let mut worst: f64 = 0.0;
     let mut wrong = Vec::new();
     for ((rpm, torque, phase, at, period, _, cfg), s) in cases.iter().zip(&results) {
-        let case = format!("{rpm} rpm, {torque:.2} N m, phase {phase}, at {at:.4} s, seed {}", cfg.seed);
+        let case =
+            format!("{name}: {rpm} rpm, {torque:.2} N m, phase {phase}, at {at:.4} s, seed {}", cfg.seed);
         let Some(first) = s.faults.first() else {
             wrong.push(format!("{case}: no fault"));
             continue;
@@ -144,15 +195,19 @@ fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
             wrong.push(format!("{case}: {} after {:.2} ms, {back:.3}° backwards", first.reason, 1e3 * delay));
         }
     }
-    for rpm in [300.0, 1000.0, 3000.0] {
+    for fraction in [0.075, 0.25, 0.75] {
+        let rpm = fraction * max_rpm;
         let delays = cases
             .iter()
             .zip(&results)
             .filter(|(c, _)| c.0 == rpm)
             .filter_map(|(c, s)| Some(1e3 * (s.faults.first()?.t - s.run_start? - c.3)));
         let (mean, n, most) = delays.fold((0.0, 0.0, 0.0_f64), |(m, n, w), d| (m + d, n + 1.0, w.max(d)));
-        println!("open phase at {rpm} rpm: found after {:.2} ms on average, {most:.2} ms at worst", mean / n);
+        println!(
+            "{name}: open phase at {rpm} rpm: found after {:.2} ms on average, {most:.2} ms at worst",
+            mean / n
+        );
     }
-    println!("open phase: found within {worst:.2} of an electrical period at worst");
-    assert!(wrong.is_empty(), "{} of {}:\n{}", wrong.len(), cases.len(), wrong.join("\n"));
+    println!("{name}: open phase found within {worst:.2} of an electrical period at worst");
+    (cases.len(), wrong)
 }
