@@ -67,7 +67,7 @@ use crate::fault::{FaultReason, PhaseKind};
 use crate::injection::{InjectionSettings, SaliencyTracker};
 use crate::model::{PmsmModel, Scalar};
 use crate::protection::{
-    Divergence, MotionMonitor, SensorMonitor, StandstillWait, current_fault, sample_fault,
+    Divergence, MotionMonitor, SensorMonitor, StandstillWait, Wanted, current_fault, sample_fault,
 };
 use crate::settings::{CatchSettings, DriveSettings};
 
@@ -375,7 +375,7 @@ pub struct Drive<T: Scalar, E = DefaultEstimator<T>, C = CurrentController<T>> {
     last_i_ref: Dq<T>,
     /// That reference in the stator frame at the coming sample (A), zero while no loop runs: the open
     /// phase check asks whether a quiet phase was meant to carry current.
-    wanted: AlphaBeta<T>,
+    wanted: Wanted<T>,
     /// How long the estimate has been below the injection's hand-back speed (s).
     slow_for: T,
 }
@@ -441,7 +441,7 @@ where
             detection: None,
             tracker: None,
             last_i_ref: Dq::default(),
-            wanted: AlphaBeta::default(),
+            wanted: Wanted::none(),
             slow_for: T::zero(),
         };
         drive.begin_start();
@@ -854,7 +854,7 @@ where
             .filter(|i| Float::abs(seed.omega) < i.off_above)
             .map(|i| self.new_tracker(i, seed.angle, seed.omega));
         self.last_i_ref = Dq::default();
-        self.wanted = AlphaBeta::default();
+        self.wanted = Wanted::none();
         self.slow_for = T::zero();
         self.foc.reset();
         self.divergence.clear();
@@ -909,7 +909,7 @@ where
         self.commanded = out.v_ab;
         self.driving = true;
         self.last_i_ref = out.i_dq_ref;
-        self.wanted = out.i_dq_ref.to_alpha_beta(estimate.theta + estimate.omega * s.dt);
+        self.wanted = Wanted { i_dq: out.i_dq_ref, angle: estimate.theta + estimate.omega * s.dt };
         if let (Some(tracker), Some(v_dq)) = (&mut self.tracker, out.v_dq) {
             tracker.applied(v_dq - v_injection);
         }

@@ -8,7 +8,7 @@ use ekf::NisMonitor;
 use num_traits::Float;
 use pmsm_model::FieldError;
 use pmsm_model::error::{check, non_negative, positive};
-use pmsm_model::frames::{Abc, AlphaBeta};
+use pmsm_model::frames::{Abc, Dq};
 
 use crate::fault::{FaultReason, SensorCheck};
 use crate::model::Scalar;
@@ -242,6 +242,28 @@ pub(crate) struct SensorMonitor<T> {
     peak: T,
 }
 
+/// The current the loops want at a sample: their reference (A) and the angle (rad) that turns it into
+/// the stator frame; zero while no loop runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Wanted<T> {
+    pub(crate) i_dq: Dq<T>,
+    pub(crate) angle: T,
+}
+
+impl<T: Scalar> Wanted<T> {
+    /// No current wanted.
+    pub(crate) fn none() -> Self {
+        Self { i_dq: Dq { d: T::zero(), q: T::zero() }, angle: T::zero() }
+    }
+
+    /// The phase currents wanted, and the length of their vector.
+    #[inline(never)]
+    fn phases(&self) -> ([T; 3], T) {
+        let (d, q) = (self.i_dq.d, self.i_dq.q);
+        (self.i_dq.to_alpha_beta(self.angle).to_abc().to_array(), Float::sqrt(d * d + q * q))
+    }
+}
+
 /// What the monitor remembers of one current channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Channel<T> {
@@ -328,7 +350,7 @@ impl<T: Scalar> SensorMonitor<T> {
         limits: &MonitorConfig<T>,
         full_scale: T,
         i_abc: Abc<T>,
-        wanted: AlphaBeta<T>,
+        wanted: Wanted<T>,
         omega: T,
         dt: T,
     ) -> Option<FaultReason<T>> {
@@ -348,8 +370,15 @@ impl<T: Scalar> SensorMonitor<T> {
         // vector that stands still in the stator frame for a while (its q current growing as the rotor
         // turns under it, in a catch's transient), which leaves a healthy phase near zero for longer
         // than an eighth of a period, but with the loops wanting it near zero too.
-        let w = wanted.to_abc().to_array();
-        let wanted_amplitude = Float::sqrt(wanted.alpha * wanted.alpha + wanted.beta * wanted.beta);
+        // Only a phase below a fifth of the peak can be quiet or starved (`amplitude ≤ peak`): the wish
+        // is turned into the stator frame only then, out of line, which keeps it out of the step's
+        // common path (inlined, the rotation made the adaptive drive's step 20 % slower).
+        let low = T::of(0.2) * self.peak;
+        let (w, wanted_amplitude) = if i.iter().any(|x| Float::abs(*x) < low) {
+            wanted.phases()
+        } else {
+            ([T::zero(); 3], T::zero())
+        };
         for ((c, &x), &w) in self.channels.iter_mut().zip(&i).zip(&w) {
             c.unchanged = if turning && x == c.last { c.unchanged + 1 } else { 0 };
             c.last = x;
@@ -534,6 +563,11 @@ mod tests {
 
     const TS: f64 = 500e-6;
 
+    /// The wish `ab` given in the stator frame (at angle zero, d is α and q is β).
+    fn stator(ab: AlphaBeta<f64>) -> Wanted<f64> {
+        Wanted { i_dq: Dq { d: ab.alpha, q: ab.beta }, angle: 0.0 }
+    }
+
     /// Runs the monitor over `n` samples at the limit with the speed `omega(k)` and the reference
     /// `speed_ref`; the first fault and its sample.
     fn limited_run(
@@ -565,7 +599,7 @@ mod tests {
             // Quantised as a 12-bit ADC over ±20 A would: every reading moves from sample to sample.
             let q = |x: f64| (x / (40.0 / 4096.0)).round() * (40.0 / 4096.0);
             let i = Abc::new(q(i.a + offset), q(i.b - 0.5 * offset), q(i.c - 0.5 * offset));
-            m.check(&limits, 20.0, i, wanted, omega, TS).map(|f| (t, f))
+            m.check(&limits, 20.0, i, stator(wanted), omega, TS).map(|f| (t, f))
         })
     }
 
@@ -636,7 +670,7 @@ mod tests {
         let limits = MonitorConfig::<f64>::chbeb2009();
         let mut m = SensorMonitor::new();
         let still = vector((-30f64).to_radians()).to_abc();
-        (0..40).find_map(|k| m.check(&limits, 20.0, still, wanted(k as f64 * TS), 150.0, TS))
+        (0..40).find_map(|k| m.check(&limits, 20.0, still, stator(wanted(k as f64 * TS)), 150.0, TS))
     }
 
     #[test]
