@@ -325,23 +325,17 @@ fn commissioning_runs_before_every_seed() {
     std::fs::write(&plain, told).unwrap();
     let commissioned = dir.join("commissioned.toml");
     std::fs::write(&commissioned, format!("{told}[controller]\ncommission = true\n")).unwrap();
-    let run = |config: &Path, name: &str| {
+    let run = |config: &Path, name: &str, options: &[&str]| {
         let out = dir.join(name);
-        let args = [
-            "--config",
-            config.to_str().unwrap(),
-            "montecarlo",
-            "--seeds",
-            "4",
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let mut args =
+            vec!["--config", config.to_str().unwrap(), "montecarlo", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(options);
         (sensorless(&args), out)
     };
-    let (r, _) = run(&plain, "plain");
+    let (r, _) = run(&plain, "plain", &["--seeds", "4"]);
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
     assert!(json(&r)["not_running"].as_u64().unwrap() > 0);
-    let (r, out) = run(&commissioned, "commissioned");
+    let (r, out) = run(&commissioned, "commissioned", &["--seeds", "4"]);
     assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
     let s = json(&r);
     assert_eq!(s["not_running"].as_u64(), Some(0), "{s}");
@@ -351,17 +345,7 @@ fn commissioning_runs_before_every_seed() {
         let bound: f64 = row["mean_abs_plus_2sigma_deg"].parse().unwrap();
         assert!(bound < 1.0, "seed {}: {bound}°", row["seed"]);
     }
-    let grid = dir.join("grid");
-    let args = [
-        "--config",
-        commissioned.to_str().unwrap(),
-        "montecarlo",
-        "--grid",
-        "mismatch",
-        "--out",
-        grid.to_str().unwrap(),
-    ];
-    let r = sensorless(&args);
+    let (r, grid) = run(&commissioned, "grid", &["--grid", "mismatch"]);
     assert_eq!(r.status.code(), Some(1));
     assert!(stderr(&r).contains("controller.commission"), "{}", stderr(&r));
     assert!(!grid.exists());
