@@ -8,9 +8,9 @@
 //! resistance's share `Rs iq` dominates at low speed and needs current; the flux's `ω ψf` dominates at
 //! speed. So `Rs` adapts below [`AdaptiveSettings::split_speed`] when the current exceeds
 //! [`AdaptiveSettings::min_current`], and `ψf` above that speed while the demagnetising d current's
-//! flux stays below three quarters of the magnet's (`−Ld·id < 0.75 ψf`); the other is held (its process
-//! noise zero: no random walk and no transient at the switch, though it still moves through its
-//! correlation with the measured states, see *What the noise does*). In deep field weakening the d
+//! flux stays below three quarters of the magnet's (`−Ld·id < 0.75 ψf`); the other is held (no walk of
+//! its own, and no transient at the switch; it still moves through its correlation with the measured
+//! states, and a held `ψf` with `Rs`, see *A magnet that warms with the winding*). In deep field weakening the d
 //! flux is mostly the current's, on the iron's curve, and a magnet learnt there took up that curve's
 //! errors: at 8000 rpm with the right parameters the angle read −0.37° on average, against −0.02° with
 //! `ψf` held there (at half the magnet, the rated load at 4000 rpm, near the voltage limit, lost its
@@ -19,15 +19,25 @@
 //! are right where the drive runs, even when the two values are not both the motor's. The load torque
 //! is seen through the speed's change against the torque the currents make, wherever the speed is.
 //!
-//! **What the noise does.** Told the right values, the learnt parameters drift with the sensor's noise,
-//! and only with it: at 1000 rpm without load, `Rs` (held there, below the current threshold) ends
-//! some 15 % high after 10 s, and 0.4 % without noise; a linear plant on an averaged inverter drifts as
-//! much. The drift runs along the direction the voltages cannot see (`Rs` up, `ψf` down, their effects
-//! on `vq` cancelling where the drive runs), so the angle feels it where the operating point moves: after
-//! a DC-link sag and through zero speed. A second-order correction of the prediction does not change
-//! it; linearising about a smoothed estimate halves it (the gains then no longer carry the noise of the
-//! innovation just taken) but lags a catch. The figures, and what was tried, are in `docs/results.md`
-//! ("With the right parameters").
+//! **What the noise does.** Taken at the estimate, the Jacobian carries the noise of the innovation just
+//! taken; the parameters' gains, built from it, then correlate with the next innovations, which carry
+//! the same noise, and their product is a bias of the parameters' updates that the filter's equations
+//! leave out (Ljung, IEEE TAC 1979, on the EKF as a parameter estimator). Told the right values, the
+//! parameters drifted for as long as a run lasted, along the direction the voltages cannot see (`Rs` up,
+//! `ψf` down): at 250 rpm under rated load `Rs` +6.8 % and `ψf` −8.6 % after 40 s, and the angle 1.29°
+//! off (|mean| + 2σ over 20 seeds), against 0.02° without the noise. So the columns of `Rs` and `ψf`
+//! are taken at the state as it was predicted two samples before, which has seen neither of the last
+//! two measurements: after 40 s 0.33°, `Rs` +0.3 %, `ψf` −0.6 %. Predicted one sample before, three
+//! quarters of the drift go; four samples before, it overshoots (`Rs` −0.4 %); the other columns taken
+//! there too change nothing. It costs two predictions and a second Jacobian per sample. The figures
+//! are in `docs/results.md` ("With the right parameters").
+//!
+//! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
+//! along a direction the voltages hardly see there (+1 % of `Rs` with −0.25 % of `ψf` changes `vq` by
+//! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
+//! about 2 % of `Rs`. So where `Rs` adapts and `ψf` is held, the walk of `Rs` takes `ψf` along in
+//! [`AdaptiveSettings::thermal_ratio`]. Over the thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in
+//! 60 s) `Rs` reads within 2.7 % at 800 rpm, against 5.4 % with `ψf` held exactly.
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
@@ -80,6 +90,11 @@ pub struct AdaptiveSettings<T> {
     pub min_current: T,
     /// The range the estimates are kept in, as factors of the nameplate values: `(low, high)`.
     pub bounds: (T, T),
+    /// The relative change of `ψf` that heating brings with a relative change of `Rs` (`0` to `−1`):
+    /// while `ψf` is held and `Rs` adapts, `ψf` walks with `Rs` in this ratio, so that a magnet that
+    /// warms with the winding is followed where it cannot be seen apart from `Rs`. The fitted value is
+    /// `−0.25`, an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one temperature; `0` holds `ψf`.
+    pub thermal_ratio: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
 }
@@ -92,7 +107,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
     /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
     /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
-    /// within ×0.5…×2; the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
+    /// within ×0.5…×2; `ψf` walking with `Rs` in the ratio −0.25 where only `Rs` adapts
+    /// ([`AdaptiveSettings::thermal_ratio`]); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
     /// σ) what it was on the 4-state mechanics: its noise is the angle's at low speed, and with twice the
     /// walk the steady error at 250 rpm was 0.59° on average against 0.46° for the 4-state EKF told the
     /// right values.
@@ -108,6 +124,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
             split_speed: T::of(0.3) * omega_max,
             min_current: max_current / T::of(15.0),
             bounds: (T::of(0.5), T::of(2.0)),
+            thermal_ratio: T::of(-0.25),
             load: LoadSettings::for_rated_torque(rated_torque),
         }
     }
@@ -181,6 +198,9 @@ impl<T: Scalar> AdaptiveSettings<T> {
         if !(hi >= T::one() && Float::is_finite(hi)) {
             return Err(FieldError::new("bounds.high", hi.to_f64(), "finite and >= 1"));
         }
+        if !(self.thermal_ratio >= -T::one() && self.thermal_ratio <= T::zero()) {
+            return Err(FieldError::new("thermal_ratio", self.thermal_ratio.to_f64(), "in [-1, 0]"));
+        }
         self.load.validate().map_err(|e| e.within("load"))
     }
 }
@@ -191,6 +211,9 @@ impl<T: Scalar> AdaptiveSettings<T> {
 pub struct AdaptiveModel<T: Copy> {
     nominal: PmsmModel<T>,
     mechanics: Mechanics<T>,
+    /// Where the columns of `Rs` and `ψf` in the Jacobian are taken, if not at the state predicted from:
+    /// a prediction of that state made two samples earlier (see *What the noise does*).
+    linearisation: Option<SVector<T, N>>,
 }
 
 impl<T: Scalar> AdaptiveModel<T> {
@@ -201,7 +224,11 @@ impl<T: Scalar> AdaptiveModel<T> {
     }
 
     fn of(motor: &MotorParams<T>, tuning: &EkfTuning<T>) -> Result<Self, FieldError> {
-        Ok(Self { nominal: PmsmModel::tuned(motor, tuning)?, mechanics: Mechanics::of(motor) })
+        Ok(Self {
+            nominal: PmsmModel::tuned(motor, tuning)?,
+            mechanics: Mechanics::of(motor),
+            linearisation: None,
+        })
     }
 
     /// The 4-state model at the state's `Rs` and `ψf`. On the d-axis flux curve
@@ -243,8 +270,39 @@ impl<T: Scalar> AdaptiveModel<T> {
             jac[(2, c)] += dt * d;
             jac[(3, c)] += half * d;
         }
+        (Self::assembled(x, y, a, dt), jac)
+    }
+
+    /// [`step`](Self::step)'s prediction without the Jacobian.
+    #[inline]
+    fn advance(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> SVector<T, N> {
+        let head = [x[0], x[1], x[2], x[3]];
+        let y = self.at(x).propagate(head, [u[0], u[1]], dt, None);
+        let (a, _) = self.mechanics.acceleration(head, x[TL], x[PSI_F]);
+        Self::assembled(x, y, a, dt)
+    }
+
+    /// The state after a sample: the electrical map's currents `y`, the speed and angle advanced by the
+    /// acceleration `a`, the load and the parameters as they were in `x`.
+    #[inline]
+    fn assembled(x: &SVector<T, N>, y: [T; 4], a: T, dt: T) -> SVector<T, N> {
         let (omega, theta) = Mechanics::advance(x[2], y[3], a, dt);
-        (SVector::<T, N>::from([y[0], y[1], omega, theta, x[TL], x[RS], x[PSI_F]]), jac)
+        SVector::<T, N>::from([y[0], y[1], omega, theta, x[TL], x[RS], x[PSI_F]])
+    }
+
+    /// The Jacobian at `x`, but for the columns of `Rs` and `ψf`, which are taken at the linearisation
+    /// point when one is set.
+    #[inline]
+    fn linearised(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> (SVector<T, N>, SMatrix<T, N, N>) {
+        let (y, mut jac) = self.step(x, u, dt);
+        if let Some(at) = &self.linearisation {
+            let (_, there) = self.step(at, u, dt);
+            for r in 0..N {
+                jac[(r, RS)] = there[(r, RS)];
+                jac[(r, PSI_F)] = there[(r, PSI_F)];
+            }
+        }
+        (y, jac)
     }
 }
 
@@ -263,16 +321,18 @@ impl<T: Scalar> ProcessModel<T, N, 2> for AdaptiveModel<T> {
     ]);
 
     fn predict(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> SVector<T, N> {
-        self.step(x, u, dt).0
+        self.advance(x, u, dt)
     }
 
     fn process_jacobian(&self, x: &SVector<T, N>, u: &SVector<T, 2>, dt: T) -> SMatrix<T, N, N> {
-        self.step(x, u, dt).1
+        self.linearised(x, u, dt).1
     }
 
     /// The 4-state block is the model's exact Jacobian, and so are the columns of `Rs` and `ψf` for
     /// [`Discretisation::Exact`](crate::Discretisation::Exact) (central differences for the others):
-    /// see `PmsmModel::propagate_with_parameters`. The equation of motion's entries are exact.
+    /// see `PmsmModel::propagate_with_parameters`. The equation of motion's entries are exact. Within
+    /// [`AdaptiveEstimator`] the columns of `Rs` and `ψf` are taken two samples ahead (see *What the
+    /// noise does*): there the Jacobian is the map's derivative at another point for those columns.
     #[inline]
     fn predict_with_jacobian(
         &self,
@@ -280,7 +340,7 @@ impl<T: Scalar> ProcessModel<T, N, 2> for AdaptiveModel<T> {
         u: &SVector<T, 2>,
         dt: T,
     ) -> (SVector<T, N>, SMatrix<T, N, N>) {
-        self.step(x, u, dt)
+        self.linearised(x, u, dt)
     }
 }
 
@@ -335,6 +395,9 @@ pub struct AdaptiveEstimator<T: Scalar> {
     at_seed: [T; 4],
     /// The demagnetising d current (A) beyond which `ψf` is held: `0.75 ψf / Ld` of the nameplate.
     weakening_current: T,
+    /// The prediction of the estimate now made at the last sample (before its measurement), from which
+    /// the next sample's linearisation point is predicted.
+    ahead: Option<SVector<T, N>>,
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -361,8 +424,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             None,
             (settings.p0_rs, settings.p0_psi_f),
         );
-        let filter =
-            Ekf::new(x0, p0, Self::process_noise(&tuning, &settings, gate), tuning.measurement_noise())?;
+        let q = Self::process_noise(&tuning, &settings, nominal, gate);
+        let filter = Ekf::new(x0, p0, q, tuning.measurement_noise())?;
         let at_seed = [motor.rs(), motor.psi_f(), settings.p0_rs, settings.p0_psi_f];
         let weakening_current = weakening_current(motor);
         Ok(Self {
@@ -376,6 +439,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             rejected: 0,
             at_seed,
             weakening_current,
+            ahead: None,
         })
     }
 
@@ -406,9 +470,16 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         &self.model
     }
 
-    fn process_noise(t: &EkfTuning<T>, s: &AdaptiveSettings<T>, g: Gate) -> SMatrix<T, N, N> {
+    /// The process noise with the gate `g`; where `Rs` adapts and `ψf` is held, the walk of `Rs` takes
+    /// `ψf` along in [`AdaptiveSettings::thermal_ratio`] (a rank-one block: one walk, two parameters).
+    fn process_noise(
+        t: &EkfTuning<T>,
+        s: &AdaptiveSettings<T>,
+        nominal: (T, T),
+        g: Gate,
+    ) -> SMatrix<T, N, N> {
         let on = |yes: bool, q: T| if yes { q } else { T::zero() };
-        SMatrix::from_diagonal(&SVector::<T, N>::from([
+        let mut q = SMatrix::from_diagonal(&SVector::<T, N>::from([
             t.q_current,
             t.q_current,
             s.load.q_speed,
@@ -416,7 +487,14 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             s.load.q_load,
             on(g.rs, s.q_rs),
             on(g.psi_f, s.q_psi_f),
-        ]))
+        ]));
+        if g.rs && !g.psi_f {
+            let along = s.thermal_ratio * nominal.1 / nominal.0;
+            q[(PSI_F, PSI_F)] = along * along * s.q_rs;
+            q[(RS, PSI_F)] = along * s.q_rs;
+            q[(PSI_F, RS)] = along * s.q_rs;
+        }
+        q
     }
 
     fn covariance(
@@ -455,6 +533,13 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         Gate { rs: low && current, psi_f: high && magnet }
     }
 
+    /// Takes the next Jacobian at the estimate again: after a seed, a new motor or a fault the
+    /// predictions made before no longer describe the state.
+    fn forget_linearisation(&mut self) {
+        self.ahead = None;
+        self.model.linearisation = None;
+    }
+
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
     /// from any motor, is put back on the bound with its covariance unchanged).
     fn bound(&mut self) -> Result<(), ekf::Error> {
@@ -490,6 +575,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         let p0 = |t: &EkfTuning<T>| Self::covariance(t, settings, sigma, seed.speed_sigma, kept);
         estimator::reset_to_seed(&mut self.filter, &self.model, x0, &self.tuning, p0, seed.currents)?;
         self.nis = None;
+        self.forget_linearisation();
         self.at_seed = [rs, psi, kept.0, kept.1];
         Ok(())
     }
@@ -497,14 +583,30 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
     fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
         let gate = self.gate_at(self.filter.state());
         if gate != self.gate {
-            self.filter.set_process_noise(Self::process_noise(&self.tuning, &self.settings, gate))?;
+            self.filter.set_process_noise(Self::process_noise(
+                &self.tuning,
+                &self.settings,
+                self.nominal,
+                gate,
+            ))?;
             self.gate = gate;
         }
         if input.v_ab.is_some() {
             self.model.schedule(self.filter.state());
         }
+        // The predictions of the state at this sample from the last estimate and from the last one's
+        // prediction: the next sample's `ahead` and linearisation point (see *What the noise does*).
+        let predicted = input.v_ab.map(|v| {
+            let u = SVector::<T, 2>::new(v.alpha, v.beta);
+            let two = self.ahead.map(|a| self.model.advance(&a, &u, input.dt));
+            (self.model.advance(self.filter.state(), &u, input.dt), two)
+        });
         let innovation =
             estimator::filter_sample(&mut self.filter, &self.model, input, &self.tuning, &mut self.rejected)?;
+        (self.ahead, self.model.linearisation) = match predicted {
+            Some((one, two)) => (Some(one), two),
+            None => (None, None),
+        };
         self.bound()?;
         self.nis = Some(innovation.nis);
         Ok(self.estimate())
@@ -527,9 +629,12 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.filter.reset(x, p)?;
         self.model = model;
         self.nominal = (motor.rs(), motor.psi_f());
+        let q = Self::process_noise(&self.tuning, &self.settings, self.nominal, self.gate);
+        self.filter.set_process_noise(q)?;
         self.at_seed[0] = motor.rs();
         self.at_seed[1] = motor.psi_f();
         self.weakening_current = weakening_current(motor);
+        self.forget_linearisation();
         Ok(())
     }
 
@@ -557,6 +662,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         // A covariance the filter accepted, with two rows and columns replaced by positive variances
         // that couple nothing: still positive definite, and the reset cannot fail.
         let _ = self.filter.reset(x, p);
+        self.forget_linearisation();
     }
 }
 
@@ -566,7 +672,11 @@ mod tests {
 
     fn model(d: crate::Discretisation) -> AdaptiveModel<f64> {
         let motor = MotorParams::chbeb2009();
-        AdaptiveModel { nominal: PmsmModel::new(&motor, d).unwrap(), mechanics: Mechanics::of(&motor) }
+        AdaptiveModel {
+            nominal: PmsmModel::new(&motor, d).unwrap(),
+            mechanics: Mechanics::of(&motor),
+            linearisation: None,
+        }
     }
 
     /// The Jacobian as the filter reads it (through the declared structure) against the `ekf` crate's
@@ -651,5 +761,58 @@ mod tests {
         assert!(s.validate().is_ok());
         let bad = AdaptiveSettings { bounds: (1.2, 2.0), ..s };
         assert_eq!(bad.validate().unwrap_err().field, "bounds.low");
+        assert_eq!(s.thermal_ratio, -0.25);
+        for ratio in [0.1, -1.5, f64::NAN] {
+            let bad = AdaptiveSettings { thermal_ratio: ratio, ..s };
+            assert_eq!(bad.validate().unwrap_err().field, "thermal_ratio", "{ratio}");
+        }
+    }
+
+    /// The prediction without the Jacobian is the one with it; with a linearisation point set, the
+    /// Jacobian is the map's derivative at the state for every column but those of `Rs` and `ψf`, which
+    /// are the derivative at the point (checked against central differences at each).
+    #[test]
+    fn the_parameters_columns_are_taken_at_the_linearisation_point() {
+        let mut m = model(crate::Discretisation::Exact);
+        let u = SVector::<f64, 2>::new(40.0, -120.0);
+        let x = SVector::<f64, N>::from([-1.0, 6.0, 523.6, 2.0, 3.3, 1.7, 0.058]);
+        let at = SVector::<f64, N>::from([-1.2, 5.7, 530.0, 2.3, 3.0, 1.6, 0.060]);
+        let (y, jac) = m.predict_with_jacobian(&x, &u, 500e-6);
+        assert_eq!(m.advance(&x, &u, 500e-6), y);
+        m.linearisation = Some(at);
+        let (y_at, mixed) = m.predict_with_jacobian(&x, &u, 500e-6);
+        assert_eq!(y_at, y);
+        let there = ekf::numerical_process_jacobian(&model(crate::Discretisation::Exact), &at, &u, 500e-6);
+        let here = ekf::numerical_process_jacobian(&model(crate::Discretisation::Exact), &x, &u, 500e-6);
+        for r in 0..N {
+            for c in 0..N {
+                let want = if c == RS || c == PSI_F { there[(r, c)] } else { here[(r, c)] };
+                assert!((mixed[(r, c)] - want).abs() <= 1e-6 * want.abs().max(1e-3), "({r}, {c})");
+            }
+        }
+        // The two points are far enough apart that the columns differ.
+        assert!((mixed[(0, RS)] - jac[(0, RS)]).abs() > 1e-3 * jac[(0, RS)].abs());
+    }
+
+    /// Where `Rs` adapts and `ψf` is held, the walk of the two is one walk along `[1, ratio·ψf/Rs]`: a
+    /// rank-one block whose `ψf` variance is the ratio's square of `Rs`'s in relative terms; with the
+    /// ratio zero, or where `ψf` adapts, the block is diagonal.
+    #[test]
+    fn a_held_magnet_walks_with_the_resistance_in_the_thermal_ratio() {
+        let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
+        let s = AdaptiveSettings::<f64>::chbeb2009();
+        let nominal = (m.rs(), m.psi_f());
+        let q = AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false });
+        let relative =
+            |i: usize, j: usize| q[(i, j)] / ([m.rs(), m.psi_f()][i - RS] * [m.rs(), m.psi_f()][j - RS]);
+        assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.0625).abs() < 1e-12);
+        assert!((relative(RS, PSI_F) / relative(RS, RS) + 0.25).abs() < 1e-12);
+        let det = q[(RS, RS)] * q[(PSI_F, PSI_F)] - q[(RS, PSI_F)] * q[(PSI_F, RS)];
+        assert!(det.abs() <= 1e-12 * q[(RS, RS)] * q[(PSI_F, PSI_F)]);
+        let none = AdaptiveSettings { thermal_ratio: 0.0, ..s };
+        let held = AdaptiveEstimator::process_noise(&t, &none, nominal, Gate { rs: true, psi_f: false });
+        assert_eq!((held[(RS, PSI_F)], held[(PSI_F, PSI_F)]), (0.0, 0.0));
+        let fast = AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: false, psi_f: true });
+        assert_eq!((fast[(RS, RS)], fast[(RS, PSI_F)], fast[(PSI_F, PSI_F)]), (0.0, 0.0, s.q_psi_f));
     }
 }
