@@ -11,6 +11,8 @@
 //!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
 //! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs`, `ψf` and the load torque as states) through the estimator
 //!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
+//! * `drive/adaptive_ahead_step/f64`: the same with `AdaptiveSettings::ahead` (the parameters' Jacobian
+//!   columns taken two samples ahead: two predictions and a second Jacobian more per step).
 //! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM; with
@@ -135,7 +137,8 @@ impl<E: Estimator<f64> + Clone> EstimatorReplay<E> {
 type AdaptiveReplay = EstimatorReplay<AdaptiveEstimator<f64>>;
 type LoadReplay = EstimatorReplay<EkfEstimator<f64, LoadTorqueModel<f64>, 5>>;
 /// The estimators with more states than the 4-state EKF.
-type MoreStates = (AdaptiveReplay, LoadReplay);
+/// The adaptive estimator with its default settings and with `AdaptiveSettings::ahead`, and the 5-state one.
+type MoreStates = (AdaptiveReplay, AdaptiveReplay, LoadReplay);
 
 struct ControlReplay<T: Scalar> {
     samples: Vec<Sample<T>>,
@@ -239,11 +242,17 @@ fn setup() -> (EkfReplays, MoreStates, ControlReplays) {
     .collect();
     let s = DriveSettings::<f64>::chbeb2009();
     let adaptive =
-        AdaptiveEstimator::new(&s.motor, s.ekf, AdaptiveSettings::chbeb2009()).expect("valid estimator");
+        |a: AdaptiveSettings<f64>| AdaptiveEstimator::new(&s.motor, s.ekf, a).expect("valid estimator");
+    let (at_estimate, ahead) =
+        (adaptive(AdaptiveSettings::chbeb2009()), adaptive(AdaptiveSettings::chbeb2009().ahead()));
     let load =
         LoadTorqueModel::new(&s.motor, &s.ekf, LoadSettings::for_rated_torque(3.3)).expect("valid model");
     let load = EkfEstimator::new(load, s.ekf).expect("valid estimator");
-    let more = (EstimatorReplay::new(&rec, adaptive), EstimatorReplay::new(&rec, load));
+    let more = (
+        EstimatorReplay::new(&rec, at_estimate),
+        EstimatorReplay::new(&rec, ahead),
+        EstimatorReplay::new(&rec, load),
+    );
     let control = [("adaptive", true), ("four_state", false)]
         .into_iter()
         .map(|(name, a)| (name, ControlReplay::new(&rec, a), ControlReplay::new(&rec, a)))
@@ -261,7 +270,8 @@ fn cases<'a>(ekf: &'a EkfReplays, more: &'a MoreStates, control: &'a ControlRepl
         rows.push((format!("ekf_step/f32/{name}"), Box::new(|n| r32.run(n)), None));
     }
     rows.push(("adaptive_step/f64".into(), Box::new(|n| more.0.run(n)), Some(250.0)));
-    rows.push(("load_step/f64".into(), Box::new(|n| more.1.run(n)), None));
+    rows.push(("adaptive_ahead_step/f64".into(), Box::new(|n| more.1.run(n)), None));
+    rows.push(("load_step/f64".into(), Box::new(|n| more.2.run(n)), None));
     for (name, c64, _) in control {
         let target = (*name == "four_state").then_some(250.0);
         rows.push((format!("control_step/f64/{name}"), Box::new(|n| c64.run(n)), target));

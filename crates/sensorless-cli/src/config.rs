@@ -16,7 +16,7 @@ use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
-use sensorless_drive::adaptive::AdaptiveSettings;
+use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
 use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_drive::load::LoadSettings;
 use sensorless_drive::model::Discretisation;
@@ -370,6 +370,7 @@ pub(crate) struct EkfSection {
     pub(crate) adaptive: Option<bool>,
     pub(crate) load_torque: Option<bool>,
     pub(crate) d_axis_flux: Option<bool>,
+    pub(crate) parameters_ahead: Option<bool>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -842,6 +843,9 @@ impl Config {
             )
             .resampled(TABLE_III.sampling_period, self.control.sampling_period)
         });
+        if self.ekf.parameters_ahead.unwrap_or(false) {
+            drive.adaptive = drive.adaptive.map(AdaptiveSettings::ahead);
+        }
         drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
             LoadSettings::for_rated_torque(self.motor.rated_torque)
                 .resampled(TABLE_III.sampling_period, self.control.sampling_period)
@@ -995,6 +999,11 @@ impl Config {
                 adaptive: Some(drive.adaptive.is_some()),
                 load_torque: Some(drive.load_torque.is_some()),
                 d_axis_flux: Some(drive.ekf.d_axis_flux.is_some()),
+                parameters_ahead: Some(
+                    drive
+                        .adaptive
+                        .is_some_and(|a| a.linearisation == ParameterLinearisation::TwoSamplesAhead),
+                ),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,

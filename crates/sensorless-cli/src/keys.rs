@@ -208,6 +208,11 @@ pub(crate) const KEYS: &[Key] = &[
         "the 5-state EKF with the load torque as a state (the speed follows the equation of motion on motor.inertia) instead of the 4-state one; sets ekf.adaptive to false unless it is given (true: refused)",
     ),
     typed(
+        "ekf.parameters_ahead",
+        "true or false",
+        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, and a held ψf walks with Rs in the ratio −0.25 (docs/results.md, \"With the right parameters\"); default false",
+    ),
+    typed(
         "ekf.d_axis_flux",
         "true or false",
         "the EKF follows the d-axis flux curve of [plant] (saturating) instead of the constant L_d: needed in deep field weakening",

@@ -157,10 +157,9 @@ fn seeds_give_one_json_document_whose_statistics_are_the_csv_rows() {
         assert_eq!(cell[figure]["count"], 3, "{figure}");
         assert!(cell[figure]["worst"].as_f64().unwrap() < bound, "{figure}: {}", cell[figure]);
     }
-    // The default estimator learns Rs and ψf: told the motor's, it ends within 2 % and 0.3 % of them
-    // (1.2 % at worst and 0.12–0.17 % measured: ψf, held at this speed, walks with Rs in the thermal
-    // ratio, −0.25); the paper's run never comes back below 100 rpm.
-    for (figure, bound) in [("rs_error_end_pct", 2.0), ("psi_f_error_end_pct", 0.3)] {
+    // The default estimator learns Rs and ψf: told the motor's, it ends within 2 % and 0.1 % of them
+    // (0.5–0.9 % and under 0.002 % measured); the paper's run never comes back below 100 rpm.
+    for (figure, bound) in [("rs_error_end_pct", 2.0), ("psi_f_error_end_pct", 0.1)] {
         assert_eq!(cell[figure]["count"], 3, "{figure}");
         assert!(cell[figure]["worst"].as_f64().unwrap() < bound, "{figure}: {}", cell[figure]);
     }

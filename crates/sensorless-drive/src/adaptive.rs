@@ -10,7 +10,7 @@
 //! [`AdaptiveSettings::min_current`], and `ψf` above that speed while the demagnetising d current's
 //! flux stays below three quarters of the magnet's (`−Ld·id < 0.75 ψf`); the other is held (no walk of
 //! its own, and no transient at the switch; it still moves through its correlation with the measured
-//! states, and a held `ψf` with `Rs`, see *A magnet that warms with the winding*). In deep field weakening the d
+//! states, and with `thermal_ratio` a held `ψf` with `Rs`, see *A magnet that warms with the winding*). In deep field weakening the d
 //! flux is mostly the current's, on the iron's curve, and a magnet learnt there took up that curve's
 //! errors: at 8000 rpm with the right parameters the angle read −0.37° on average, against −0.02° with
 //! `ψf` held there (at half the magnet, the rated load at 4000 rpm, near the voltage limit, lost its
@@ -19,25 +19,30 @@
 //! are right where the drive runs, even when the two values are not both the motor's. The load torque
 //! is seen through the speed's change against the torque the currents make, wherever the speed is.
 //!
-//! **What the noise does.** Taken at the estimate, the Jacobian carries the noise of the innovation just
-//! taken; the parameters' gains, built from it, then correlate with the next innovations, which carry
-//! the same noise, and their product is a bias of the parameters' updates that the filter's equations
-//! leave out (Ljung, IEEE TAC 1979, on the EKF as a parameter estimator). Told the right values, the
-//! parameters drifted for as long as a run lasted, along the direction the voltages cannot see (`Rs` up,
-//! `ψf` down): at 250 rpm under rated load `Rs` +6.8 % and `ψf` −8.6 % after 40 s, and the angle 1.29°
-//! off (|mean| + 2σ over 20 seeds), against 0.02° without the noise. So the columns of `Rs` and `ψf`
-//! are taken at the state as it was predicted two samples before, which has seen neither of the last
-//! two measurements: after 40 s 0.33°, `Rs` +0.3 %, `ψf` −0.6 %. Predicted one sample before, three
-//! quarters of the drift go; four samples before, it overshoots (`Rs` −0.4 %); the other columns taken
-//! there too change nothing. It costs two predictions and a second Jacobian per sample. The figures
-//! are in `docs/results.md` ("With the right parameters").
+//! **What the noise does.** Told the right values, the learnt parameters drift with the sensor's noise,
+//! and only with it: at 1000 rpm without load, `Rs` (held there, below the current threshold) ends
+//! some 15 % high after 10 s, and 0.4 % without noise; a linear plant on an averaged inverter drifts as
+//! much. The drift runs along the direction the voltages cannot see (`Rs` up, `ψf` down, their effects
+//! on `vq` cancelling where the drive runs), so the angle feels it where the operating point moves, and
+//! over a long run: at 250 rpm under rated load 1.29° after 40 s (|mean| + 2σ, 20 seeds). The cause is
+//! the filter's: taken at the estimate, the Jacobian carries the innovation just taken, the parameters'
+//! gains built from it correlate with the next innovations, which carry the same noise, and their
+//! product is a bias of the parameters' updates (Ljung, IEEE TAC 1979, on the EKF as a parameter
+//! estimator). [`ParameterLinearisation::TwoSamplesAhead`] takes the columns of `Rs` and `ψf` at the
+//! state the filter predicted two samples before, which has seen neither of the last two measurements:
+//! on the built-in motor 250 rpm then holds 0.33° for 40 s. It is not the default: on the 2.2 kW preset
+//! of `data/` (a winding time constant five times longer) the parameters drifted more with it, and
+//! with the thermal coupling below wandered until a run faulted. The figures are in `docs/results.md`
+//! ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
 //! along a direction the voltages hardly see there (+1 % of `Rs` with −0.25 % of `ψf` changes `vq` by
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
-//! about 2 % of `Rs`. So where `Rs` adapts and `ψf` is held, the walk of `Rs` takes `ψf` along in
-//! [`AdaptiveSettings::thermal_ratio`]. Over the thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in
-//! 60 s) `Rs` reads within 2.7 % at 800 rpm, against 5.4 % with `ψf` held exactly.
+//! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
+//! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
+//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 2.7 % at 800 rpm, against 5.4 %
+//! with `ψf` held exactly. At the estimate, the noise's drift happens to follow the magnet, and the
+//! default holds `ψf` (2.65 %).
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
@@ -90,10 +95,13 @@ pub struct AdaptiveSettings<T> {
     pub min_current: T,
     /// The range the estimates are kept in, as factors of the nameplate values: `(low, high)`.
     pub bounds: (T, T),
+    /// Where the filter takes the Jacobian's columns of `Rs` and `ψf` (see *What the noise does*).
+    pub linearisation: ParameterLinearisation,
     /// The relative change of `ψf` that heating brings with a relative change of `Rs` (`0` to `−1`):
     /// while `ψf` is held and `Rs` adapts, `ψf` walks with `Rs` in this ratio, so that a magnet that
-    /// warms with the winding is followed where it cannot be seen apart from `Rs`. The fitted value is
-    /// `−0.25`, an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one temperature; `0` holds `ψf`.
+    /// warms with the winding is followed where it cannot be seen apart from `Rs`. `0` (the fitted
+    /// value) holds `ψf`; −0.25 is an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one
+    /// temperature, which [`AdaptiveSettings::ahead`] sets (see *A magnet that warms with the winding*).
     pub thermal_ratio: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
@@ -107,8 +115,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
     /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
     /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
-    /// within ×0.5…×2; `ψf` walking with `Rs` in the ratio −0.25 where only `Rs` adapts
-    /// ([`AdaptiveSettings::thermal_ratio`]); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
+    /// within ×0.5…×2; the Jacobian at the estimate and a held `ψf` not moved with `Rs` (see
+    /// [`AdaptiveSettings::ahead`] for the other choice); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
     /// σ) what it was on the 4-state mechanics: its noise is the angle's at low speed, and with twice the
     /// walk the steady error at 250 rpm was 0.59° on average against 0.46° for the 4-state EKF told the
     /// right values.
@@ -124,9 +132,27 @@ impl<T: Scalar> AdaptiveSettings<T> {
             split_speed: T::of(0.3) * omega_max,
             min_current: max_current / T::of(15.0),
             bounds: (T::of(0.5), T::of(2.0)),
-            thermal_ratio: T::of(-0.25),
+            linearisation: ParameterLinearisation::AtEstimate,
+            thermal_ratio: T::zero(),
             load: LoadSettings::for_rated_torque(rated_torque),
         }
+    }
+
+    /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead and a held
+    /// `ψf` walking with `Rs` in the ratio −0.25: the pair that removes the noise's drift of the learnt
+    /// parameters on the built-in motor (and keeps the thermal ramp's targets), but lets them wander on
+    /// the 2.2 kW preset (see *What the noise does*).
+    ///
+    /// ```
+    /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
+    /// let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
+    /// assert_eq!((s.linearisation, s.thermal_ratio), (ParameterLinearisation::TwoSamplesAhead, -0.25));
+    /// ```
+    #[must_use]
+    pub fn ahead(mut self) -> Self {
+        self.linearisation = ParameterLinearisation::TwoSamplesAhead;
+        self.thermal_ratio = T::of(-0.25);
+        self
     }
 
     /// These settings, whose random walks are per sample of `from` seconds ([`AdaptiveSettings::fitted`]:
@@ -203,6 +229,19 @@ impl<T: Scalar> AdaptiveSettings<T> {
         }
         self.load.validate().map_err(|e| e.within("load"))
     }
+}
+
+/// Where [`AdaptiveEstimator`] takes the Jacobian's columns of `Rs` and `ψf` (see the module
+/// documentation, *What the noise does*).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ParameterLinearisation {
+    /// At the estimate, as every other column: the filter's textbook form, whose noise biases the
+    /// parameters' updates.
+    #[default]
+    AtEstimate,
+    /// At the state as the filter predicted it two samples before, which has seen neither of the last
+    /// two measurements: two predictions and a second Jacobian more per sample.
+    TwoSamplesAhead,
 }
 
 /// The seven-state model: the drive's 4-state electrical map with `Rs` and `ψf` taken from the state,
@@ -330,9 +369,9 @@ impl<T: Scalar> ProcessModel<T, N, 2> for AdaptiveModel<T> {
 
     /// The 4-state block is the model's exact Jacobian, and so are the columns of `Rs` and `ψf` for
     /// [`Discretisation::Exact`](crate::Discretisation::Exact) (central differences for the others):
-    /// see `PmsmModel::propagate_with_parameters`. The equation of motion's entries are exact. Within
-    /// [`AdaptiveEstimator`] the columns of `Rs` and `ψf` are taken two samples ahead (see *What the
-    /// noise does*): there the Jacobian is the map's derivative at another point for those columns.
+    /// see `PmsmModel::propagate_with_parameters`. The equation of motion's entries are exact. With
+    /// [`ParameterLinearisation::TwoSamplesAhead`] [`AdaptiveEstimator`] sets a linearisation point,
+    /// and the columns of `Rs` and `ψf` are then the map's derivative there.
     #[inline]
     fn predict_with_jacobian(
         &self,
@@ -596,7 +635,8 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         }
         // The predictions of the state at this sample from the last estimate and from the last one's
         // prediction: the next sample's `ahead` and linearisation point (see *What the noise does*).
-        let predicted = input.v_ab.map(|v| {
+        let ahead = self.settings.linearisation == ParameterLinearisation::TwoSamplesAhead;
+        let predicted = input.v_ab.filter(|_| ahead).map(|v| {
             let u = SVector::<T, 2>::new(v.alpha, v.beta);
             let two = self.ahead.map(|a| self.model.advance(&a, &u, input.dt));
             (self.model.advance(self.filter.state(), &u, input.dt), two)
@@ -761,7 +801,7 @@ mod tests {
         assert!(s.validate().is_ok());
         let bad = AdaptiveSettings { bounds: (1.2, 2.0), ..s };
         assert_eq!(bad.validate().unwrap_err().field, "bounds.low");
-        assert_eq!(s.thermal_ratio, -0.25);
+        assert_eq!((s.linearisation, s.thermal_ratio), (ParameterLinearisation::AtEstimate, 0.0));
         for ratio in [0.1, -1.5, f64::NAN] {
             let bad = AdaptiveSettings { thermal_ratio: ratio, ..s };
             assert_eq!(bad.validate().unwrap_err().field, "thermal_ratio", "{ratio}");
@@ -800,7 +840,7 @@ mod tests {
     #[test]
     fn a_held_magnet_walks_with_the_resistance_in_the_thermal_ratio() {
         let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
-        let s = AdaptiveSettings::<f64>::chbeb2009();
+        let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
         let nominal = (m.rs(), m.psi_f());
         let q = AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false });
         let relative =

@@ -194,19 +194,16 @@ fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
 }
 
 /// Currents that no motor at standstill with zero voltage history could produce: a rotating 10 A vector
-/// at 159 Hz (half a radian per sample) seen by a filter seeded at rest, until the drive faults (`gate`:
-/// the EKF's innovation gate; `nis_limit`: the divergence monitor's). At 50 Hz the adaptive estimator
-/// follows the vector within the gate, and only the divergence monitor stops it.
+/// at 50 Hz seen by a filter seeded at rest, until the drive faults (`gate`: the EKF's innovation gate).
 /// The estimate it drags along would also trip the overload check, which is set out of the way.
-fn drive_implausible_currents(gate: f64, nis_limit: f64) -> (u32, FaultReason<f64>) {
+fn drive_implausible_currents(gate: f64) -> (u32, FaultReason<f64>) {
     let mut settings = DriveSettings::chbeb2009();
     settings.monitor.overload_speed = 1e9;
-    settings.monitor.nis_limit = nis_limit;
     settings.ekf.max_nis = gate;
     let mut d = Drive::new(settings).unwrap();
     d.seed(0.0, 0.01).unwrap();
     for k in 0..200_u32 {
-        let a = f64::from(k) * 0.5;
+        let a = f64::from(k) * 0.157;
         let i = AlphaBeta::new(10.0 * a.cos(), 10.0 * a.sin()).to_abc();
         d.step(&sample(i));
         if let Some(reason) = d.fault() {
@@ -219,14 +216,13 @@ fn drive_implausible_currents(gate: f64, nis_limit: f64) -> (u32, FaultReason<f6
 #[test]
 fn innovations_far_beyond_the_model_trip_the_divergence_monitor() {
     // With the gate open, the mean NIS over the window is what stops the drive.
-    let (k, reason) = drive_implausible_currents(1e300, DriveSettings::<f64>::chbeb2009().monitor.nis_limit);
+    let (k, reason) = drive_implausible_currents(1e300);
     assert!(matches!(reason, FaultReason::Divergence { mean_nis, limit } if mean_nis > limit), "{reason:?}");
     // The window must be full before it can trip.
     assert!(k as usize + 1 >= sensorless_drive::NIS_WINDOW, "tripped after {k} samples");
     // With the default gate (NIS 1e5) the samples grow out of the gate as the currents run away from the
-    // prediction, and the sixth refused in a row stops the drive with its own reason (the divergence
-    // monitor set out of the way: on these currents it may trip first).
-    let (k, reason) = drive_implausible_currents(DriveSettings::<f64>::chbeb2009().ekf.max_nis, 1e300);
+    // prediction, and the sixth refused in a row stops the drive with its own reason.
+    let (k, reason) = drive_implausible_currents(DriveSettings::<f64>::chbeb2009().ekf.max_nis);
     assert_eq!(reason, FaultReason::Estimator(sensorless_drive::EstimatorErrorKind::Rejected), "after {k}");
 }
 

@@ -24,6 +24,9 @@ enum Estimator {
     Slow,
     /// The 4-state EKF.
     FourState,
+    /// Adaptive with the parameters' Jacobian taken two samples ahead and a held `ψf` walking with
+    /// `Rs` (`AdaptiveSettings::ahead`).
+    Ahead,
 }
 
 fn drive(estimator: Estimator, seed: u64) -> SimConfig {
@@ -33,6 +36,7 @@ fn drive(estimator: Estimator, seed: u64) -> SimConfig {
         Estimator::Default => Some(default),
         Estimator::Slow => Some(AdaptiveSettings { q_psi_f: default.q_psi_f / 16.0, ..default }),
         Estimator::FourState => None,
+        Estimator::Ahead => Some(default.ahead()),
     };
     SimConfig { adaptive, ..cfg }
 }
@@ -121,6 +125,7 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
     let sc = Scenario::thermal();
     let mut runs: Vec<(Estimator, u64)> = (1..=SEEDS).map(|seed| (Estimator::Default, seed)).collect();
     runs.extend([(Estimator::Slow, 1), (Estimator::FourState, 1)]);
+    runs.extend((1..=SEEDS).map(|seed| (Estimator::Ahead, seed)));
     let started = std::time::Instant::now();
     let traces = parallel_map_on(2, &runs, |&(e, seed)| run(&drive(e, seed), &sc).unwrap());
     println!("{} runs of 60 s in {:.1} s", runs.len(), started.elapsed().as_secs_f64());
@@ -134,28 +139,31 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
             k.rs, k.rs_ends, k.psi_f, k.psi_f_all, k.faults
         );
     }
-    // The default over its seeds: each figure is a run's worst, and the statistics are over the runs.
-    let default = &tracked[..SEEDS as usize];
-    let of = |f: fn(&Tracking) -> f64| Statistics::of(&default.iter().map(f).collect::<Vec<_>>()).unwrap();
-    let figures: [(&str, Figure, f64); 5] = [
-        ("Rs at 800 rpm (%)", |k| k.rs, 3.0),
-        ("Rs at the periods' ends (%)", |k| k.rs_ends, 3.0),
-        ("ψf at 3000 rpm (%)", |k| k.psi_f, 2.0),
-        ("ψf over 1-60 s (%)", |k| k.psi_f_all, f64::INFINITY),
-        ("angle over 1-60 s (°)", |k| k.angle.0, 1.0),
-    ];
-    println!("Default over {SEEDS} seeds: mean / worst / p95 of each run's worst");
-    for (name, f, bound) in figures {
-        let st = of(f);
-        println!("  {name}: {:.2} / {:.2} / {:.2}", st.mean, st.worst, st.p95);
-        assert!(st.worst <= bound, "{name}: {st:?}");
+    // The default over its seeds, and `ahead` over the same seeds: each figure is a run's worst, and the
+    // statistics are over the runs.
+    let ahead_from = SEEDS as usize + 2;
+    for (name, runs) in [("Default", &tracked[..SEEDS as usize]), ("Ahead", &tracked[ahead_from..])] {
+        let of = |f: fn(&Tracking) -> f64| Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap();
+        let figures: [(&str, Figure, f64); 5] = [
+            ("Rs at 800 rpm (%)", |k| k.rs, 3.0),
+            ("Rs at the periods' ends (%)", |k| k.rs_ends, 3.0),
+            ("ψf at 3000 rpm (%)", |k| k.psi_f, 2.0),
+            ("ψf over 1-60 s (%)", |k| k.psi_f_all, f64::INFINITY),
+            ("angle over 1-60 s (°)", |k| k.angle.0, 1.0),
+        ];
+        println!("{name} over {SEEDS} seeds: mean / worst / p95 of each run's worst");
+        for (figure, f, bound) in figures {
+            let st = of(f);
+            println!("  {figure}: {:.2} / {:.2} / {:.2}", st.mean, st.worst, st.p95);
+            assert!(st.worst <= bound, "{name}, {figure}: {st:?}");
+        }
+        let (means, sds) = (of(|k| k.angle.1), of(|k| k.angle.2));
+        println!(
+            "  angle mean: worst {:+.3}°; angle sd: mean {:.3}°, worst {:.3}°",
+            means.worst, sds.mean, sds.worst
+        );
+        assert_eq!(runs.iter().map(|k| k.faults).sum::<usize>(), 0, "{name}");
     }
-    let (means, sds) = (of(|k| k.angle.1), of(|k| k.angle.2));
-    println!(
-        "  angle mean: worst {:+.3}°; angle sd: mean {:.3}°, worst {:.3}°",
-        means.worst, sds.mean, sds.worst
-    );
-    assert_eq!(default.iter().map(|k| k.faults).sum::<usize>(), 0);
     // The counter-case: the 4-state EKF keeps the nameplate Rs and ψf while the motor drifts.
     let fixed = &traces[SEEDS as usize + 1];
     let fs = &fixed.summary;
