@@ -31,8 +31,8 @@
 //! estimator). [`ParameterLinearisation::TwoSamplesAhead`] takes the columns of `Rs` and `ψf` at the
 //! state the filter predicted two samples before, which has seen neither of the last two measurements:
 //! on the built-in motor 250 rpm then holds 0.33° for 40 s. It is not the default: on the 2.2 kW preset
-//! of `data/` (a winding time constant five times longer) the parameters drifted more with it, and
-//! with the thermal coupling below wandered until a run faulted. The figures are in `docs/results.md`
+//! of `data/` the parameters drifted more with it (`Rs` −11.6 % after 40 s, the default −6.3 %), and
+//! with the thermal coupling below rode its walk to `Rs` −47 % within 10 s, the angle 2° off. The figures are in `docs/results.md`
 //! ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
@@ -140,8 +140,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
 
     /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead and a held
     /// `ψf` walking with `Rs` in the ratio −0.25: the pair that removes the noise's drift of the learnt
-    /// parameters on the built-in motor (and keeps the thermal ramp's targets), but lets them wander on
-    /// the 2.2 kW preset (see *What the noise does*).
+    /// parameters on the built-in motor (and keeps the thermal ramp's targets), but on the 2.2 kW preset
+    /// lets `Rs` run to half the motor's within 10 s, the angle 2° off (see *What the noise does*).
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
