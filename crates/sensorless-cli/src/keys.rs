@@ -440,7 +440,7 @@ pub(crate) const INTERNAL: &[Internal] = &[
     to("foc.low_speed_current.ramp", "controller.low_speed_current"),
     to("foc.field_weakening", "controller.field_weakening"),
     to("foc.field_weakening.voltage_fraction", "controller.field_weakening"),
-    to("foc.field_weakening.feedback_gain", "controller.field_weakening"),
+    via("foc.field_weakening.feedback_gain", "controller.field_weakening", &["control.sampling_period"]),
     to("injection.voltage", "controller.injection_voltage"),
     to("injection.off_above", "controller.injection_handover_rpm"),
     to("injection.on_below", "controller.injection_handover_rpm"),

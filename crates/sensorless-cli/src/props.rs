@@ -303,3 +303,14 @@ proptest! {
         case(&attacks).map_err(TestCaseError::fail)?;
     }
 }
+/// A combination the proptest above found: a sample time so long that the field-weakening loop's
+/// gain exceeds `1/Ts` was named after `controller.field_weakening` alone, not the sample time.
+#[test]
+fn a_long_sample_time_is_named_where_the_field_weakening_gain_refuses_it() {
+    let key = |name: &str| KEYS.iter().position(|k| k.name == name).unwrap();
+    let attacks = [
+        (key("pulse_test.min_saliency"), Attack::Value("0.49907263797044404".into())),
+        (key("control.sampling_period"), Attack::Value("0.067052831296102".into())),
+    ];
+    assert_eq!(case(&attacks), Ok(false));
+}
