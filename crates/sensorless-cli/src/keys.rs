@@ -210,7 +210,7 @@ pub(crate) const KEYS: &[Key] = &[
     typed(
         "ekf.parameters_ahead",
         "true or false",
-        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, and a held ψf walks with Rs in the ratio −0.25; on the 2.2 kW preset it runs Rs to half the motor's (docs/results.md, \"The parameters' Jacobian taken ahead\"); default false",
+        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, and a held ψf walks with Rs in the ratio −0.25 where that walk can be told from an angle error; on the 2.2 kW preset Rs still drifts further than by default (−11.6 % against −6.3 % after 40 s; docs/results.md, \"The parameters' Jacobian taken ahead\"); default false",
     ),
     typed(
         "ekf.d_axis_flux",

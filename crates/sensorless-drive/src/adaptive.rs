@@ -22,27 +22,40 @@
 //! **What the noise does.** Told the right values, the learnt parameters drift with the sensor's noise,
 //! and only with it: at 1000 rpm without load, `Rs` (held there, below the current threshold) ends
 //! some 15 % high after 10 s, and 0.4 % without noise; a linear plant on an averaged inverter drifts as
-//! much. The drift runs along the direction the voltages cannot see (`Rs` up, `ψf` down, their effects
-//! on `vq` cancelling where the drive runs), so the angle feels it where the operating point moves, and
-//! over a long run: at 250 rpm under rated load 1.29° after 40 s (|mean| + 2σ, 20 seeds). The cause is
+//! much. The drift runs along the line the steady voltages cannot see: in the estimated frame, with the
+//! currents held, an `Rs` too high by `ΔRs` adds `ΔRs·id` to the d voltage the model expects, the frame
+//! turns by `δ = ΔRs·id / (ω (ψf − (Lq − Ld) id))` until the back-EMF's d component makes up for it,
+//! and `ψf` takes up what is left of the q voltage (`Δψf = (Lq − Ld) iq δ − ΔRs iq / ω`; the harness
+//! checks both against long runs). So the angle feels the drift in proportion to `id`: at 250 rpm
+//! under rated load (MTPA, `id` −1.4 A) 1.29° after 40 s (|mean| + 2σ, 20 seeds). The cause is
 //! the filter's: taken at the estimate, the Jacobian carries the innovation just taken, the parameters'
 //! gains built from it correlate with the next innovations, which carry the same noise, and their
 //! product is a bias of the parameters' updates (Ljung, IEEE TAC 1979, on the EKF as a parameter
 //! estimator). [`ParameterLinearisation::TwoSamplesAhead`] takes the columns of `Rs` and `ψf` at the
 //! state the filter predicted two samples before, which has seen neither of the last two measurements:
 //! on the built-in motor 250 rpm then holds 0.33° for 40 s. It is not the default: on the 2.2 kW preset
-//! of `data/` the parameters drifted more with it (`Rs` −11.6 % after 40 s, the default −6.3 %), and
-//! with the thermal coupling below rode its walk to `Rs` −47 % within 10 s, the angle 2° off. The figures are in `docs/results.md`
-//! ("The parameters' Jacobian taken ahead").
+//! of `data/` the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against the
+//! default's −6.3 %, 0.45°), a drift of another sign and cause, not found. The figures are in
+//! `docs/results.md` ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
 //! along a direction the voltages hardly see there (+1 % of `Rs` with −0.25 % of `ψf` changes `vq` by
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
 //! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
-//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 2.7 % at 800 rpm, against 5.4 %
-//! with `ψf` held exactly. At the estimate, the noise's drift happens to follow the magnet, and the
-//! default holds `ψf` (2.65 %).
+//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.1 % at 800 rpm (2.5 % on
+//! average over 20 seeds), against 5.4 % with `ψf` held exactly. At the estimate, the noise's drift
+//! happens to follow the magnet, and the default holds `ψf` (2.65 %).
+//!
+//! That walk changes the steady voltages by `ΔRs (id, iq + ω·ratio·ψf/Rs)`, and an angle error `δ` by
+//! `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`. Where the two are near parallel, the filter trades one for
+//! the other, and the walk takes up the model's small errors as a large change of both parameters and
+//! of the angle: on the 2.2 kW preset at 750 rpm under rated load (MTPA, `id` −3.5 A) the sine of the
+//! angle between them is 0.13, and `Rs` ran to half the motor's in 40 s, the angle 2° off, without any
+//! noise. So a held `ψf` walks with `Rs` only once that sine has stayed above 0.5 for 50 ms (and until
+//! it has stayed below 0.4 as long; the verdict is taken only where `Rs` adapts and `ψf` is held, and
+//! forgotten at a seed or a fault). On the built-in motor (`id` about 0) it is 0.97 at every speed, and
+//! only the starts' first 0.24 s go without; on the 2.2 kW preset the walk is never taken.
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
@@ -98,8 +111,9 @@ pub struct AdaptiveSettings<T> {
     /// Where the filter takes the Jacobian's columns of `Rs` and `ψf` (see *What the noise does*).
     pub linearisation: ParameterLinearisation,
     /// The relative change of `ψf` that heating brings with a relative change of `Rs` (`0` to `−1`):
-    /// while `ψf` is held and `Rs` adapts, `ψf` walks with `Rs` in this ratio, so that a magnet that
-    /// warms with the winding is followed where it cannot be seen apart from `Rs`. `0` (the fitted
+    /// while `ψf` is held and `Rs` adapts, and the walk can be told from an angle error, `ψf` walks with
+    /// `Rs` in this ratio, so that a magnet that warms with the winding is followed where it cannot be
+    /// seen apart from `Rs`. `0` (the fitted
     /// value) holds `ψf`; −0.25 is an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one
     /// temperature, which [`AdaptiveSettings::ahead`] sets (see *A magnet that warms with the winding*).
     pub thermal_ratio: T,
@@ -139,9 +153,10 @@ impl<T: Scalar> AdaptiveSettings<T> {
     }
 
     /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead and a held
-    /// `ψf` walking with `Rs` in the ratio −0.25: the pair that removes the noise's drift of the learnt
-    /// parameters on the built-in motor (and keeps the thermal ramp's targets), but on the 2.2 kW preset
-    /// lets `Rs` run to half the motor's within 10 s, the angle 2° off (see *What the noise does*).
+    /// `ψf` walking with `Rs` in the ratio −0.25 where that walk can be told from an angle error: the
+    /// pair that removes the noise's drift of the learnt parameters on the built-in motor (and keeps the
+    /// thermal ramp's `Rs` within 3.1 %), but on the 2.2 kW preset lets `Rs` drift further than the
+    /// default does (see *What the noise does*).
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
@@ -401,11 +416,69 @@ fn weakening_current<T: Scalar>(motor: &MotorParams<T>) -> T {
     T::of(0.75) * motor.psi_f() / motor.ld()
 }
 
-/// Which parameters adapt now.
+/// The sine, between the coupled walk's and an angle error's voltages, above which a held `ψf` may walk
+/// with `Rs` (30°), and below which it may not (about 24°): see [`coupling_sine`].
+const COUPLING_ON: f64 = 0.5;
+const COUPLING_OFF: f64 = 0.4;
+/// How long (s) the sine's verdict must hold before the coupling follows it: about the settling time
+/// of `Rs`'s walk. A walk does harm only by going far, which takes seconds; a transient of the
+/// currents (a speed change, a start) is shorter and would otherwise switch the walk's shape back and
+/// forth: on the built-in motor each deceleration to 800 rpm of the thermal ramp dips below the sine,
+/// and switching there took `Rs` at 800 rpm from 2.7 % to 4.0 % off at worst.
+const COUPLING_DEBOUNCE: f64 = 0.05;
+
+/// The debounced verdict of [`coupling_sine`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Coupling<T> {
+    /// Whether a held `ψf` walks with `Rs` where the gate allows it.
+    separable: bool,
+    /// How long (s) the sine's verdict has differed from `separable`.
+    pending: T,
+}
+
+impl<T: Scalar> Coupling<T> {
+    fn none() -> Self {
+        Self { separable: false, pending: T::zero() }
+    }
+
+    fn follow(&mut self, verdict: bool, dt: T) {
+        if verdict == self.separable {
+            self.pending = T::zero();
+        } else {
+            self.pending += dt;
+            if self.pending >= T::of(COUPLING_DEBOUNCE) {
+                *self = Self { separable: verdict, pending: T::zero() };
+            }
+        }
+    }
+}
+
+/// The squared sine of the angle between the steady dq voltages that an angle error and the coupled
+/// walk of `Rs` and `ψf` ([`AdaptiveSettings::thermal_ratio`]) change, at speed `omega` (rad/s,
+/// electrical), the dq currents the drive holds, the estimated `ψf`, `saliency = Lq − Ld` and
+/// `along = ratio·ψf/Rs` (the walk's `ψf` per `Rs`).
+///
+/// In the estimated frame, with the currents held, an angle error `δ` changes the steady voltages by
+/// `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`, and a step `ΔRs` of the walk by `ΔRs (id, iq + ω along)`.
+/// Where the two are near parallel the filter trades one for the other, and the walk takes up the
+/// model's small errors as a large change of both parameters and of the angle: on the 2.2 kW preset at
+/// 750 rpm under rated load (MTPA, `id` −3.5 A) the sine is 0.13, and `Rs` ran to half the motor's in
+/// 40 s, 2° off, without any noise. An `Rs` walk alone, `(id, iq)`, is 1.0 there; on the built-in motor
+/// (`id` = 0) every walk's is 0.97. One (nothing to confuse) where either vector vanishes.
+fn coupling_sine<T: Scalar>(omega: T, i_d: T, i_q: T, psi_f: T, saliency: T, along: T) -> T {
+    let (ad, aq) = (omega * (psi_f - saliency * i_d), omega * saliency * i_q);
+    let (cd, cq) = (i_d, i_q + omega * along);
+    let cross = ad * cq - aq * cd;
+    let norms = (ad * ad + aq * aq) * (cd * cd + cq * cq);
+    if norms > T::zero() { cross * cross / norms } else { T::one() }
+}
+
+/// Which parameters adapt now, and whether a held `ψf` walks with `Rs`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Gate {
     rs: bool,
     psi_f: bool,
+    coupled: bool,
 }
 
 /// The sensorless estimator with online `Rs`, `ψf` and load torque (see the module documentation).
@@ -434,6 +507,9 @@ pub struct AdaptiveEstimator<T: Scalar> {
     at_seed: [T; 4],
     /// The demagnetising d current (A) beyond which `ψf` is held: `0.75 ψf / Ld` of the nameplate.
     weakening_current: T,
+    /// `Lq − Ld` of the nameplate (H), for [`coupling_sine`].
+    saliency: T,
+    coupling: Coupling<T>,
     /// The prediction of the estimate now made at the last sample (before its measurement), from which
     /// the next sample's linearisation point is predicted.
     ahead: Option<SVector<T, N>>,
@@ -452,7 +528,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         tuning.validate().map_err(|e| e.within("ekf"))?;
         settings.validate().map_err(|e| e.within("adaptive"))?;
         let model = AdaptiveModel::of(motor, &tuning).map_err(|e| e.within("ekf"))?;
-        let gate = Gate { rs: false, psi_f: false };
+        let gate = Gate { rs: false, psi_f: false, coupled: false };
         let zero = T::zero();
         let x0 = SVector::<T, N>::from([zero, zero, zero, zero, zero, motor.rs(), motor.psi_f()]);
         let nominal = (motor.rs(), motor.psi_f());
@@ -478,6 +554,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             rejected: 0,
             at_seed,
             weakening_current,
+            saliency: motor.lq() - motor.ld(),
+            coupling: Coupling::none(),
             ahead: None,
         })
     }
@@ -509,8 +587,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         &self.model
     }
 
-    /// The process noise with the gate `g`; where `Rs` adapts and `ψf` is held, the walk of `Rs` takes
-    /// `ψf` along in [`AdaptiveSettings::thermal_ratio`] (a rank-one block: one walk, two parameters).
+    /// The process noise with the gate `g`; where it couples them, the walk of `Rs` takes `ψf` along in
+    /// [`AdaptiveSettings::thermal_ratio`] (a rank-one block: one walk, two parameters).
     fn process_noise(
         t: &EkfTuning<T>,
         s: &AdaptiveSettings<T>,
@@ -527,7 +605,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             on(g.rs, s.q_rs),
             on(g.psi_f, s.q_psi_f),
         ]));
-        if g.rs && !g.psi_f {
+        if g.coupled {
             let along = s.thermal_ratio * nominal.1 / nominal.0;
             q[(PSI_F, PSI_F)] = along * along * s.q_rs;
             q[(RS, PSI_F)] = along * s.q_rs;
@@ -555,8 +633,9 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         ]))
     }
 
-    /// The gate at state `x`, with ±10 % of hysteresis around the split speed.
-    fn gate_at(&self, x: &SVector<T, N>) -> Gate {
+    /// The gate at state `x`, with ±10 % of hysteresis around the split speed; `dt` (s) since the last
+    /// sample debounces the coupling.
+    fn gate_at(&mut self, x: &SVector<T, N>, dt: T) -> Gate {
         let s = &self.settings;
         let w = Float::abs(x[2]);
         let band = T::of(0.1) * s.split_speed;
@@ -569,14 +648,25 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         let (sn, cs) = pmsm_model::series::sin_cos(x[3]);
         let i_d = cs * x[0] + sn * x[1];
         let magnet = -i_d < self.weakening_current;
-        Gate { rs: low && current, psi_f: high && magnet }
+        let (rs, psi_f) = (low && current, high && magnet);
+        // The verdict is taken only where the coupling applies, and kept elsewhere.
+        if rs && !psi_f && s.thermal_ratio != T::zero() {
+            let i_q = cs * x[1] - sn * x[0];
+            let along = s.thermal_ratio * self.nominal.1 / self.nominal.0;
+            let sine = if self.coupling.separable { COUPLING_OFF } else { COUPLING_ON };
+            let sine2 = coupling_sine(x[2], i_d, i_q, x[PSI_F], self.saliency, along);
+            self.coupling.follow(sine2 >= T::of(sine * sine), dt);
+        }
+        Gate { rs, psi_f, coupled: rs && !psi_f && self.coupling.separable }
     }
 
-    /// Takes the next Jacobian at the estimate again: after a seed, a new motor or a fault the
-    /// predictions made before no longer describe the state.
+    /// Takes the next Jacobian at the estimate again, and holds `ψf` apart from `Rs` until the coupling
+    /// is shown separable again: after a seed, a new motor or a fault the predictions made before no
+    /// longer describe the state, nor the currents the operating point.
     fn forget_linearisation(&mut self) {
         self.ahead = None;
         self.model.linearisation = None;
+        self.coupling = Coupling::none();
     }
 
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
@@ -620,7 +710,8 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
     }
 
     fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
-        let gate = self.gate_at(self.filter.state());
+        let x = *self.filter.state();
+        let gate = self.gate_at(&x, input.dt);
         if gate != self.gate {
             self.filter.set_process_noise(Self::process_noise(
                 &self.tuning,
@@ -674,6 +765,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         self.at_seed[0] = motor.rs();
         self.at_seed[1] = motor.psi_f();
         self.weakening_current = weakening_current(motor);
+        self.saliency = motor.lq() - motor.ld();
         self.forget_linearisation();
         Ok(())
     }
@@ -834,6 +926,43 @@ mod tests {
         assert!((mixed[(0, RS)] - jac[(0, RS)]).abs() > 1e-3 * jac[(0, RS)].abs());
     }
 
+    /// [`coupling_sine`] against finite differences of the steady dq voltages seen from a frame `δ`
+    /// off while the drive holds the currents in it: on the 2.2 kW preset of `data/` at 750 rpm under
+    /// rated load (MTPA) and on the built-in motor at 800 rpm and 2000 rpm (`id` = 0).
+    #[test]
+    fn the_coupling_sine_is_that_of_the_steady_voltages() {
+        let rotate = |(x, y): (f64, f64), a: f64| (a.cos() * x - a.sin() * y, a.sin() * x + a.cos() * y);
+        // (Rs, ψf, Ld, Lq, ω electrical, (id, iq)), the sine expected (to three digits)
+        let cases = [
+            ((2.2, 0.344_444, 0.027, 0.060, 235.619, (-3.458, 6.894)), 0.132),
+            ((1.4, 0.061_467, 0.005_47, 0.007_58, 418.879, (0.0, 7.158)), -0.971),
+            ((1.4, 0.061_467, 0.005_47, 0.007_58, 1047.198, (0.0, 7.158)), 0.971),
+        ];
+        for ((rs, psi, ld, lq, w, i), expected) in cases {
+            let volts =
+                |r: f64, p: f64, (id, iq): (f64, f64)| (r * id - w * lq * iq, r * iq + w * (ld * id + p));
+            // What the estimator's model misses: the motor's voltages seen from its frame, minus its own.
+            let residual = |d: f64, r: f64, p: f64| {
+                let v = rotate(volts(rs, psi, rotate(i, d)), -d);
+                let m = volts(r, p, i);
+                (v.0 - m.0, v.1 - m.1)
+            };
+            let h = 1e-6;
+            let diff = |f: &dyn Fn(f64) -> (f64, f64)| {
+                let (a, b) = (f(h), f(-h));
+                ((a.0 - b.0) / (2.0 * h), (a.1 - b.1) / (2.0 * h))
+            };
+            let along = -0.25 * psi / rs;
+            let a = diff(&|e| residual(e, rs, psi));
+            let c = diff(&|e| residual(0.0, rs + e, psi + along * e));
+            let sine = (a.0 * c.1 - a.1 * c.0) / (a.0.hypot(a.1) * c.0.hypot(c.1));
+            assert!((sine - expected).abs() < 5e-4, "{sine} against {expected}");
+            let closed = coupling_sine(w, i.0, i.1, psi, lq - ld, along);
+            assert!((closed - sine * sine).abs() < 1e-6, "{closed} against {}", sine * sine);
+        }
+        assert_eq!(coupling_sine(0.0, 0.0, 5.0, 0.06, 0.002, -0.01), 1.0);
+    }
+
     /// Where `Rs` adapts and `ψf` is held, the walk of the two is one walk along `[1, ratio·ψf/Rs]`: a
     /// rank-one block whose `ψf` variance is the ratio's square of `Rs`'s in relative terms; with the
     /// ratio zero, or where `ψf` adapts, the block is diagonal.
@@ -842,7 +971,8 @@ mod tests {
         let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
         let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
         let nominal = (m.rs(), m.psi_f());
-        let q = AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false });
+        let q =
+            AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false, coupled: true });
         let relative =
             |i: usize, j: usize| q[(i, j)] / ([m.rs(), m.psi_f()][i - RS] * [m.rs(), m.psi_f()][j - RS]);
         assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.0625).abs() < 1e-12);
@@ -850,9 +980,19 @@ mod tests {
         let det = q[(RS, RS)] * q[(PSI_F, PSI_F)] - q[(RS, PSI_F)] * q[(PSI_F, RS)];
         assert!(det.abs() <= 1e-12 * q[(RS, RS)] * q[(PSI_F, PSI_F)]);
         let none = AdaptiveSettings { thermal_ratio: 0.0, ..s };
-        let held = AdaptiveEstimator::process_noise(&t, &none, nominal, Gate { rs: true, psi_f: false });
+        let held = AdaptiveEstimator::process_noise(
+            &t,
+            &none,
+            nominal,
+            Gate { rs: true, psi_f: false, coupled: true },
+        );
         assert_eq!((held[(RS, PSI_F)], held[(PSI_F, PSI_F)]), (0.0, 0.0));
-        let fast = AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: false, psi_f: true });
+        let fast = AdaptiveEstimator::process_noise(
+            &t,
+            &s,
+            nominal,
+            Gate { rs: false, psi_f: true, coupled: false },
+        );
         assert_eq!((fast[(RS, RS)], fast[(RS, PSI_F)], fast[(PSI_F, PSI_F)]), (0.0, 0.0, s.q_psi_f));
     }
 }

@@ -252,3 +252,62 @@ fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
         }
     }
 }
+
+/// The noise's drift of the learnt parameters lies on the line the steady voltages cannot see: the
+/// angle error and the two parameters' errors that leave both dq voltage equations balanced. In the
+/// estimated frame, with the currents held, a resistance `ΔRs` too high adds `ΔRs·id` to the d voltage
+/// the model expects, and the frame turns until the back-EMF's d component makes up for it:
+/// `δ = ΔRs·id / (ω (ψf − (Lq − Ld) id))`; the q equation then says what `ψf` must be,
+/// `Δψf = (Lq − Ld) iq δ − ΔRs iq / ω`. Default settings, no dead time, 250 rpm under rated torque
+/// (MTPA: `id` about −1.4 A) for 40 s, two seeds: the changes of the mean angle error and of `ψf` from
+/// the 3rd to the 40th second are each within 15 % of what the change of `Rs` predicts, and the angle's
+/// is large enough to tell (over 0.15°). Measured: the angle moved by −0.274° and −0.257° against
+/// −0.255° and −0.253° predicted, `ψf` by −2.26 % and −2.23 % against −2.26 % and −2.24 %. With
+/// `id` = 0 the same drift would leave the angle alone.
+#[test]
+fn the_parameters_drift_along_the_line_the_steady_voltages_cannot_see() {
+    let motor = pmsm_model::params::MotorParams::<f64>::chbeb2009();
+    let (np, saliency) = (motor.np(), motor.lq() - motor.ld());
+    let results = parallel_map_on(threads(), &[1_u64, 2], |&seed| {
+        let mut sc = Scenario::low_speed(250.0);
+        sc.duration = 40.0;
+        let adaptive = Some(AdaptiveSettings::chbeb2009());
+        let t = run(&SimConfig { seed, adaptive, ..SimConfig::chbeb2009() }, &sc).unwrap();
+        // Means over one second: angle error (rad), ΔRs (Ω), Δψf (Wb) and the predicted δ and Δψf.
+        let window = |from: f64| {
+            let w: Vec<_> = t.records.iter().filter(|r| r.t >= from && r.t < from + 1.0).collect();
+            let mean = |f: &dyn Fn(&sensorless_sim::Record) -> f64| {
+                w.iter().map(|r| f(r)).sum::<f64>() / w.len() as f64
+            };
+            let omega = mean(&|r| r.speed_rpm) * np * std::f64::consts::PI / 30.0;
+            let (i_d, i_q, psi_f) = (mean(&|r| r.i_d), mean(&|r| r.i_q), mean(&|r| r.psi_f));
+            let (delta, d_rs) = (mean(&|r| r.angle_error), mean(&|r| r.rs_hat - r.rs));
+            let d_psi = mean(&|r| r.psi_f_hat - r.psi_f);
+            let predicted = d_rs * i_d / (omega * (psi_f - saliency * i_d));
+            let predicted_psi = saliency * i_q * delta - d_rs * i_q / omega;
+            (delta, d_psi / psi_f, predicted, predicted_psi / psi_f)
+        };
+        let (early, late) = (window(2.0), window(39.0));
+        (late.0 - early.0, late.2 - early.2, late.1 - early.1, late.3 - early.3)
+    });
+    for (seed, &(angle, angle_predicted, psi, psi_predicted)) in results.iter().enumerate() {
+        println!(
+            "seed {}: the angle moved {:+.3}° ({:+.3}° predicted), ψf {:+.2} % ({:+.2} % predicted)",
+            seed + 1,
+            angle.to_degrees(),
+            angle_predicted.to_degrees(),
+            100.0 * psi,
+            100.0 * psi_predicted
+        );
+        assert!(
+            angle_predicted.to_degrees().abs() > 0.15,
+            "the drift is too small to test: {angle_predicted}"
+        );
+        assert!(
+            (angle / angle_predicted - 1.0).abs() < 0.15,
+            "seed {}: {angle} against {angle_predicted}",
+            seed + 1
+        );
+        assert!((psi / psi_predicted - 1.0).abs() < 0.15, "seed {}: {psi} against {psi_predicted}", seed + 1);
+    }
+}
