@@ -1141,7 +1141,7 @@ mod tests {
             ("[ekf]\nrk4_substeps = 40", "ekf.rk4_substeps", 2, "[0, 16]"),
             ("[controller]\ncurrent_bandwidth = -5.0", "controller.current_bandwidth", 2, "[1.0, 100000.0]"),
             ("[scenario]\npreset = \"fig7\"", "scenario.preset", 2, "wrong-polarity"),
-            ("[scenario]\nduration = 1e9", "scenario.duration", 2, "[0.001, 60.0]"),
+            ("[scenario]\nduration = 1e9", "scenario.duration", 2, "[0.001, 300.0]"),
             ("[scenario]\nekf_mismatch = { rs = -1.0 }", "scenario.ekf_mismatch.rs", 2, "(0.0, 10.0]"),
             ("[motor]\nld = \"big\"", "motor.ld", 2, "wrong type: string \"big\", expected a number"),
             ("[motor]\nresistance = 1.0", "motor.resistance", 2, "unknown field"),

@@ -247,7 +247,7 @@ pub(crate) const KEYS: &[Key] = &[
         "V, above min_dc_voltage; default 130 % of inverter.dc_voltage",
     ),
     typed("scenario.preset", "one of the presets of `sensorless run --help`", "which run"),
-    real("scenario.duration", 1e-3, 60.0, "simulated time, s, the pulse test included"),
+    real("scenario.duration", 1e-3, 300.0, "simulated time, s, the pulse test included"),
     real("scenario.initial_angle_deg", -3600.0, 3600.0, "rotor angle at the start, electrical degrees"),
     real(
         "scenario.initial_speed_rpm",
