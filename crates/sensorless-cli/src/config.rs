@@ -371,6 +371,7 @@ pub(crate) struct EkfSection {
     pub(crate) load_torque: Option<bool>,
     pub(crate) d_axis_flux: Option<bool>,
     pub(crate) parameters_ahead: Option<bool>,
+    pub(crate) held_settling: Option<f64>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -846,6 +847,9 @@ impl Config {
         if self.ekf.parameters_ahead.unwrap_or(false) {
             drive.adaptive = drive.adaptive.map(AdaptiveSettings::ahead);
         }
+        if let Some(held_settling) = self.ekf.held_settling {
+            drive.adaptive = drive.adaptive.map(|a| AdaptiveSettings { held_settling, ..a });
+        }
         drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
             LoadSettings::for_rated_torque(self.motor.rated_torque)
                 .resampled(TABLE_III.sampling_period, self.control.sampling_period)
@@ -1004,6 +1008,7 @@ impl Config {
                         .adaptive
                         .is_some_and(|a| a.linearisation == ParameterLinearisation::TwoSamplesAhead),
                 ),
+                held_settling: Some(drive.adaptive.map_or(0.0, |a| a.held_settling)),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,

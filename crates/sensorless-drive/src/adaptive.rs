@@ -35,7 +35,16 @@
 //! state the filter predicted two samples before, which has seen neither of the last two measurements:
 //! on the built-in motor 250 rpm then holds 0.33° for 40 s. It is not the default: on the 2.2 kW preset
 //! of `data/` the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against the
-//! default's −6.3 %, 0.45°), a drift of another sign and cause, not found. The figures are in
+//! default's −6.3 %, 0.45°), a drift of another sign and cause, not found.
+//!
+//! Nothing pulls the parameters back along that line, so a drift that persists does not level off:
+//! over 5 min at 250 rpm the default reads −1.43° on the built-in motor, and `ahead`'s first two
+//! settings +1.68° on the 2.2 kW preset. A held parameter moves through its correlations, by as much
+//! as its variance lets it: [`AdaptiveSettings::held_settling`] shrinks that variance while it is held,
+//! and with 2 s of it [`AdaptiveSettings::ahead`] reads −0.15° and +0.19° after the same 5 min. It is slow
+//! against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong told values:
+//! with the held parameters taken as known from the first sample instead, told `Rs` ×0.7 and `ψf` ×0.9
+//! read 1.60° at 250 rpm. The figures are in
 //! `docs/results.md` ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
@@ -43,8 +52,8 @@
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
 //! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
-//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.1 % at 800 rpm (2.5 % on
-//! average over 20 seeds), against 5.4 % with `ψf` held exactly. At the estimate, the noise's drift
+//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.07 % at 800 rpm (2.54 % on
+//! average over 20 seeds, with [`AdaptiveSettings::ahead`]), against 5.4 % with `ψf` held exactly. At the estimate, the noise's drift
 //! happens to follow the magnet, and the default holds `ψf` (2.65 %).
 //!
 //! That walk changes the steady voltages by `ΔRs (id, iq + ω·ratio·ψf/Rs)`, and an angle error `δ` by
@@ -117,6 +126,12 @@ pub struct AdaptiveSettings<T> {
     /// value) holds `ψf`; −0.25 is an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one
     /// temperature, which [`AdaptiveSettings::ahead`] sets (see *A magnet that warms with the winding*).
     pub thermal_ratio: T,
+    /// The time (s) over which a held parameter's variance falls by `e` (its correlations with the
+    /// other states by `√e`), down to a floor of 0.02 % of its nameplate value (σ); `0` (the fitted
+    /// value, and [`AdaptiveSettings::ahead`]'s) keeps it. A held parameter keeps moving through
+    /// its correlations, and with its variance kept it moves along the line the steady voltages cannot
+    /// see for as long as anything pushes it (see *What the noise does*).
+    pub held_settling: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
 }
@@ -148,15 +163,16 @@ impl<T: Scalar> AdaptiveSettings<T> {
             bounds: (T::of(0.5), T::of(2.0)),
             linearisation: ParameterLinearisation::AtEstimate,
             thermal_ratio: T::zero(),
+            held_settling: T::zero(),
             load: LoadSettings::for_rated_torque(rated_torque),
         }
     }
 
     /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead and a held
     /// `ψf` walking with `Rs` in the ratio −0.25 where that walk can be told from an angle error: the
-    /// pair that removes the noise's drift of the learnt parameters on the built-in motor (and keeps the
-    /// thermal ramp's `Rs` within 3.1 %), but on the 2.2 kW preset lets `Rs` drift further than the
-    /// default does (see *What the noise does*).
+    /// pair that removes the noise's drift of the learnt parameters on the built-in motor (the thermal
+    /// ramp's `Rs` within 3.07 %). On the 2.2 kW preset `Rs` still drifts, faster than by default,
+    /// unless [`AdaptiveSettings::held_settling`] is set too (see *What the noise does*).
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
@@ -241,6 +257,9 @@ impl<T: Scalar> AdaptiveSettings<T> {
         }
         if !(self.thermal_ratio >= -T::one() && self.thermal_ratio <= T::zero()) {
             return Err(FieldError::new("thermal_ratio", self.thermal_ratio.to_f64(), "in [-1, 0]"));
+        }
+        if !(self.held_settling >= T::zero() && Float::is_finite(self.held_settling)) {
+            return Err(FieldError::new("held_settling", self.held_settling.to_f64(), "finite and >= 0"));
         }
         self.load.validate().map_err(|e| e.within("load"))
     }
@@ -426,6 +445,10 @@ const COUPLING_OFF: f64 = 0.4;
 /// forth: on the built-in motor each deceleration to 800 rpm of the thermal ramp dips below the sine,
 /// and switching there took `Rs` at 800 rpm from 2.7 % to 4.0 % off at worst.
 const COUPLING_DEBOUNCE: f64 = 0.05;
+
+/// The floor of a held parameter's standard deviation under [`AdaptiveSettings::held_settling`], as a
+/// fraction of its nameplate value.
+const HELD_FLOOR: f64 = 2e-4;
 
 /// The debounced verdict of [`coupling_sine`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -669,6 +692,35 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         self.coupling = Coupling::none();
     }
 
+    /// Shrinks the variance of each parameter the gate `g` holds, and its correlations, over
+    /// [`AdaptiveSettings::held_settling`] (`dt` s since the last sample): a congruence by a diagonal
+    /// matrix, so the covariance stays positive definite.
+    fn settle_held(&mut self, g: Gate, dt: T) -> Result<(), ekf::Error> {
+        let time = self.settings.held_settling;
+        if time <= T::zero() {
+            return Ok(());
+        }
+        let parameters = [(RS, !g.rs, self.nominal.0), (PSI_F, !(g.psi_f || g.coupled), self.nominal.1)];
+        let scale = Float::exp(-dt / (T::of(2.0) * time));
+        let mut p = *self.filter.covariance();
+        let mut shrunk = false;
+        for (i, held, nominal) in parameters {
+            let floor = T::of(HELD_FLOOR) * nominal;
+            if held && p[(i, i)] > floor * floor {
+                for j in 0..N {
+                    p[(i, j)] *= scale;
+                    p[(j, i)] *= scale;
+                }
+                shrunk = true;
+            }
+        }
+        if shrunk {
+            let x = *self.filter.state();
+            self.filter.reset(x, p)?;
+        }
+        Ok(())
+    }
+
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
     /// from any motor, is put back on the bound with its covariance unchanged).
     fn bound(&mut self) -> Result<(), ekf::Error> {
@@ -721,6 +773,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
             ))?;
             self.gate = gate;
         }
+        self.settle_held(gate, input.dt)?;
         if input.v_ab.is_some() {
             self.model.schedule(self.filter.state());
         }
@@ -801,6 +854,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pmsm_model::frames::AlphaBeta;
 
     fn model(d: crate::Discretisation) -> AdaptiveModel<f64> {
         let motor = MotorParams::chbeb2009();
@@ -961,6 +1015,42 @@ mod tests {
             assert!((closed - sine * sine).abs() < 1e-6, "{closed} against {}", sine * sine);
         }
         assert_eq!(coupling_sine(0.0, 0.0, 5.0, 0.06, 0.002, -0.01), 1.0);
+    }
+
+    /// With `held_settling`, a held parameter's variance falls by `exp(−dt/τ)` per sample and its
+    /// correlation coefficients stay; an adapting one's is left alone. With no current and no speed
+    /// nothing is measured of either parameter, so only the settling changes their variances.
+    #[test]
+    fn a_held_parameter_s_variance_settles_and_keeps_its_correlations() {
+        let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
+        let s = AdaptiveSettings { held_settling: 2.0, ..AdaptiveSettings::<f64>::chbeb2009().ahead() };
+        let mut e = AdaptiveEstimator::new(&m, t, s).unwrap();
+        let dt = 500e-6;
+        let input =
+            EstimatorInput { i_ab: AlphaBeta::new(0.0, 0.0), v_ab: Some(AlphaBeta::new(0.0, 0.0)), dt };
+        e.update(&input).unwrap();
+        let before = *e.filter().covariance();
+        for _ in 0..100 {
+            e.update(&input).unwrap();
+        }
+        let after = e.filter().covariance();
+        assert_eq!(e.adapting(), (false, false));
+        let expected = (-100.0 * dt / s.held_settling).exp();
+        for i in [RS, PSI_F] {
+            let ratio = after[(i, i)] / before[(i, i)];
+            assert!((ratio / expected - 1.0).abs() < 1e-9, "{i}: {ratio} against {expected}");
+        }
+        let correlation = |p: &SMatrix<f64, N, N>| p[(RS, PSI_F)] / (p[(RS, RS)] * p[(PSI_F, PSI_F)]).sqrt();
+        assert!((correlation(after) - correlation(&before)).abs() < 1e-9);
+        let mut kept = AdaptiveEstimator::new(&m, t, AdaptiveSettings { held_settling: 0.0, ..s }).unwrap();
+        kept.update(&input).unwrap();
+        let p0 = kept.filter().covariance()[(RS, RS)];
+        kept.update(&input).unwrap();
+        assert!((kept.filter().covariance()[(RS, RS)] / p0 - 1.0).abs() < 1e-12);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let b = AdaptiveSettings { held_settling: bad, ..s };
+            assert_eq!(b.validate().unwrap_err().field, "held_settling", "{bad}");
+        }
     }
 
     /// Where `Rs` adapts and `ψf` is held, the walk of the two is one walk along `[1, ratio·ψf/Rs]`: a

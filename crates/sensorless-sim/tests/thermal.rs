@@ -140,22 +140,24 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
         );
     }
     // The default over its seeds, and `ahead` over the same seeds: each figure is a run's worst, and the
-    // statistics are over the runs. `ahead` is held to the 3 % for `Rs` on average only: its
-    // held `ψf` walks with `Rs` only once the walk has been seen apart from an angle error for 50 ms,
-    // which the start's first 0.24 s are not, and without that walk there `Rs` at 800 rpm reads
-    // 2.54 % / 3.07 % / 3.04 % (mean / worst / p95; 2.31 / 2.73 / 2.68 with the walk from the first
-    // sample, which on the 2.2 kW preset ran `Rs` to half the motor's).
+    // statistics are over the runs. `ahead` is held to the 3 % for `Rs` on average, and to
+    // 3.5 % at worst: its held `ψf` walks with `Rs` only once the walk has been seen apart from an
+    // angle error for 50 ms, which the start's first 0.24 s are not: `Rs` at 800 rpm reads 2.54 % /
+    // 3.07 % / 3.04 % (mean / worst / p95), 2.33 / 2.96 / 2.93 % at the periods' ends (2.31 / 2.73 /
+    // 2.68 % at 800 rpm with the walk from the first sample, which on the 2.2 kW preset ran `Rs` to
+    // half the motor's; 2.64 / 3.24 / 3.05 % with `held_settling` 2 s besides).
     let ahead_from = SEEDS as usize + 2;
     for (name, runs) in [("Default", &tracked[..SEEDS as usize]), ("Ahead", &tracked[ahead_from..])] {
         let of = |f: fn(&Tracking) -> f64| Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap();
         let rs_bound = if name == "Ahead" { 3.5 } else { 3.0 };
         if name == "Ahead" {
-            let rs = of(|k| k.rs);
-            assert!(rs.mean <= 3.0, "Ahead, Rs at 800 rpm on average: {rs:?}");
+            for (figure, rs) in [("at 800 rpm", of(|k| k.rs)), ("at the periods' ends", of(|k| k.rs_ends))] {
+                assert!(rs.mean <= 3.0, "Ahead, Rs {figure} on average: {rs:?}");
+            }
         }
         let figures: [(&str, Figure, f64); 5] = [
             ("Rs at 800 rpm (%)", |k| k.rs, rs_bound),
-            ("Rs at the periods' ends (%)", |k| k.rs_ends, 3.0),
+            ("Rs at the periods' ends (%)", |k| k.rs_ends, rs_bound),
             ("ψf at 3000 rpm (%)", |k| k.psi_f, 2.0),
             ("ψf over 1-60 s (%)", |k| k.psi_f_all, f64::INFINITY),
             ("angle over 1-60 s (°)", |k| k.angle.0, 1.0),
