@@ -38,14 +38,15 @@
 //! default's −6.3 %, 0.45°), a drift of another sign and cause, not found.
 //!
 //! Nothing pulls the parameters back along that line, so a drift that persists does not level off:
-//! over 5 min at 250 rpm the default reads −1.43° on the built-in motor, and `ahead`'s first two
-//! settings +1.68° on the 2.2 kW preset. A held parameter moves through its correlations, by as much
-//! as its variance lets it: [`AdaptiveSettings::held_settling`] shrinks that variance while it is held,
-//! and with 2 s of it [`AdaptiveSettings::ahead`] reads −0.15° and +0.19° after the same 5 min. It is slow
-//! against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong told values:
-//! with the held parameters taken as known from the first sample instead, told `Rs` ×0.7 and `ψf` ×0.9
-//! read 1.60° at 250 rpm. The figures are in
-//! `docs/results.md` ("The parameters' Jacobian taken ahead").
+//! after 5 min the default reads −1.60° on the built-in motor at 250 rpm under rated load and +0.87°
+//! on the 2.2 kW preset at 750 rpm, and [`AdaptiveSettings::ahead`] +1.68° on the latter. A held
+//! parameter moves through its correlations, by as much as its variance lets it:
+//! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held, and `ahead` with 2 s of
+//! it reads −0.15° and +0.19° after the same 5 min. It is slow against a start (14 % of the variance
+//! gone after 0.3 s), whose transients correct wrong told values: with the held parameters taken as
+//! known from the first sample instead, told `Rs` ×0.7 and `ψf` ×0.9 read 1.60° at 250 rpm. But a
+//! start that idles unloaded loses some of what it needs, which is why `ahead` does not set it. The
+//! figures are in `docs/results.md` ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
 //! along a direction the voltages hardly see there (+1 % of `Rs` with −0.25 % of `ψf` changes `vq` by
@@ -53,8 +54,8 @@
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
 //! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
 //! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.07 % at 800 rpm (2.54 % on
-//! average over 20 seeds, with [`AdaptiveSettings::ahead`]), against 5.4 % with `ψf` held exactly. At the estimate, the noise's drift
-//! happens to follow the magnet, and the default holds `ψf` (2.65 %).
+//! average over 20 seeds, with [`AdaptiveSettings::ahead`]), against 5.4 % with `ψf` held exactly. At
+//! the estimate, the noise's drift happens to follow the magnet, and the default holds `ψf` (2.65 %).
 //!
 //! That walk changes the steady voltages by `ΔRs (id, iq + ω·ratio·ψf/Rs)`, and an angle error `δ` by
 //! `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`. Where the two are near parallel, the filter trades one for
