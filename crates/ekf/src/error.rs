@@ -38,6 +38,8 @@ pub enum Quantity {
     UpdatedCovariance,
     /// A chi-square confidence level or degree-of-freedom count.
     ConsistencyParameter,
+    /// The factors of a covariance scaling ([`Ekf::scale_covariance`](crate::Ekf::scale_covariance)).
+    Scaling,
 }
 
 impl Quantity {
@@ -58,6 +60,7 @@ impl Quantity {
             Self::InnovationCovariance => "innovation covariance",
             Self::UpdatedCovariance => "updated covariance",
             Self::ConsistencyParameter => "consistency-monitor parameter",
+            Self::Scaling => "covariance scaling",
         }
     }
 }

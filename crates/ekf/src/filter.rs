@@ -237,6 +237,39 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         Ok(())
     }
 
+    /// Scales the covariance by a congruence with a positive diagonal, `P ← D P D` with
+    /// `D = diag(factors)`: each state's standard deviation by its factor, every correlation coefficient
+    /// kept. Such a congruence keeps `P` symmetric and positive definite, so only the factors and the
+    /// result's finiteness are checked, not the factorisation [`reset`](Self::reset) does: cheap enough
+    /// for a schedule of the uncertainty applied at every sample. The estimate and the stored
+    /// innovation stay.
+    ///
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// let p = SMatrix::<f64, 2, 2>::new(4.0, 1.0, 1.0, 9.0);
+    /// let mut f = ekf::Ekf::<f64, 2, 1>::new(SVector::zeros(), p, SMatrix::zeros(), SMatrix::identity())?;
+    /// f.scale_covariance(&SVector::from([0.5, 1.0]))?;
+    /// assert_eq!(*f.covariance(), SMatrix::<f64, 2, 2>::new(1.0, 0.5, 0.5, 9.0));
+    /// assert!(f.scale_covariance(&SVector::from([0.0, 1.0])).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] (`what` [`Quantity::Scaling`], `value` the factor) for a factor
+    /// that is not positive, [`Error::NonFinite`] for one that is not finite or for a scaled covariance
+    /// that overflows; on error nothing changes.
+    pub fn scale_covariance(&mut self, factors: &SVector<T, N>) -> Result<(), Error> {
+        check_finite(factors, Quantity::Scaling)?;
+        if let Some(&d) = factors.iter().find(|d| **d <= T::zero()) {
+            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(d) });
+        }
+        // `dᵢ dⱼ` first: the same product for (i, j) and (j, i), so `P` stays exactly symmetric.
+        let p = self.p.component_mul(&(factors * factors.transpose()));
+        check_finite(&p, Quantity::UpdatedCovariance)?;
+        self.p = p;
+        Ok(())
+    }
+
     /// Replaces `Q` (finite, symmetric, positive semidefinite).
     ///
     /// # Errors

@@ -97,6 +97,31 @@ fn failing_steps_report_the_cause_and_change_nothing() {
     assert_eq!(before, f);
 }
 
+/// A covariance scaling names a bad factor (or an overflowing result) and changes nothing; a good one
+/// keeps the estimate and the last innovation.
+#[test]
+fn a_covariance_scaling_checks_its_factors_and_keeps_the_innovation() {
+    let mut f = ok_filter();
+    f.step(&Drift, &SVector::zeros(), 0.1, &Position, &Vector1::new(1.0)).expect("step");
+    let before = f;
+    for (bad, nan) in [(0.0, false), (-2.0, false), (f64::NAN, true), (f64::INFINITY, true)] {
+        let e = f.scale_covariance(&Vector2::new(1.0, bad)).unwrap_err();
+        if nan {
+            assert!(matches!(e, Error::NonFinite { what: Quantity::Scaling, index: 1, .. }), "{e}");
+        } else {
+            assert_eq!(e, Error::NotPositiveDefinite { what: Quantity::Scaling, value: bad });
+        }
+        assert_eq!(before, f);
+    }
+    let e = f.scale_covariance(&Vector2::new(1e200, 1.0)).unwrap_err();
+    assert_eq!(e.quantity(), Quantity::UpdatedCovariance, "{e}");
+    assert_eq!(before, f);
+    f.scale_covariance(&Vector2::new(0.5, 2.0)).expect("scaled");
+    assert_eq!((f.state(), f.innovation()), (before.state(), before.innovation()));
+    assert_eq!(f.covariance()[(0, 1)], before.covariance()[(0, 1)]);
+    assert_eq!(f.covariance()[(1, 1)], 4.0 * before.covariance()[(1, 1)]);
+}
+
 #[test]
 fn innovation_is_exposed_and_consistent() {
     let mut f = ok_filter().with_form(CovarianceForm::Symmetrised);

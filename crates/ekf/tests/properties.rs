@@ -1,5 +1,5 @@
 //! Property tests: after any sequence of predictions and updates on random valid models and noise, `P`
-//! stays exactly symmetric and positive definite; a rejected step leaves the filter bit-for-bit unchanged.
+//! (and any congruence scaling) stays exactly symmetric and positive definite; a rejected step leaves the filter bit-for-bit unchanged.
 //! On models that declare their structure, the fast path and the checked path (pattern checks on, every
 //! step by the diagnosing pass) give the same results and the same errors, bit for bit.
 
@@ -44,6 +44,8 @@ enum Op {
     BadInput(usize),
     BadMeasurement(usize),
     BadTimeStep,
+    Scale([f64; N]),
+    BadScale(usize),
 }
 
 fn op() -> impl Strategy<Value = Op> {
@@ -53,7 +55,14 @@ fn op() -> impl Strategy<Value = Op> {
         1 => (0..N).prop_map(Op::BadInput),
         1 => (0..M).prop_map(Op::BadMeasurement),
         1 => Just(Op::BadTimeStep),
+        2 => prop::array::uniform4(0.3f64..1.5).prop_map(Op::Scale),
+        1 => (0..N).prop_map(Op::BadScale),
     ]
+}
+
+/// The correlation coefficient of states `i` and `j`.
+fn correlation(p: &SMatrix<f64, N, N>, i: usize, j: usize) -> f64 {
+    p[(i, j)] / (p[(i, i)] * p[(j, j)]).sqrt()
 }
 
 proptest! {
@@ -83,14 +92,32 @@ proptest! {
                 Op::BadInput(i) => { u[i] = f64::NAN; f.predict(&model, &u, 0.1).map(|_| ()) }
                 Op::BadMeasurement(i) => { z[i] = f64::INFINITY; f.update(&model, &z).map(|_| ()) }
                 Op::BadTimeStep => f.predict(&model, &u, f64::NAN).map(|_| ()),
+                Op::Scale(d) => f.scale_covariance(&SVector::from(d)),
+                Op::BadScale(i) => {
+                    let mut d = [1.0; N];
+                    d[i] = [0.0, -0.5, f64::NAN, f64::INFINITY][i];
+                    f.scale_covariance(&SVector::from(d))
+                }
             };
             match (&op, result) {
-                (Op::Predict { .. } | Op::Update, Ok(())) => {}
-                (Op::BadInput(_) | Op::BadMeasurement(_) | Op::BadTimeStep, Err(_)) => {}
+                (Op::Predict { .. } | Op::Update | Op::Scale(_), Ok(())) => {}
+                (Op::BadInput(_) | Op::BadMeasurement(_) | Op::BadTimeStep | Op::BadScale(_), Err(_)) => {}
                 (op, r) => prop_assert!(false, "{op:?} gave {r:?}"),
             }
-            if matches!(op, Op::BadInput(_) | Op::BadMeasurement(_) | Op::BadTimeStep) {
+            if matches!(op, Op::BadInput(_) | Op::BadMeasurement(_) | Op::BadTimeStep | Op::BadScale(_)) {
                 prop_assert_eq!(before, f, "a rejected step changed the filter");
+            }
+            if let Op::Scale(d) = &op {
+                // A congruence by a positive diagonal: each variance by its factor's square, each
+                // correlation coefficient unchanged, the estimate untouched.
+                let (p0, p) = (before.covariance(), f.covariance());
+                for i in 0..N {
+                    prop_assert!((p[(i, i)] / p0[(i, i)] / (d[i] * d[i]) - 1.0).abs() < 1e-14);
+                    for j in 0..i {
+                        prop_assert!((correlation(p, i, j) - correlation(p0, i, j)).abs() < 1e-13);
+                    }
+                }
+                prop_assert_eq!(before.state(), f.state());
             }
             prop_assert!(is_spd(f.covariance()), "P not symmetric positive definite after {op:?}: {}", f.covariance());
         }
