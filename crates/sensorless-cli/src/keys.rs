@@ -210,13 +210,13 @@ pub(crate) const KEYS: &[Key] = &[
     typed(
         "ekf.parameters_ahead",
         "true or false",
-        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, and a held ψf walks with Rs in the ratio −0.25 where that walk can be told from an angle error; on the 2.2 kW preset Rs still drifts, faster than by default, unless ekf.held_settling is set too (docs/results.md, \"The parameters' Jacobian taken ahead\"); default false",
+        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, a held ψf walks with Rs in the ratio −0.25 where that walk can be told from an angle error, and a held parameter's variance settles over 2 s (ekf.held_settling): the learnt parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset, where the default drifts; the thermal ramp's Rs reads 3.21 % off at worst, against 2.65 % by default (docs/results.md, \"The parameters' Jacobian taken ahead\"); default false",
     ),
     real(
         "ekf.held_settling",
         0.0,
         60.0,
-        "while a learnt parameter is held, its variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value: with parameters_ahead and 2 s the learnt parameters stop drifting over minutes on the built-in motor and on the 2.2 kW preset, but the thermal ramp's Rs reads 3.24 % off at worst; 0 (the default) keeps it",
+        "while one learnt parameter adapts and the other is held, the held one's variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value (nothing settles while both are held); 0 keeps it; default 0, and 2 with parameters_ahead, which it overrides",
     ),
     typed(
         "ekf.d_axis_flux",

@@ -33,19 +33,22 @@
 //! product is a bias of the parameters' updates (Ljung, IEEE TAC 1979, on the EKF as a parameter
 //! estimator). [`ParameterLinearisation::TwoSamplesAhead`] takes the columns of `Rs` and `ψf` at the
 //! state the filter predicted two samples before, which has seen neither of the last two measurements:
-//! on the built-in motor 250 rpm then holds 0.33° for 40 s. It is not the default: on the 2.2 kW preset
-//! of `data/` the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against the
-//! default's −6.3 %, 0.45°), a drift of another sign and cause, not found.
+//! on the built-in motor 250 rpm then holds 0.33° for 40 s. Alone, on the 2.2 kW preset of `data/`
+//! the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against the default's −6.3 %,
+//! 0.45°), a drift of another sign and cause, not found, which the settling below stops (−3.3 %,
+//! 0.33°). [`AdaptiveSettings::ahead`] sets both; it is not the default (see there).
 //!
 //! Nothing pulls the parameters back along that line, so a drift that persists does not level off:
 //! after 5 min the default reads −1.60° on the built-in motor at 250 rpm under rated load and +0.87°
-//! on the 2.2 kW preset at 750 rpm, and [`AdaptiveSettings::ahead`] +1.68° on the latter. A held
+//! on the 2.2 kW preset at 750 rpm, and the Jacobian taken ahead alone +1.68° on the latter. A held
 //! parameter moves through its correlations, by as much as its variance lets it:
-//! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held, and `ahead` with 2 s of
-//! it reads −0.15° and +0.19° after the same 5 min. It is slow against a start (14 % of the variance
-//! gone after 0.3 s), whose transients correct wrong told values: with the held parameters taken as
-//! known from the first sample instead, told `Rs` ×0.7 and `ψf` ×0.9 read 1.60° at 250 rpm. But a
-//! start that idles unloaded loses some of what it needs, which is why `ahead` does not set it. The
+//! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one adapts,
+//! and [`AdaptiveSettings::ahead`], which sets 2 s of it, reads −0.15° and +0.20° after the same 5 min.
+//! It is slow against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong
+//! told values: with the held parameters taken as known from the first sample instead, told `Rs` ×0.7
+//! and `ψf` ×0.9 read 1.60° at 250 rpm. While both are held (a start that idles unloaded below the
+//! split) nothing is learnt and nothing settles: settling there too cost the unloaded starts of
+//! 250 rpm 0.73° after 20 s on one seed of six, where they now read 0.67° at worst over twenty. The
 //! figures are in `docs/results.md` ("The parameters' Jacobian taken ahead").
 //!
 //! **A magnet that warms with the winding.** Below the split `ψf` is held, and heating moves the two
@@ -53,7 +56,7 @@
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
 //! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
-//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.07 % at 800 rpm (2.54 % on
+//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.21 % at 800 rpm (2.59 % on
 //! average over 20 seeds, with [`AdaptiveSettings::ahead`]), against 5.4 % with `ψf` held exactly. At
 //! the estimate, the noise's drift happens to follow the magnet, and the default holds `ψf` (2.65 %).
 //!
@@ -128,10 +131,11 @@ pub struct AdaptiveSettings<T> {
     /// temperature, which [`AdaptiveSettings::ahead`] sets (see *A magnet that warms with the winding*).
     pub thermal_ratio: T,
     /// The time (s) over which a held parameter's variance falls by `e` (its correlations with the
-    /// other states by `√e`), down to a floor of 0.02 % of its nameplate value (σ); `0` (the fitted
-    /// value, and [`AdaptiveSettings::ahead`]'s) keeps it. A held parameter keeps moving through
-    /// its correlations, and with its variance kept it moves along the line the steady voltages cannot
-    /// see for as long as anything pushes it (see *What the noise does*).
+    /// other states by `√e`) while the other parameter adapts, down to a floor of 0.02 % of its
+    /// nameplate value (σ); `0` (the fitted value) keeps it, [`AdaptiveSettings::ahead`] sets 2 s. A
+    /// held parameter keeps moving through its correlations, and with its variance kept it moves along
+    /// the line the steady voltages cannot see for as long as anything pushes it (see *What the noise
+    /// does*).
     pub held_settling: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
@@ -169,21 +173,26 @@ impl<T: Scalar> AdaptiveSettings<T> {
         }
     }
 
-    /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead and a held
-    /// `ψf` walking with `Rs` in the ratio −0.25 where that walk can be told from an angle error: the
-    /// pair that removes the noise's drift of the learnt parameters on the built-in motor (the thermal
-    /// ramp's `Rs` within 3.07 %). On the 2.2 kW preset `Rs` still drifts, faster than by default,
-    /// unless [`AdaptiveSettings::held_settling`] is set too (see *What the noise does*).
+    /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead, a held
+    /// `ψf` walking with `Rs` in the ratio −0.25 where that walk can be told from an angle error, and a
+    /// held parameter's variance settling over 2 s ([`AdaptiveSettings::held_settling`]): the learnt
+    /// parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset, where the default
+    /// drifts (see *What the noise does*). It is not the default: the thermal ramp's `Rs` reads 3.21 %
+    /// off at worst over 20 seeds (the default 2.65 %), 1000 rpm under rated load, where the coupled
+    /// walk is blind, 0.54° after 40 s (0.43°), and three of 2880 starts with wrong `Rs` and `ψf`
+    /// beyond 1° (1.24° at worst; the default 0.98°).
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
     /// let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
     /// assert_eq!((s.linearisation, s.thermal_ratio), (ParameterLinearisation::TwoSamplesAhead, -0.25));
+    /// assert_eq!(s.held_settling, 2.0);
     /// ```
     #[must_use]
     pub fn ahead(mut self) -> Self {
         self.linearisation = ParameterLinearisation::TwoSamplesAhead;
         self.thermal_ratio = T::of(-0.25);
+        self.held_settling = T::of(2.0);
         self
     }
 
@@ -694,30 +703,29 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     }
 
     /// Shrinks the variance of each parameter the gate `g` holds, and its correlations, over
-    /// [`AdaptiveSettings::held_settling`] (`dt` s since the last sample): a congruence by a diagonal
-    /// matrix, so the covariance stays positive definite.
+    /// [`AdaptiveSettings::held_settling`] (`dt` s since the last sample), while the other adapts: a
+    /// congruence by a positive diagonal matrix, which keeps the covariance positive definite.
     fn settle_held(&mut self, g: Gate, dt: T) -> Result<(), ekf::Error> {
         let time = self.settings.held_settling;
-        if time <= T::zero() {
+        // Nothing is learnt while both are held (a start that idles unloaded below the split): the
+        // variance a start's transients need is kept for them.
+        if time <= T::zero() || !(g.rs || g.psi_f) {
             return Ok(());
         }
         let parameters = [(RS, !g.rs, self.nominal.0), (PSI_F, !(g.psi_f || g.coupled), self.nominal.1)];
         let scale = Float::exp(-dt / (T::of(2.0) * time));
-        let mut p = *self.filter.covariance();
+        let p = self.filter.covariance();
+        let mut factors = SVector::<T, N>::repeat(T::one());
         let mut shrunk = false;
         for (i, held, nominal) in parameters {
             let floor = T::of(HELD_FLOOR) * nominal;
             if held && p[(i, i)] > floor * floor {
-                for j in 0..N {
-                    p[(i, j)] *= scale;
-                    p[(j, i)] *= scale;
-                }
+                factors[i] = scale;
                 shrunk = true;
             }
         }
         if shrunk {
-            let x = *self.filter.state();
-            self.filter.reset(x, p)?;
+            self.filter.scale_covariance(&factors)?;
         }
         Ok(())
     }
@@ -1018,36 +1026,52 @@ mod tests {
         assert_eq!(coupling_sine(0.0, 0.0, 5.0, 0.06, 0.002, -0.01), 1.0);
     }
 
-    /// With `held_settling`, a held parameter's variance falls by `exp(−dt/τ)` per sample and its
-    /// correlation coefficients stay; an adapting one's is left alone. With no current and no speed
-    /// nothing is measured of either parameter, so only the settling changes their variances.
+    /// With `held_settling`, while the other parameter adapts, a held parameter's variance falls by
+    /// `exp(−dt/τ)` per sample and its correlation coefficients stay; the adapting one's is left alone,
+    /// and while both are held (no current, no speed: nothing measured of either) nothing settles.
     #[test]
     fn a_held_parameter_s_variance_settles_and_keeps_its_correlations() {
         let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
-        let s = AdaptiveSettings { held_settling: 2.0, ..AdaptiveSettings::<f64>::chbeb2009().ahead() };
+        let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
+        assert_eq!(s.held_settling, 2.0);
         let mut e = AdaptiveEstimator::new(&m, t, s).unwrap();
         let dt = 500e-6;
-        let input =
+        let idle =
             EstimatorInput { i_ab: AlphaBeta::new(0.0, 0.0), v_ab: Some(AlphaBeta::new(0.0, 0.0)), dt };
-        e.update(&input).unwrap();
-        let before = *e.filter().covariance();
+        e.update(&idle).unwrap();
+        let start = *e.filter().covariance();
         for _ in 0..100 {
-            e.update(&input).unwrap();
+            e.update(&idle).unwrap();
+        }
+        assert_eq!(e.adapting(), (false, false));
+        for i in [RS, PSI_F] {
+            assert!((e.filter().covariance()[(i, i)] / start[(i, i)] - 1.0).abs() < 1e-12, "{i}");
+        }
+        // Where `Rs` adapts and `ψf` is held, on a covariance that correlates them.
+        let mut p = start;
+        p[(RS, PSI_F)] = 0.5 * (p[(RS, RS)] * p[(PSI_F, PSI_F)]).sqrt();
+        p[(PSI_F, RS)] = p[(RS, PSI_F)];
+        p[(PSI_F, 0)] = 0.3 * (p[(0, 0)] * p[(PSI_F, PSI_F)]).sqrt();
+        p[(0, PSI_F)] = p[(PSI_F, 0)];
+        e.filter.reset(*e.filter().state(), p).unwrap();
+        let rs_adapts = Gate { rs: true, psi_f: false, coupled: false };
+        for _ in 0..100 {
+            e.settle_held(rs_adapts, dt).unwrap();
         }
         let after = e.filter().covariance();
-        assert_eq!(e.adapting(), (false, false));
         let expected = (-100.0 * dt / s.held_settling).exp();
-        for i in [RS, PSI_F] {
-            let ratio = after[(i, i)] / before[(i, i)];
-            assert!((ratio / expected - 1.0).abs() < 1e-9, "{i}: {ratio} against {expected}");
+        let ratio = |i: usize| after[(i, i)] / p[(i, i)];
+        assert!((ratio(PSI_F) / expected - 1.0).abs() < 1e-9, "{} against {expected}", ratio(PSI_F));
+        assert!((ratio(RS) - 1.0).abs() < 1e-12 && (ratio(0) - 1.0).abs() < 1e-12);
+        let correlation =
+            |p: &SMatrix<f64, N, N>, i: usize| p[(i, PSI_F)] / (p[(i, i)] * p[(PSI_F, PSI_F)]).sqrt();
+        for i in [RS, 0] {
+            assert!((correlation(after, i) - correlation(&p, i)).abs() < 1e-12, "{i}");
         }
-        let correlation = |p: &SMatrix<f64, N, N>| p[(RS, PSI_F)] / (p[(RS, RS)] * p[(PSI_F, PSI_F)]).sqrt();
-        assert!((correlation(after) - correlation(&before)).abs() < 1e-9);
-        let mut kept = AdaptiveEstimator::new(&m, t, AdaptiveSettings { held_settling: 0.0, ..s }).unwrap();
-        kept.update(&input).unwrap();
-        let p0 = kept.filter().covariance()[(RS, RS)];
-        kept.update(&input).unwrap();
-        assert!((kept.filter().covariance()[(RS, RS)] / p0 - 1.0).abs() < 1e-12);
+        // Coupled, `ψf` walks with `Rs` and is not held: nothing settles.
+        let before = *e.filter().covariance();
+        e.settle_held(Gate { coupled: true, ..rs_adapts }, dt).unwrap();
+        assert_eq!(*e.filter().covariance(), before);
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let b = AdaptiveSettings { held_settling: bad, ..s };
             assert_eq!(b.validate().unwrap_err().field, "held_settling", "{bad}");

@@ -204,18 +204,20 @@ fn accuracy_of(s: &sensorless_sim::Summary) -> f64 {
     s.angle_error_mean_deg.zip(s.angle_error_std_deg).map_or(f64::INFINITY, |(m, sd)| m.abs() + 2.0 * sd)
 }
 
-/// Told the right values and held for 20 s under rated torque at 250, 1000 and 4000 rpm (6 seeds each),
-/// with the parameters' Jacobian taken two samples ahead (`AdaptiveSettings::ahead`): the learnt `Rs`
-/// within 2.5 % and `ψf` within 1 % of the motor's on average over the seeds, no seed's `Rs` beyond 8 %,
-/// and every run's angle within 0.7°. Measured: `Rs` +0.1 %, +1.5 % and +0.3 % on average, `ψf` −0.3 %,
-/// −0.7 % and −0.3 %, the angle 0.61° at worst. At 1000 rpm, where the walk of `Rs` and `ψf` together
-/// is one the voltages hardly see, the seeds spread from −6.1 % to +5.5 % of `Rs`. The default settings
-/// (the Jacobian at the estimate) are run too and printed, not asserted: the noise pushes their
-/// parameters one way for as long as a run lasts, after 20 s `Rs` +0.9 %, +9.8 % and +3.9 %, `ψf`
-/// −1.3 %, −3.3 % and −0.6 %, the angle 0.90° at worst.
+/// Told the right values and held for 20 s under rated torque at 250, 1000 and 4000 rpm (20 seeds
+/// each), with the parameters' Jacobian taken two samples ahead (`AdaptiveSettings::ahead`, whose held
+/// parameter's variance settles over 2 s): the learnt `Rs` within 2.5 % and `ψf` within 1 % of the
+/// motor's on average over the seeds, no seed's `Rs` beyond 8 %, and every run's angle within 0.7°.
+/// Measured: `Rs` +0.04 %, +0.14 % and −1.14 % on average, `ψf` −0.23 %, −0.29 % and −0.17 %, the angle
+/// 0.67° at worst. At 1000 rpm, where the walk of `Rs` and `ψf` together is one the voltages hardly
+/// see, the seeds spread from −7.6 % to +5.5 % of `Rs`: on six seeds the mean had read +3.0 % with
+/// the settling and +1.5 % without, on these twenty +0.14 % and +1.3 %. The default settings (the
+/// Jacobian at the estimate) are run too and printed, not asserted: the noise pushes their parameters
+/// one way for as long as a run lasts, after 20 s `Rs` +0.8 %, +9.8 % and +4.0 %, `ψf` −1.2 %, −3.3 %
+/// and −0.6 %, the angle 0.98° at worst.
 #[test]
 fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
-    const LONG_SEEDS: u64 = 6;
+    const LONG_SEEDS: u64 = 20;
     let mut items = Vec::new();
     for ahead in [true, false] {
         for rpm in [250.0, 1000.0, 4000.0] {

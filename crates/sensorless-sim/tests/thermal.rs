@@ -142,10 +142,12 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
     // The default over its seeds, and `ahead` over the same seeds: each figure is a run's worst, and the
     // statistics are over the runs. `ahead` is held to the 3 % for `Rs` on average, and to
     // 3.5 % at worst: its held `ψf` walks with `Rs` only once the walk has been seen apart from an
-    // angle error for 50 ms, which the start's first 0.24 s are not: `Rs` at 800 rpm reads 2.54 % /
-    // 3.07 % / 3.04 % (mean / worst / p95), 2.33 / 2.96 / 2.93 % at the periods' ends (2.31 / 2.73 /
-    // 2.68 % at 800 rpm with the walk from the first sample, which on the 2.2 kW preset ran `Rs` to
-    // half the motor's; 2.64 / 3.24 / 3.05 % with `held_settling` 2 s besides).
+    // angle error for 50 ms, which the start's first 0.24 s are not, and a held parameter's variance
+    // settles: `Rs` at 800 rpm reads 2.59 / 3.21 / 3.21 % (mean / worst / p95), 2.42 / 3.06 / 2.97 %
+    // at the periods' ends (2.54 / 3.07 / 3.04 % without the settling; 2.31 / 2.73 / 2.68 % with the
+    // walk from the first sample, which on the 2.2 kW preset ran `Rs` to half the motor's). The worst
+    // of the twenty moves with rounding alone: 3.04 % with the same settling computed as two scalings
+    // one after the other rather than one by the product of the two factors.
     let ahead_from = SEEDS as usize + 2;
     for (name, runs) in [("Default", &tracked[..SEEDS as usize]), ("Ahead", &tracked[ahead_from..])] {
         let of = |f: fn(&Tracking) -> f64| Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap();
