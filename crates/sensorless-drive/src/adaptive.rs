@@ -38,12 +38,14 @@
 //! 0.45°), a drift of another sign and cause, not found, which the settling below stops (−3.3 %,
 //! 0.33°). [`AdaptiveSettings::ahead`] sets both; it is not the default (see there).
 //!
-//! Nothing pulls the parameters back along that line, so a drift that persists does not level off:
-//! after 5 min the default reads −1.60° on the built-in motor at 250 rpm under rated load and +0.87°
-//! on the 2.2 kW preset at 750 rpm, and the Jacobian taken ahead alone +1.68° on the latter. A held
+//! Nothing pulls the parameters back along that line, so a drift goes on for as long as its push
+//! does: after 5 min the default's mean angle error is −1.61° on the built-in motor at 250 rpm under
+//! rated load (level from about 100 s; |mean| + 2σ 2.03°, 20 seeds) and +0.90° on the 2.2 kW preset
+//! at 750 rpm (1.07°, still moving), and the Jacobian taken ahead alone +1.68° on the latter. A held
 //! parameter moves through its correlations, by as much as its variance lets it:
 //! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one adapts,
-//! and [`AdaptiveSettings::ahead`], which sets 2 s of it, reads −0.15° and +0.20° after the same 5 min.
+//! and [`AdaptiveSettings::ahead`], which sets 2 s of it, reads −0.15° and +0.22° after the same 5 min
+//! (0.44° and 0.39°).
 //! It is slow against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong
 //! told values: with the held parameters taken as known from the first sample instead, told `Rs` ×0.7
 //! and `ψf` ×0.9 read 1.60° at 250 rpm. While both are held (a start that idles unloaded below the
