@@ -181,8 +181,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset, where the default
     /// drifts (see *What the noise does*). It is not the default: the thermal ramp's `Rs` reads 3.21 %
     /// off at worst over 20 seeds (the default 2.65 %), 1000 rpm under rated load, where the coupled
-    /// walk is blind, 0.54° after 40 s (0.43°), and three of 2880 starts with wrong `Rs` and `ψf`
-    /// beyond 1° (1.24° at worst; the default 0.98°).
+    /// walk is blind, 0.54° after 40 s (0.43°; after 5 min 0.58° against 0.83°), and three of 2880
+    /// starts with wrong `Rs` and `ψf` beyond 1° (1.24° at worst; the default 0.98°).
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
