@@ -9,10 +9,12 @@
 //!   it (`exact`: the closed-form solution over the sample, the default, with its exact Jacobian), the
 //!   previous default (`rk4x2`: RK4 with 2 sub-steps, Jacobian of that map) and the forward-Euler
 //!   baseline, in f64 and f32. Target: ≤ 160 ns (f64) at RK4x2's accuracy or better.
-//! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs`, `ψf` and the load torque as states) through the estimator
-//!   seam: update, prediction, gating and bounds. Target: ≤ 250 ns.
-//! * `drive/adaptive_ahead_step/f64`: the same with `AdaptiveSettings::ahead` (the parameters' Jacobian
-//!   columns taken two samples ahead: two predictions and a second Jacobian more per step).
+//! * `drive/adaptive_step/f64`: the adaptive estimator (`Rs`, `ψf` and the load torque as states) through
+//!   the estimator seam, as the drive builds it: update, prediction, gating and bounds, the parameters'
+//!   Jacobian columns taken two samples ahead (two predictions and a second Jacobian more per step)
+//!   and a held parameter's variance settling. Target: ≤ 250 ns (set before the columns were taken ahead).
+//! * `drive/adaptive_at_estimate_step/f64`: the same with `AdaptiveSettings::at_estimate` (the textbook
+//!   form: every column at the estimate, no settling), the baseline of the row above.
 //! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM; with
@@ -136,8 +138,8 @@ impl<E: Estimator<f64> + Clone> EstimatorReplay<E> {
 
 type AdaptiveReplay = EstimatorReplay<AdaptiveEstimator<f64>>;
 type LoadReplay = EstimatorReplay<EkfEstimator<f64, LoadTorqueModel<f64>, 5>>;
-/// The estimators with more states than the 4-state EKF.
-/// The adaptive estimator with its default settings and with `AdaptiveSettings::ahead`, and the 5-state one.
+/// The estimators with more states than the 4-state EKF: the adaptive estimator with its default
+/// settings and with `AdaptiveSettings::at_estimate`, and the 5-state one.
 type MoreStates = (AdaptiveReplay, AdaptiveReplay, LoadReplay);
 
 struct ControlReplay<T: Scalar> {
@@ -243,14 +245,14 @@ fn setup() -> (EkfReplays, MoreStates, ControlReplays) {
     let s = DriveSettings::<f64>::chbeb2009();
     let adaptive =
         |a: AdaptiveSettings<f64>| AdaptiveEstimator::new(&s.motor, s.ekf, a).expect("valid estimator");
-    let (at_estimate, ahead) =
-        (adaptive(AdaptiveSettings::chbeb2009()), adaptive(AdaptiveSettings::chbeb2009().ahead()));
+    let (fitted, at_estimate) =
+        (adaptive(AdaptiveSettings::chbeb2009()), adaptive(AdaptiveSettings::chbeb2009().at_estimate()));
     let load =
         LoadTorqueModel::new(&s.motor, &s.ekf, LoadSettings::for_rated_torque(3.3)).expect("valid model");
     let load = EkfEstimator::new(load, s.ekf).expect("valid estimator");
     let more = (
+        EstimatorReplay::new(&rec, fitted),
         EstimatorReplay::new(&rec, at_estimate),
-        EstimatorReplay::new(&rec, ahead),
         EstimatorReplay::new(&rec, load),
     );
     let control = [("adaptive", true), ("four_state", false)]
@@ -270,7 +272,7 @@ fn cases<'a>(ekf: &'a EkfReplays, more: &'a MoreStates, control: &'a ControlRepl
         rows.push((format!("ekf_step/f32/{name}"), Box::new(|n| r32.run(n)), None));
     }
     rows.push(("adaptive_step/f64".into(), Box::new(|n| more.0.run(n)), Some(250.0)));
-    rows.push(("adaptive_ahead_step/f64".into(), Box::new(|n| more.1.run(n)), None));
+    rows.push(("adaptive_at_estimate_step/f64".into(), Box::new(|n| more.1.run(n)), None));
     rows.push(("load_step/f64".into(), Box::new(|n| more.2.run(n)), None));
     for (name, c64, _) in control {
         let target = (*name == "four_state").then_some(250.0);

@@ -372,6 +372,7 @@ pub(crate) struct EkfSection {
     pub(crate) d_axis_flux: Option<bool>,
     pub(crate) parameters_ahead: Option<bool>,
     pub(crate) held_settling: Option<f64>,
+    pub(crate) thermal_ratio: Option<f64>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -844,11 +845,14 @@ impl Config {
             )
             .resampled(TABLE_III.sampling_period, self.control.sampling_period)
         });
-        if self.ekf.parameters_ahead.unwrap_or(false) {
-            drive.adaptive = drive.adaptive.map(AdaptiveSettings::ahead);
+        if !self.ekf.parameters_ahead.unwrap_or(true) {
+            drive.adaptive = drive.adaptive.map(AdaptiveSettings::at_estimate);
         }
         if let Some(held_settling) = self.ekf.held_settling {
             drive.adaptive = drive.adaptive.map(|a| AdaptiveSettings { held_settling, ..a });
+        }
+        if let Some(thermal_ratio) = self.ekf.thermal_ratio {
+            drive.adaptive = drive.adaptive.map(|a| AdaptiveSettings { thermal_ratio, ..a });
         }
         drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
             LoadSettings::for_rated_torque(self.motor.rated_torque)
@@ -1009,6 +1013,7 @@ impl Config {
                         .is_some_and(|a| a.linearisation == ParameterLinearisation::TwoSamplesAhead),
                 ),
                 held_settling: Some(drive.adaptive.map_or(0.0, |a| a.held_settling)),
+                thermal_ratio: Some(drive.adaptive.map_or(0.0, |a| a.thermal_ratio)),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,

@@ -210,13 +210,19 @@ pub(crate) const KEYS: &[Key] = &[
     typed(
         "ekf.parameters_ahead",
         "true or false",
-        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters on the built-in motor, a held ψf walks with Rs in the ratio −0.25 where that walk can be told from an angle error, and a held parameter's variance settles over 2 s (ekf.held_settling): the learnt parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset, where the default drifts; the thermal ramp's Rs reads 3.21 % off at worst, against 2.65 % by default (docs/results.md, \"The parameters' Jacobian taken ahead\"); default false",
+        "the adaptive EKF takes the Jacobian's columns of Rs and ψf at the state predicted two samples before, which removes the drift the sensor's noise gives the learnt parameters, with a held ψf walking with Rs in ekf.thermal_ratio where that walk can be told from an angle error and a held parameter's variance settling over 2 s (ekf.held_settling): the learnt parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset; false takes them at the estimate, with neither the walk nor the settling (thermal_ratio and held_settling 0 unless given), whose learnt parameters drift for minutes (docs/results.md, \"The parameters' Jacobian taken ahead\"); default true",
     ),
     real(
         "ekf.held_settling",
         0.0,
         60.0,
-        "while one learnt parameter adapts and the other is held, the held one's variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value (nothing settles while both are held); 0 keeps it; default 0, and 2 with parameters_ahead, which it overrides",
+        "while one learnt parameter adapts and the other is held, the held one's variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value (nothing settles while both are held); 0 keeps it; default 2, and 0 with parameters_ahead = false",
+    ),
+    real(
+        "ekf.thermal_ratio",
+        -1.0,
+        0.0,
+        "the relative change of ψf that heating brings with a relative change of Rs: below the split, where Rs adapts and ψf is held, ψf walks with Rs in this ratio; an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K is −0.25 with the magnet as warm as the winding, and every 0.05 off costs about 1 % of Rs at 800 rpm on the thermal ramp (docs/results.md, \"Thermal drift\"); 0 holds ψf; default −0.2 (a magnet warming by 80 % of the winding's rise), and 0 with parameters_ahead = false",
     ),
     typed(
         "ekf.d_axis_flux",

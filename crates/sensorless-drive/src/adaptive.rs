@@ -34,18 +34,18 @@
 //! estimator). [`ParameterLinearisation::TwoSamplesAhead`] takes the columns of `Rs` and `ψf` at the
 //! state the filter predicted two samples before, which has seen neither of the last two measurements:
 //! on the built-in motor 250 rpm then holds 0.33° for 40 s. Alone, on the 2.2 kW preset of `data/`
-//! the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against the default's −6.3 %,
-//! 0.45°), a drift of another sign and cause, not found, which the settling below stops (−3.3 %,
-//! 0.33°). [`AdaptiveSettings::ahead`] sets both; it is not the default (see there).
+//! the parameters drift more with it (`Rs` −11.6 % after 40 s, 0.66°, against −6.3 %, 0.45° at the
+//! estimate), a drift of another sign and cause, not found, which the settling below stops (−3.3 %,
+//! 0.33°). The fitted settings take both; [`AdaptiveSettings::at_estimate`] is the textbook form.
 //!
 //! Nothing pulls the parameters back along that line, so a drift goes on for as long as its push
-//! does: after 5 min the default's mean angle error is −1.61° on the built-in motor at 250 rpm under
-//! rated load (level from about 100 s; |mean| + 2σ 2.03°, 20 seeds) and +0.90° on the 2.2 kW preset
-//! at 750 rpm (1.07°, still moving), and the Jacobian taken ahead alone +1.68° on the latter. A held
-//! parameter moves through its correlations, by as much as its variance lets it:
-//! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one adapts,
-//! and [`AdaptiveSettings::ahead`], which sets 2 s of it, reads −0.15° and +0.22° after the same 5 min
-//! (0.44° and 0.39°).
+//! does: after 5 min at the estimate the mean angle error is −1.61° on the built-in motor at 250 rpm
+//! under rated load (level from about 100 s; |mean| + 2σ 2.03°, 20 seeds) and +0.90° on the 2.2 kW
+//! preset at 750 rpm (1.07°, still moving), and the Jacobian taken ahead alone +1.68° on the latter.
+//! A held parameter moves through its correlations, by as much as its variance lets it:
+//! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one
+//! adapts, and the fitted settings, with 2 s of it, read −0.14° and +0.21° after the same 5 min
+//! (|mean| + 2σ 0.43° and 0.39°).
 //! It is slow against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong
 //! told values: with the held parameters taken as known from the first sample instead, told `Rs` ×0.7
 //! and `ψf` ×0.9 read 1.60° at 250 rpm. While both are held (a start that idles unloaded below the
@@ -57,20 +57,28 @@
 //! along a direction the voltages hardly see there (+1 % of `Rs` with −0.25 % of `ψf` changes `vq` by
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
-//! held, the walk of `Rs` takes `ψf` along in that ratio. With the Jacobian taken ahead the thermal ramp
-//! of the harness (`Rs` +50 %, `ψf` −10 % in 60 s) needs it: `Rs` within 3.21 % at 800 rpm (2.59 % on
-//! average over 20 seeds, with [`AdaptiveSettings::ahead`]), against 5.4 % with `ψf` held exactly. At
-//! the estimate, the noise's drift happens to follow the magnet, and the default holds `ψf` (2.65 %).
+//! held, the walk of `Rs` takes `ψf` along in that ratio. The walk is seen only through what it does to
+//! the voltages, `1 + ratio·ωψf/(Rs iq)` of what `Rs`'s own walk does (0.49 at 800 rpm under rated
+//! load with the fitted −0.2), so the filter moves `Rs` by about twice the visible part of the drift,
+//! and a ratio that is not the motor's leaves `Rs` off by that factor times the magnet's share it got
+//! wrong. On the thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in 60 s: −0.2), `Rs` at 800 rpm
+//! reads 1.55 % off at worst over 20 seeds with the ratio −0.2 (1.39 % on average), 3.13 % with −0.25 (a
+//! magnet as warm as the winding), 2.55 % with −0.15 and 5.4 % with `ψf` held. At the estimate, the noise's drift
+//! happens to follow the magnet: 2.65 % with `ψf` held.
 //!
 //! That walk changes the steady voltages by `ΔRs (id, iq + ω·ratio·ψf/Rs)`, and an angle error `δ` by
 //! `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`. Where the two are near parallel, the filter trades one for
 //! the other, and the walk takes up the model's small errors as a large change of both parameters and
 //! of the angle: on the 2.2 kW preset at 750 rpm under rated load (MTPA, `id` −3.5 A) the sine of the
-//! angle between them is 0.13, and `Rs` ran to half the motor's in 40 s, the angle 2° off, without any
-//! noise. So a held `ψf` walks with `Rs` only once that sine has stayed above 0.5 for 50 ms (and until
-//! it has stayed below 0.4 as long; the verdict is taken only where `Rs` adapts and `ψf` is held, and
-//! forgotten at a seed or a fault). On the built-in motor (`id` about 0) it is 0.97 at every speed, and
-//! only the starts' first 0.24 s go without; on the 2.2 kW preset the walk is never taken.
+//! angle between them is 0.32 with the ratio −0.2 (0.13 with −0.25, where `Rs` ran to half the motor's
+//! in 40 s, the angle 2° off, without any noise). So a held `ψf` walks with `Rs` only once that sine
+//! has stayed above 0.5 for 50 ms (and until it has stayed below 0.4 as long; the verdict is taken only
+//! where `Rs` adapts and `ψf` is held, and forgotten at a seed or a fault). The sine is taken at the
+//! estimated `Rs` and `ψf`, the motor's, not at the told ones: told `Rs` ×1.3 and `ψf` ×0.95, the
+//! 2.2 kW preset's is 0.76 at the told values, the walk opened, and with 50 mA of noise `Rs` read 15 %
+//! low after 40 s (0.95°, against 0.55° at the estimates; 20 seeds). On the built-in motor (`id` about
+//! 0) it is 0.97 at every speed, and only the starts' first 0.24 s go without; on the 2.2 kW preset the
+//! walk is never taken.
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
@@ -106,6 +114,11 @@ const TL: usize = 4;
 const RS: usize = 5;
 const PSI_F: usize = 6;
 
+/// The fitted [`AdaptiveSettings::thermal_ratio`].
+const THERMAL_RATIO: f64 = -0.2;
+/// The fitted [`AdaptiveSettings::held_settling`] (s).
+const HELD_SETTLING: f64 = 2.0;
+
 /// How the parameters adapt (variances per sample, speeds electrical).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdaptiveSettings<T> {
@@ -123,21 +136,24 @@ pub struct AdaptiveSettings<T> {
     pub min_current: T,
     /// The range the estimates are kept in, as factors of the nameplate values: `(low, high)`.
     pub bounds: (T, T),
-    /// Where the filter takes the Jacobian's columns of `Rs` and `ψf` (see *What the noise does*).
+    /// Where the filter takes the Jacobian's columns of `Rs` and `ψf` (see *What the noise does*):
+    /// two samples ahead in the fitted settings.
     pub linearisation: ParameterLinearisation,
     /// The relative change of `ψf` that heating brings with a relative change of `Rs` (`0` to `−1`):
     /// while `ψf` is held and `Rs` adapts, and the walk can be told from an angle error, `ψf` walks with
     /// `Rs` in this ratio, so that a magnet that warms with the winding is followed where it cannot be
-    /// seen apart from `Rs`. `0` (the fitted
-    /// value) holds `ψf`; −0.25 is an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K at one
-    /// temperature, which [`AdaptiveSettings::ahead`] sets (see *A magnet that warms with the winding*).
+    /// seen apart from `Rs`. It is the motor's: an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K
+    /// makes −0.25 if the magnet warms as much as the winding, and the fitted −0.2 is a magnet that
+    /// warms by 80 % of the winding's rise (the harness's thermal scenario, `Rs` +50 % with `ψf` −10 %).
+    /// Every 0.05 it is off costs about 1 % of `Rs` at 800 rpm on that ramp (1.55 % at worst over 20
+    /// seeds with −0.2, 3.13 % with −0.25, 2.55 % with −0.15); `0` holds `ψf` (see *A magnet that warms
+    /// with the winding*).
     pub thermal_ratio: T,
     /// The time (s) over which a held parameter's variance falls by `e` (its correlations with the
     /// other states by `√e`) while the other parameter adapts, down to a floor of 0.02 % of its
-    /// nameplate value (σ); `0` (the fitted value) keeps it, [`AdaptiveSettings::ahead`] sets 2 s. A
-    /// held parameter keeps moving through its correlations, and with its variance kept it moves along
-    /// the line the steady voltages cannot see for as long as anything pushes it (see *What the noise
-    /// does*).
+    /// nameplate value (σ); 2 s fitted, `0` keeps it. A held parameter keeps moving through its
+    /// correlations, and with its variance kept it moves along the line the steady voltages cannot see
+    /// for as long as anything pushes it (see *What the noise does*).
     pub held_settling: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
@@ -151,8 +167,10 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
     /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
     /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
-    /// within ×0.5…×2; the Jacobian at the estimate and a held `ψf` not moved with `Rs` (see
-    /// [`AdaptiveSettings::ahead`] for the other choice); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
+    /// within ×0.5…×2; the parameters' Jacobian two samples ahead, a held `ψf` walking with `Rs` in the
+    /// ratio −0.2 and a held parameter's variance settling over 2 s, which hold the learnt parameters
+    /// for minutes where the textbook form drifts ([`AdaptiveSettings::at_estimate`], see *What the
+    /// noise does*); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
     /// σ) what it was on the 4-state mechanics: its noise is the angle's at low speed, and with twice the
     /// walk the steady error at 250 rpm was 0.59° on average against 0.46° for the 4-state EKF told the
     /// right values.
@@ -168,33 +186,28 @@ impl<T: Scalar> AdaptiveSettings<T> {
             split_speed: T::of(0.3) * omega_max,
             min_current: max_current / T::of(15.0),
             bounds: (T::of(0.5), T::of(2.0)),
-            linearisation: ParameterLinearisation::AtEstimate,
-            thermal_ratio: T::zero(),
-            held_settling: T::zero(),
+            linearisation: ParameterLinearisation::TwoSamplesAhead,
+            thermal_ratio: T::of(THERMAL_RATIO),
+            held_settling: T::of(HELD_SETTLING),
             load: LoadSettings::for_rated_torque(rated_torque),
         }
     }
 
-    /// These settings with the Jacobian's columns of `Rs` and `ψf` taken two samples ahead, a held
-    /// `ψf` walking with `Rs` in the ratio −0.25 where that walk can be told from an angle error, and a
-    /// held parameter's variance settling over 2 s ([`AdaptiveSettings::held_settling`]): the learnt
-    /// parameters then hold for 5 min on the built-in motor and on the 2.2 kW preset, where the default
-    /// drifts (see *What the noise does*). It is not the default: the thermal ramp's `Rs` reads 3.21 %
-    /// off at worst over 20 seeds (the default 2.65 %), 1000 rpm under rated load, where the coupled
-    /// walk is blind, 0.54° after 40 s (0.43°; after 5 min 0.58° against 0.83°), and three of 2880
-    /// starts with wrong `Rs` and `ψf` beyond 1° (1.24° at worst; the default 0.98°).
+    /// These settings with the filter's textbook form, the default before 0.2: the Jacobian's columns
+    /// of `Rs` and `ψf` taken at the estimate, a held `ψf` not moved with `Rs` (`thermal_ratio` 0) and
+    /// a held parameter's variance kept (`held_settling` 0). Its learnt parameters drift with the
+    /// sensor's noise, for minutes on end (see *What the noise does*); it is kept to compare against.
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
-    /// let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
-    /// assert_eq!((s.linearisation, s.thermal_ratio), (ParameterLinearisation::TwoSamplesAhead, -0.25));
-    /// assert_eq!(s.held_settling, 2.0);
+    /// let s = AdaptiveSettings::<f64>::chbeb2009().at_estimate();
+    /// assert_eq!((s.linearisation, s.thermal_ratio, s.held_settling), (ParameterLinearisation::AtEstimate, 0.0, 0.0));
     /// ```
     #[must_use]
-    pub fn ahead(mut self) -> Self {
-        self.linearisation = ParameterLinearisation::TwoSamplesAhead;
-        self.thermal_ratio = T::of(-0.25);
-        self.held_settling = T::of(2.0);
+    pub fn at_estimate(mut self) -> Self {
+        self.linearisation = ParameterLinearisation::AtEstimate;
+        self.thermal_ratio = T::zero();
+        self.held_settling = T::zero();
         self
     }
 
@@ -283,10 +296,10 @@ impl<T: Scalar> AdaptiveSettings<T> {
 pub enum ParameterLinearisation {
     /// At the estimate, as every other column: the filter's textbook form, whose noise biases the
     /// parameters' updates.
-    #[default]
     AtEstimate,
     /// At the state as the filter predicted it two samples before, which has seen neither of the last
-    /// two measurements: two predictions and a second Jacobian more per sample.
+    /// two measurements: two predictions and a second Jacobian more per sample (the default).
+    #[default]
     TwoSamplesAhead,
 }
 
@@ -491,15 +504,17 @@ impl<T: Scalar> Coupling<T> {
 /// The squared sine of the angle between the steady dq voltages that an angle error and the coupled
 /// walk of `Rs` and `ψf` ([`AdaptiveSettings::thermal_ratio`]) change, at speed `omega` (rad/s,
 /// electrical), the dq currents the drive holds, the estimated `ψf`, `saliency = Lq − Ld` and
-/// `along = ratio·ψf/Rs` (the walk's `ψf` per `Rs`).
+/// `along = ratio·ψf/Rs` (the walk's `ψf` per `Rs`, at the estimated values).
 ///
 /// In the estimated frame, with the currents held, an angle error `δ` changes the steady voltages by
 /// `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`, and a step `ΔRs` of the walk by `ΔRs (id, iq + ω along)`.
 /// Where the two are near parallel the filter trades one for the other, and the walk takes up the
 /// model's small errors as a large change of both parameters and of the angle: on the 2.2 kW preset at
-/// 750 rpm under rated load (MTPA, `id` −3.5 A) the sine is 0.13, and `Rs` ran to half the motor's in
-/// 40 s, 2° off, without any noise. An `Rs` walk alone, `(id, iq)`, is 1.0 there; on the built-in motor
-/// (`id` = 0) every walk's is 0.97. One (nothing to confuse) where either vector vanishes.
+/// 750 rpm under rated load (MTPA, `id` −3.5 A) the sine is 0.32 with the ratio −0.2 (0.13 with
+/// −0.25, where `Rs` ran to half the motor's in 40 s, 2° off, without any noise, before the gate). An
+/// `Rs` walk alone, `(id, iq)`, is 1.0 there; on the built-in motor (`id` = 0) every walk's is 0.97.
+/// One (nothing to confuse) where either vector vanishes. The caller takes `along` at the estimates,
+/// not at the told values (see the module documentation).
 fn coupling_sine<T: Scalar>(omega: T, i_d: T, i_q: T, psi_f: T, saliency: T, along: T) -> T {
     let (ad, aq) = (omega * (psi_f - saliency * i_d), omega * saliency * i_q);
     let (cd, cq) = (i_d, i_q + omega * along);
@@ -687,7 +702,9 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         // The verdict is taken only where the coupling applies, and kept elsewhere.
         if rs && !psi_f && s.thermal_ratio != T::zero() {
             let i_q = cs * x[1] - sn * x[0];
-            let along = s.thermal_ratio * self.nominal.1 / self.nominal.0;
+            // Whether the walk can be told from an angle error is the motor's question, whose `Rs`
+            // and `ψf` the estimates stand for: told wrong values would open it where it is blind.
+            let along = s.thermal_ratio * x[PSI_F] / x[RS];
             let sine = if self.coupling.separable { COUPLING_OFF } else { COUPLING_ON };
             let sine2 = coupling_sine(x[2], i_d, i_q, x[PSI_F], self.saliency, along);
             self.coupling.follow(sine2 >= T::of(sine * sine), dt);
@@ -958,7 +975,9 @@ mod tests {
         assert!(s.validate().is_ok());
         let bad = AdaptiveSettings { bounds: (1.2, 2.0), ..s };
         assert_eq!(bad.validate().unwrap_err().field, "bounds.low");
-        assert_eq!((s.linearisation, s.thermal_ratio), (ParameterLinearisation::AtEstimate, 0.0));
+        let fitted = (s.linearisation, s.thermal_ratio, s.held_settling);
+        assert_eq!(fitted, (ParameterLinearisation::TwoSamplesAhead, -0.2, 2.0));
+        assert_eq!(ParameterLinearisation::default(), ParameterLinearisation::TwoSamplesAhead);
         for ratio in [0.1, -1.5, f64::NAN] {
             let bad = AdaptiveSettings { thermal_ratio: ratio, ..s };
             assert_eq!(bad.validate().unwrap_err().field, "thermal_ratio", "{ratio}");
@@ -1034,7 +1053,7 @@ mod tests {
     #[test]
     fn a_held_parameter_s_variance_settles_and_keeps_its_correlations() {
         let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
-        let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
+        let s = AdaptiveSettings::<f64>::chbeb2009();
         assert_eq!(s.held_settling, 2.0);
         let mut e = AdaptiveEstimator::new(&m, t, s).unwrap();
         let dt = 500e-6;
@@ -1084,16 +1103,46 @@ mod tests {
     /// rank-one block whose `ψf` variance is the ratio's square of `Rs`'s in relative terms; with the
     /// ratio zero, or where `ψf` adapts, the block is diagonal.
     #[test]
+    fn the_coupling_is_judged_at_the_estimated_parameters_not_the_told_ones() {
+        // The 2.2 kW preset at 750 rpm under rated load (MTPA), told `Rs` ×1.3 and `ψf` ×0.95: at the
+        // told values the sine is 0.76 and the walk would open, at the motor's it is 0.32.
+        let (rs, psi) = (2.2, 0.344_444);
+        let spec = pmsm_model::params::MotorSpec {
+            pole_pairs: 3,
+            rs: 1.3 * rs,
+            ld: 0.027,
+            lq: 0.060,
+            psi_f: 0.95 * psi,
+            inertia: 4.5e-3,
+            friction: 2.0e-3,
+            leakage: 0.0,
+        };
+        let told = MotorParams::new(spec).unwrap();
+        let t = EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0);
+        let s = AdaptiveSettings::fitted(&told, 3000.0, 16.0, 14.0);
+        let coupled_after_100_ms = |at: (f64, f64)| {
+            let mut e = AdaptiveEstimator::new(&told, t, s).unwrap();
+            // θ = 0, so that (iα, iβ) = (id, iq).
+            let x = SVector::<f64, N>::from([-3.458, 6.894, 235.619, 0.0, 14.0, at.0, at.1]);
+            (0..200).map(|_| e.gate_at(&x, 500e-6)).last().unwrap()
+        };
+        let motor = coupled_after_100_ms((rs, psi));
+        assert!(motor.rs && !motor.psi_f && !motor.coupled, "{motor:?}");
+        let at_told = coupled_after_100_ms((1.3 * rs, 0.95 * psi));
+        assert!(at_told.coupled, "{at_told:?}");
+    }
+
+    #[test]
     fn a_held_magnet_walks_with_the_resistance_in_the_thermal_ratio() {
         let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
-        let s = AdaptiveSettings::<f64>::chbeb2009().ahead();
+        let s = AdaptiveSettings::<f64>::chbeb2009();
         let nominal = (m.rs(), m.psi_f());
         let q =
             AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false, coupled: true });
         let relative =
             |i: usize, j: usize| q[(i, j)] / ([m.rs(), m.psi_f()][i - RS] * [m.rs(), m.psi_f()][j - RS]);
-        assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.0625).abs() < 1e-12);
-        assert!((relative(RS, PSI_F) / relative(RS, RS) + 0.25).abs() < 1e-12);
+        assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.04).abs() < 1e-12);
+        assert!((relative(RS, PSI_F) / relative(RS, RS) + 0.2).abs() < 1e-12);
         let det = q[(RS, RS)] * q[(PSI_F, PSI_F)] - q[(RS, PSI_F)] * q[(PSI_F, RS)];
         assert!(det.abs() <= 1e-12 * q[(RS, RS)] * q[(PSI_F, PSI_F)]);
         let none = AdaptiveSettings { thermal_ratio: 0.0, ..s };

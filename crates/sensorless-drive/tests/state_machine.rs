@@ -196,10 +196,11 @@ fn bad_samples_are_faults_not_panics_and_leave_the_estimate_alone() {
 /// Currents that no motor at standstill with zero voltage history could produce: a rotating 10 A vector
 /// at 50 Hz seen by a filter seeded at rest, until the drive faults (`gate`: the EKF's innovation gate).
 /// The estimate it drags along would also trip the overload check, which is set out of the way.
-fn drive_implausible_currents(gate: f64) -> (u32, FaultReason<f64>) {
+fn drive_implausible_currents(gate: f64, edit: fn(&mut DriveSettings<f64>)) -> (u32, FaultReason<f64>) {
     let mut settings = DriveSettings::chbeb2009();
     settings.monitor.overload_speed = 1e9;
     settings.ekf.max_nis = gate;
+    edit(&mut settings);
     let mut d = Drive::new(settings).unwrap();
     d.seed(0.0, 0.01).unwrap();
     for k in 0..200_u32 {
@@ -216,13 +217,18 @@ fn drive_implausible_currents(gate: f64) -> (u32, FaultReason<f64>) {
 #[test]
 fn innovations_far_beyond_the_model_trip_the_divergence_monitor() {
     // With the gate open, the mean NIS over the window is what stops the drive.
-    let (k, reason) = drive_implausible_currents(1e300);
+    let (k, reason) = drive_implausible_currents(1e300, |_| ());
     assert!(matches!(reason, FaultReason::Divergence { mean_nis, limit } if mean_nis > limit), "{reason:?}");
     // The window must be full before it can trip.
     assert!(k as usize + 1 >= sensorless_drive::NIS_WINDOW, "tripped after {k} samples");
-    // With the default gate (NIS 1e5) the samples grow out of the gate as the currents run away from the
+    // With the default gate (NIS 1e5) the default estimator's mean NIS trips first too (about 6300
+    // after 57 samples), before any sample is refused.
+    let gate = DriveSettings::<f64>::chbeb2009().ekf.max_nis;
+    let (k, reason) = drive_implausible_currents(gate, |_| ());
+    assert!(matches!(reason, FaultReason::Divergence { .. }), "after {k}: {reason:?}");
+    // In the textbook form the samples grow out of the gate as the currents run away from the
     // prediction, and the sixth refused in a row stops the drive with its own reason.
-    let (k, reason) = drive_implausible_currents(DriveSettings::<f64>::chbeb2009().ekf.max_nis);
+    let (k, reason) = drive_implausible_currents(gate, |s| s.adaptive = s.adaptive.map(|a| a.at_estimate()));
     assert_eq!(reason, FaultReason::Estimator(sensorless_drive::EstimatorErrorKind::Rejected), "after {k}");
 }
 
