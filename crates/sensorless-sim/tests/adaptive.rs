@@ -83,7 +83,7 @@ const SEEDS: u64 = 12;
 
 /// From every 5° with `Rs` ×1.5, `ψf` ×0.9 and with `Rs` ×0.7, `ψf` ×1.1 wrong in the estimator, each
 /// angle on 20 seeds of the sensor noise (2880 starts): no fault, 1000 rpm reached, and the steady
-/// `|mean| + 2σ` within 1°.
+/// `|mean| + 2σ` within 1° on every one (measured 0.347° / 0.969° / 0.545°, mean / worst / p95).
 #[test]
 fn starts_from_72_rotor_angles_with_wrong_rs_and_psi_f() {
     const START_SEEDS: u64 = 20;
@@ -119,7 +119,10 @@ fn starts_from_72_rotor_angles_with_wrong_rs_and_psi_f() {
     }
     assert_eq!(faults, 0);
     assert!((slowest - 1000.0).abs() < 5.0);
-    assert!(s.worst <= 1.0);
+    // A margin of 3 % (the textbook form's worst 0.983°): the worst starts are those whose pulse test
+    // measured `Lq` beyond two of its standard deviations, and the drive believed it
+    // (`sensorless_drive::inductance`).
+    assert!(s.worst <= 1.0, "{s:?}");
 }
 
 /// Where the 4-state filter trips its divergence monitor with `Rs` 30 % high and `ψf` 10 % low
@@ -205,16 +208,15 @@ fn accuracy_of(s: &sensorless_sim::Summary) -> f64 {
 }
 
 /// Told the right values and held for 20 s under rated torque at 250, 1000 and 4000 rpm (20 seeds
-/// each), with the parameters' Jacobian taken two samples ahead (`AdaptiveSettings::ahead`, whose held
-/// parameter's variance settles over 2 s): the learnt `Rs` within 2.5 % and `ψf` within 1 % of the
+/// each), with the default settings (the parameters' Jacobian taken two samples ahead, a held
+/// parameter's variance settling over 2 s): the learnt `Rs` within 2.5 % and `ψf` within 1 % of the
 /// motor's on average over the seeds, no seed's `Rs` beyond 8 %, and every run's angle within 0.7°.
-/// Measured: `Rs` +0.04 %, +0.14 % and −1.14 % on average, `ψf` −0.23 %, −0.29 % and −0.17 %, the angle
-/// 0.67° at worst. At 1000 rpm, where the walk of `Rs` and `ψf` together is one the voltages hardly
-/// see, the seeds spread from −7.6 % to +5.5 % of `Rs`: on six seeds the mean had read +3.0 % with
-/// the settling and +1.5 % without, on these twenty +0.14 % and +1.3 %. The default settings (the
-/// Jacobian at the estimate) are run too and printed, not asserted: the noise pushes their parameters
-/// one way for as long as a run lasts, after 20 s `Rs` +0.8 %, +9.8 % and +4.0 %, `ψf` −1.2 %, −3.3 %
-/// and −0.6 %, the angle 0.98° at worst.
+/// Measured: `Rs` +0.01 %, +0.69 % and −1.35 % on average, `ψf` −0.19 %, −0.46 % and −0.16 %, the angle
+/// 0.68° at worst. At 1000 rpm, where the walk of `Rs` and `ψf` together is one the voltages hardly
+/// see, the seeds spread from −6.2 % to +4.7 % of `Rs`. The textbook form
+/// (`AdaptiveSettings::at_estimate`) is run too and printed, not asserted: the noise pushes its
+/// parameters one way for as long as a run lasts, after 20 s `Rs` +0.8 %, +9.8 % and +4.0 %, `ψf`
+/// −1.2 %, −3.3 % and −0.6 %, the angle 0.98° at worst.
 #[test]
 fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
     const LONG_SEEDS: u64 = 20;
@@ -229,19 +231,20 @@ fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
         sc.duration = 20.0;
         sc.steady_window = Some((19.8, 20.0));
         let settings = AdaptiveSettings::chbeb2009();
-        let adaptive = Some(if ahead { settings.ahead() } else { settings });
+        let adaptive = Some(if ahead { settings } else { settings.at_estimate() });
         let t = run(&SimConfig { seed, adaptive, ..drive(true) }, &sc).unwrap();
         let last = t.records.last().unwrap();
         (accuracy(&t), 100.0 * (last.rs_hat / last.rs - 1.0), 100.0 * (last.psi_f_hat / last.psi_f - 1.0))
     });
-    let name = |ahead: bool| if ahead { "ahead" } else { "at the estimate" };
+    let name = |ahead: bool| if ahead { "default" } else { "at the estimate" };
+    let mut beyond = Vec::new();
     for (&(ahead, rpm, seed), &(acc, rs, psi)) in items.iter().zip(&results) {
         println!(
             "{}, {rpm:4} rpm, seed {seed}: after 20 s |mean| + 2σ {acc:.3}°, Rs {rs:+.2} %, ψf {psi:+.2} %",
             name(ahead)
         );
-        if ahead {
-            assert!(acc <= 0.7 && rs.abs() < 8.0, "{rpm} rpm, seed {seed}: {acc}°, Rs {rs} %");
+        if ahead && !(acc <= 0.7 && rs.abs() < 8.0) {
+            beyond.push(format!("{rpm} rpm, seed {seed}: {acc}°, Rs {rs} %"));
         }
     }
     for (k, chunk) in results.chunks(LONG_SEEDS as usize).enumerate() {
@@ -253,6 +256,7 @@ fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
             assert!(rs.abs() < 2.5 && psi.abs() < 1.0, "{rpm} rpm: Rs {rs} %, ψf {psi} %");
         }
     }
+    assert!(beyond.is_empty(), "{beyond:?}");
 }
 
 /// The noise's drift of the learnt parameters lies on the line the steady voltages cannot see: the
@@ -260,7 +264,7 @@ fn told_the_right_values_the_learnt_parameters_stay_for_20_s() {
 /// estimated frame, with the currents held, a resistance `ΔRs` too high adds `ΔRs·id` to the d voltage
 /// the model expects, and the frame turns until the back-EMF's d component makes up for it:
 /// `δ = ΔRs·id / (ω (ψf − (Lq − Ld) id))`; the q equation then says what `ψf` must be,
-/// `Δψf = (Lq − Ld) iq δ − ΔRs iq / ω`. Default settings, no dead time, 250 rpm under rated torque
+/// `Δψf = (Lq − Ld) iq δ − ΔRs iq / ω`. The textbook form (`AdaptiveSettings::at_estimate`, whose noise drives the drift), no dead time, 250 rpm under rated torque
 /// (MTPA: `id` about −1.4 A) for 40 s, two seeds: the changes of the mean angle error and of `ψf` from
 /// the 3rd to the 40th second are each within 15 % of what the change of `Rs` predicts, and the angle's
 /// is large enough to tell (over 0.15°). Measured: the angle moved by −0.274° and −0.257° against
@@ -273,7 +277,7 @@ fn the_parameters_drift_along_the_line_the_steady_voltages_cannot_see() {
     let results = parallel_map_on(threads(), &[1_u64, 2], |&seed| {
         let mut sc = Scenario::low_speed(250.0);
         sc.duration = 40.0;
-        let adaptive = Some(AdaptiveSettings::chbeb2009());
+        let adaptive = Some(AdaptiveSettings::chbeb2009().at_estimate());
         let t = run(&SimConfig { seed, adaptive, ..SimConfig::chbeb2009() }, &sc).unwrap();
         // Means over one second: angle error (rad), ΔRs (Ω), Δψf (Wb) and the predicted δ and Δψf.
         let window = |from: f64| {

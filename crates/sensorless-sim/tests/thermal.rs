@@ -5,11 +5,12 @@
 //! nameplate values. Run with `-- --nocapture` for the figures `docs/results.md` reports.
 //!
 //! The adaptive estimator runs with its default settings, whose `q_psi_f` was raised 16 times for this
-//! drift (the random walk's step 4 times larger: `ψf` settles in about 0.25 s rather than 1 s). With
-//! the former `q_psi_f`, run as the `Slow` case, the angle holds as well but `Rs` is off by up to 4.8 %
-//! at 800 rpm: `ψf` is learnt only at speed and held at 800 rpm, where the drive's voltage is still twice
+//! drift (the random walk's step 4 times larger: `ψf` settles in about 0.25 s rather than 1 s). In the
+//! textbook form, with the former `q_psi_f`, the angle held as well but `Rs` was off by up to 4.8 % at
+//! 800 rpm: `ψf` is learnt only at speed and held at 800 rpm, where the drive's voltage is still twice
 //! as much back-EMF as resistive drop, so every 1 % of `ψf` the magnet has lost since (or that the slow
-//! estimate has not yet followed) reads as about 2 % of `Rs`.
+//! estimate has not yet followed) reads as about 2 % of `Rs`. With the default settings a held `ψf`
+//! walks with `Rs` at 800 rpm, and the same slow walk, run as the `Slow` case, reads 1.12 % (seed 1).
 
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_sim::sweep::parallel_map_on;
@@ -24,9 +25,12 @@ enum Estimator {
     Slow,
     /// The 4-state EKF.
     FourState,
-    /// Adaptive with the parameters' Jacobian taken two samples ahead and a held `ψf` walking with
-    /// `Rs` (`AdaptiveSettings::ahead`).
-    Ahead,
+    /// Adaptive in the textbook form (`AdaptiveSettings::at_estimate`): the parameters' Jacobian at the
+    /// estimate, a held `ψf` not moved with `Rs`, no settling.
+    AtEstimate,
+    /// Adaptive with the default settings but this `thermal_ratio`: a magnet model that is not the
+    /// scenario's (−0.2).
+    Ratio(f64),
 }
 
 fn drive(estimator: Estimator, seed: u64) -> SimConfig {
@@ -36,7 +40,8 @@ fn drive(estimator: Estimator, seed: u64) -> SimConfig {
         Estimator::Default => Some(default),
         Estimator::Slow => Some(AdaptiveSettings { q_psi_f: default.q_psi_f / 16.0, ..default }),
         Estimator::FourState => None,
-        Estimator::Ahead => Some(default.ahead()),
+        Estimator::AtEstimate => Some(default.at_estimate()),
+        Estimator::Ratio(thermal_ratio) => Some(AdaptiveSettings { thermal_ratio, ..default }),
     };
     SimConfig { adaptive, ..cfg }
 }
@@ -123,14 +128,20 @@ const SEEDS: u64 = 20;
 fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
     use sensorless_sim::sweep::Statistics;
     let sc = Scenario::thermal();
-    let mut runs: Vec<(Estimator, u64)> = (1..=SEEDS).map(|seed| (Estimator::Default, seed)).collect();
+    // Each group's seeds: the default, the textbook form and two magnet models that are not the
+    // scenario's, then one run each of the slow walk and the 4-state EKF.
+    let groups =
+        [Estimator::Default, Estimator::AtEstimate, Estimator::Ratio(-0.25), Estimator::Ratio(-0.15)];
+    let mut runs: Vec<(Estimator, u64)> =
+        groups.iter().flat_map(|&e| (1..=SEEDS).map(move |seed| (e, seed))).collect();
     runs.extend([(Estimator::Slow, 1), (Estimator::FourState, 1)]);
-    runs.extend((1..=SEEDS).map(|seed| (Estimator::Ahead, seed)));
     let started = std::time::Instant::now();
     let traces = parallel_map_on(2, &runs, |&(e, seed)| run(&drive(e, seed), &sc).unwrap());
     println!("{} runs of 60 s in {:.1} s", runs.len(), started.elapsed().as_secs_f64());
     let tracked: Vec<Tracking> = traces.iter().map(tracking).collect();
-    for (&(e, seed), k) in runs.iter().zip(&tracked).skip(SEEDS as usize - 1).take(2) {
+    let singles = groups.len() * SEEDS as usize;
+    for i in [SEEDS as usize - 1, singles] {
+        let ((e, seed), k) = (runs[i], &tracked[i]);
         let (worst, mean, sd) = k.angle;
         println!(
             "{e:?} (seed {seed}): Rs worst {:.2} % (low-speed periods from 0.5 s in; {:.2} % at their ends), ψf worst \
@@ -139,46 +150,50 @@ fn the_adaptive_estimator_tracks_a_thermal_drift_of_rs_and_psi_f() {
             k.rs, k.rs_ends, k.psi_f, k.psi_f_all, k.faults
         );
     }
-    // The default over its seeds, and `ahead` over the same seeds: each figure is a run's worst, and the
-    // statistics are over the runs. `ahead` is held to the issue's 3 % for `Rs` on average, and to
-    // 3.5 % at worst: its held `ψf` walks with `Rs` only once the walk has been seen apart from an
-    // angle error for 50 ms, which the start's first 0.24 s are not, and a held parameter's variance
-    // settles: `Rs` at 800 rpm reads 2.59 / 3.21 / 3.21 % (mean / worst / p95), 2.42 / 3.06 / 2.97 %
-    // at the periods' ends (2.54 / 3.07 / 3.04 % without the settling; 2.31 / 2.73 / 2.68 % with the
-    // walk from the first sample, which on the 2.2 kW preset ran `Rs` to half the motor's). The worst
-    // of the twenty moves with rounding alone: 3.04 % with the same settling computed as two scalings
-    // one after the other rather than one by the product of the two factors.
-    let ahead_from = SEEDS as usize + 2;
-    for (name, runs) in [("Default", &tracked[..SEEDS as usize]), ("Ahead", &tracked[ahead_from..])] {
-        let of = |f: fn(&Tracking) -> f64| Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap();
-        let rs_bound = if name == "Ahead" { 3.5 } else { 3.0 };
-        if name == "Ahead" {
-            for (figure, rs) in [("at 800 rpm", of(|k| k.rs)), ("at the periods' ends", of(|k| k.rs_ends))] {
-                assert!(rs.mean <= 3.0, "Ahead, Rs {figure} on average: {rs:?}");
-            }
-        }
+    // Each figure is a run's worst, and the statistics are over the runs. The default and the textbook
+    // form are held to the issue's bounds. The textbook form holds `ψf` exactly and meets them because
+    // its noise's drift happens to follow the magnet; the default's walk of `ψf` with `Rs` meets them
+    // because its ratio is the scenario's, and a ratio 0.05 off in either direction costs about 1 % of
+    // `Rs` at 800 rpm (the walk's share of the voltages there is half of `Rs`'s own, see
+    // `sensorless_drive::adaptive`, *A magnet that warms with the winding*).
+    let of_group = |g: usize, f: Figure| {
+        let runs = &tracked[g * SEEDS as usize..(g + 1) * SEEDS as usize];
+        Statistics::of(&runs.iter().map(f).collect::<Vec<_>>()).unwrap()
+    };
+    for (g, estimator) in groups.iter().enumerate() {
+        let bounded = g < 2;
         let figures: [(&str, Figure, f64); 5] = [
-            ("Rs at 800 rpm (%)", |k| k.rs, rs_bound),
-            ("Rs at the periods' ends (%)", |k| k.rs_ends, rs_bound),
+            ("Rs at 800 rpm (%)", |k| k.rs, 3.0),
+            ("Rs at the periods' ends (%)", |k| k.rs_ends, 3.0),
             ("ψf at 3000 rpm (%)", |k| k.psi_f, 2.0),
             ("ψf over 1-60 s (%)", |k| k.psi_f_all, f64::INFINITY),
             ("angle over 1-60 s (°)", |k| k.angle.0, 1.0),
         ];
-        println!("{name} over {SEEDS} seeds: mean / worst / p95 of each run's worst");
+        println!("{estimator:?} over {SEEDS} seeds: mean / worst / p95 of each run's worst");
         for (figure, f, bound) in figures {
-            let st = of(f);
+            let st = of_group(g, f);
             println!("  {figure}: {:.2} / {:.2} / {:.2}", st.mean, st.worst, st.p95);
-            assert!(st.worst <= bound, "{name}, {figure}: {st:?}");
+            if bounded {
+                assert!(st.worst <= bound, "{estimator:?}, {figure}: {st:?}");
+            }
         }
-        let (means, sds) = (of(|k| k.angle.1), of(|k| k.angle.2));
+        let (means, sds) = (of_group(g, |k| k.angle.1), of_group(g, |k| k.angle.2));
         println!(
             "  angle mean: worst {:+.3}°; angle sd: mean {:.3}°, worst {:.3}°",
             means.worst, sds.mean, sds.worst
         );
-        assert_eq!(runs.iter().map(|k| k.faults).sum::<usize>(), 0, "{name}");
+        let runs = &tracked[g * SEEDS as usize..(g + 1) * SEEDS as usize];
+        assert_eq!(runs.iter().map(|k| k.faults).sum::<usize>(), 0, "{estimator:?}");
+        if !bounded {
+            let (rs, fitted) = (of_group(g, |k| k.rs), of_group(0, |k| k.rs));
+            assert!(
+                rs.mean > fitted.mean + 0.5,
+                "{estimator:?}: Rs {rs:?} against the scenario's ratio {fitted:?}"
+            );
+        }
     }
     // The counter-case: the 4-state EKF keeps the nameplate Rs and ψf while the motor drifts.
-    let fixed = &traces[SEEDS as usize + 1];
+    let fixed = &traces[singles + 1];
     let fs = &fixed.summary;
     let t0 = fs.run_start.unwrap();
     let first_fault = fs.faults.first().map(|f| f.t - t0);
