@@ -172,6 +172,9 @@ fn real_main(cli: Cli) -> Result<ExitCode, String> {
             staging.commit()?;
             println!("{text}");
             eprintln!("wrote {} into {}", run::FILES.join(", "), out.display());
+            if let Some(note) = run::uncovered_window(&v.scenario, &trace.summary) {
+                eprintln!("{note}");
+            }
             let outcome = run::Outcome::of(&trace.summary);
             if outcome == run::Outcome::Running {
                 return Ok(ExitCode::SUCCESS);

@@ -528,6 +528,13 @@ pub(crate) fn main(path: Option<&PathBuf>, mut args: Args) -> Result<ExitCode, S
         FILES.join(", "),
         args.out.display()
     );
+    let uncovered = rows.iter().filter(|r| r.outcome == Outcome::Running && r.figures[0].is_none()).count();
+    if uncovered > 0 {
+        eprintln!(
+            "note: {uncovered} of {runs} runs in control have no steady figures: they ended before their \
+             steady window began (see `sensorless run` for the scenario.duration that covers it)"
+        );
+    }
     if summary.not_running == 0 {
         return Ok(ExitCode::SUCCESS);
     }

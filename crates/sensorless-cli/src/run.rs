@@ -10,7 +10,7 @@ use crate::work::Work;
 use sensorless_drive::PhaseKind;
 use sensorless_sim::{
     CatchSummary, CommissioningSummary, DetectionMethod, DetectionSummary, FaultRecord, PulseRecord, Record,
-    Summary, Trace,
+    Scenario, Summary, Trace,
 };
 use serde::Serialize;
 
@@ -50,6 +50,21 @@ impl Outcome {
             (_, Some(_)) => Outcome::Restarting,
         }
     }
+}
+
+/// What to say when a run ends before its steady window begins: the window counts from the closed
+/// loop's start, and a start that takes longer than the preset's motor's (an alignment, a slow pulse
+/// test) pushes it past `scenario.duration`, which leaves the summary without steady figures.
+pub(crate) fn uncovered_window(scenario: &Scenario, s: &Summary) -> Option<String> {
+    let ((from, to), start) = (scenario.steady_window?, s.run_start?);
+    (start + from >= scenario.duration).then(|| {
+        format!(
+            "note: no steady figures: the steady window, {from} to {to} s after the closed loop's start \
+             (at {start:.3} s), begins after the run's end at {} s; scenario.duration = {:.3} covers it",
+            scenario.duration,
+            start + to
+        )
+    })
 }
 
 impl Serialize for Outcome {

@@ -123,6 +123,10 @@ fn the_surface_magnet_preset_starts_by_alignment_and_says_why() {
     assert_eq!(s["faults"].as_array().map(Vec::len), Some(0), "{}", s["faults"]);
     assert_eq!(d["method"], "alignment (no saliency)");
     assert_eq!(d["polarity"], "none (alignment)");
+    // The alignment starts the closed loop 0.171 s in, and the paper's 0.6 s end before its steady window
+    // (0.45 s after that start): the summary has no steady figures, and stderr says why and what covers it.
+    assert!(s["angle_error_mean_deg"].is_null(), "{}", s["angle_error_mean_deg"]);
+    assert!(e.contains("no steady figures") && e.contains("scenario.duration = 0.771 covers it"), "{e}");
     assert_eq!(d["pulses"], 0);
     assert!(number(&d["error_deg"]).abs() < 3.0, "{d}");
     let target = target_rpm(&s);
