@@ -270,6 +270,57 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         Ok(())
     }
 
+    /// Replaces, in the covariance, the deviation of state `i` by `a` times itself plus `b` times that
+    /// of state `j`: `P ← E P Eᵀ` with `E` the identity but for `E[i,i] = a` and `E[i,j] = b`. With
+    /// `a > 0` that congruence is invertible, so `P` stays symmetric and positive definite and, as in
+    /// [`scale_covariance`](Self::scale_covariance), only the arguments and the result's finiteness
+    /// are checked: `a = s`, `b = (1 − s)·k` shrinks by `s` the spread of state `i` about the line
+    /// `k·xⱼ` and keeps the line (`a = s`, `b = 0` is `scale_covariance` of the one state). The
+    /// estimate and the stored innovation stay.
+    ///
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// let p = SMatrix::<f64, 2, 2>::new(4.0, 1.0, 1.0, 9.0);
+    /// let mut f = ekf::Ekf::<f64, 2, 1>::new(SVector::zeros(), p, SMatrix::zeros(), SMatrix::identity())?;
+    /// f.shear_covariance(1, 0, 0.5, 0.25)?;
+    /// let e = SMatrix::<f64, 2, 2>::new(1.0, 0.0, 0.25, 0.5);
+    /// assert_eq!(*f.covariance(), e * p * e.transpose());
+    /// assert!(f.shear_covariance(1, 1, 0.5, 0.25).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::OutOfRange`] (`what` [`Quantity::Scaling`], `value` the index) for `i` or `j` not a
+    /// state, or `j` equal to `i`; [`Error::NotPositiveDefinite`] (`value` `a`) for `a` not positive;
+    /// [`Error::NonFinite`] for `a` (index 0) or `b` (index 1) not finite, or for a result that
+    /// overflows; on error nothing changes.
+    pub fn shear_covariance(&mut self, i: usize, j: usize, a: T, b: T) -> Result<(), Error> {
+        let out_of_range = |index: usize| Error::OutOfRange { what: Quantity::Scaling, value: index as f64 };
+        if i >= N {
+            return Err(out_of_range(i));
+        }
+        if j >= N || j == i {
+            return Err(out_of_range(j));
+        }
+        check_finite(&SVector::<T, 2>::new(a, b), Quantity::Scaling)?;
+        if a <= T::zero() {
+            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(a) });
+        }
+        let p = &self.p;
+        let mut out = *p;
+        // Row `i` then column `i`; the off-diagonal entries of both come from the same operands, so
+        // `P` stays exactly symmetric.
+        for k in (0..N).filter(|&k| k != i) {
+            let v = a * p[(i, k)] + b * p[(j, k)];
+            out[(i, k)] = v;
+            out[(k, i)] = v;
+        }
+        out[(i, i)] = a * (a * p[(i, i)] + b * p[(j, i)]) + b * (a * p[(i, j)] + b * p[(j, j)]);
+        check_finite(&out, Quantity::UpdatedCovariance)?;
+        self.p = out;
+        Ok(())
+    }
+
     /// Replaces `Q` (finite, symmetric, positive semidefinite).
     ///
     /// # Errors

@@ -97,6 +97,36 @@ fn failing_steps_report_the_cause_and_change_nothing() {
     assert_eq!(before, f);
 }
 
+/// A covariance shear names a bad index or factor (or an overflowing result) and changes nothing; a
+/// good one is the congruence `E P Eᵀ` and keeps the estimate and the last innovation.
+#[test]
+fn a_covariance_shear_checks_its_arguments_and_is_the_congruence() {
+    let mut f = ok_filter();
+    f.step(&Drift, &SVector::zeros(), 0.1, &Position, &Vector1::new(1.0)).expect("step");
+    let before = f;
+    let range = |value: f64| Error::OutOfRange { what: Quantity::Scaling, value };
+    assert_eq!(f.shear_covariance(2, 0, 0.5, 0.1).unwrap_err(), range(2.0));
+    assert_eq!(f.shear_covariance(0, 2, 0.5, 0.1).unwrap_err(), range(2.0));
+    assert_eq!(f.shear_covariance(1, 1, 0.5, 0.1).unwrap_err(), range(1.0));
+    for bad in [0.0, -2.0] {
+        let e = f.shear_covariance(1, 0, bad, 0.1).unwrap_err();
+        assert_eq!(e, Error::NotPositiveDefinite { what: Quantity::Scaling, value: bad });
+    }
+    for (a, b, index) in [(f64::NAN, 0.1, 0), (0.5, f64::INFINITY, 1)] {
+        let e = f.shear_covariance(1, 0, a, b).unwrap_err();
+        assert!(matches!(e, Error::NonFinite { what: Quantity::Scaling, index: i, .. } if i == index), "{e}");
+    }
+    let e = f.shear_covariance(1, 0, 1e200, 1e200).unwrap_err();
+    assert_eq!(e.quantity(), Quantity::UpdatedCovariance, "{e}");
+    assert_eq!(before, f);
+    f.shear_covariance(1, 0, 0.6, -0.3).expect("sheared");
+    assert_eq!((f.state(), f.innovation()), (before.state(), before.innovation()));
+    let e = SMatrix::<f64, 2, 2>::new(1.0, 0.0, -0.3, 0.6);
+    let expected = e * before.covariance() * e.transpose();
+    assert!((f.covariance() - expected).amax() <= 1e-15 * expected.amax(), "{}", f.covariance());
+    assert_eq!(f.covariance()[(0, 1)], f.covariance()[(1, 0)]);
+}
+
 /// A covariance scaling names a bad factor (or an overflowing result) and changes nothing; a good one
 /// keeps the estimate and the last innovation.
 #[test]

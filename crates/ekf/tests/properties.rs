@@ -39,13 +39,22 @@ impl MeasurementModel<f64, N, M> for Model {
 
 #[derive(Debug, Clone)]
 enum Op {
-    Predict { dt: f64 },
+    Predict {
+        dt: f64,
+    },
     Update,
     BadInput(usize),
     BadMeasurement(usize),
     BadTimeStep,
     Scale([f64; N]),
     BadScale(usize),
+    /// State `i`'s deviation replaced by `a` times itself plus `b` times state `j`'s.
+    Shear {
+        i: usize,
+        j: usize,
+        a: f64,
+        b: f64,
+    },
 }
 
 fn op() -> impl Strategy<Value = Op> {
@@ -57,6 +66,7 @@ fn op() -> impl Strategy<Value = Op> {
         1 => Just(Op::BadTimeStep),
         2 => prop::array::uniform4(0.3f64..1.5).prop_map(Op::Scale),
         1 => (0..N).prop_map(Op::BadScale),
+        2 => (0..N, 1..N, 0.3f64..1.5, -2.0f64..2.0).prop_map(|(i, d, a, b)| Op::Shear { i, j: (i + d) % N, a, b }),
     ]
 }
 
@@ -98,9 +108,10 @@ proptest! {
                     d[i] = [0.0, -0.5, f64::NAN, f64::INFINITY][i];
                     f.scale_covariance(&SVector::from(d))
                 }
+                Op::Shear { i, j, a, b } => f.shear_covariance(i, j, a, b),
             };
             match (&op, result) {
-                (Op::Predict { .. } | Op::Update | Op::Scale(_), Ok(())) => {}
+                (Op::Predict { .. } | Op::Update | Op::Scale(_) | Op::Shear { .. }, Ok(())) => {}
                 (Op::BadInput(_) | Op::BadMeasurement(_) | Op::BadTimeStep | Op::BadScale(_), Err(_)) => {}
                 (op, r) => prop_assert!(false, "{op:?} gave {r:?}"),
             }
@@ -117,6 +128,15 @@ proptest! {
                         prop_assert!((correlation(p, i, j) - correlation(p0, i, j)).abs() < 1e-13);
                     }
                 }
+                prop_assert_eq!(before.state(), f.state());
+            }
+            if let Op::Shear { i, j, a, b } = op {
+                // The congruence `E P Eᵀ`, against the naive product; the estimate untouched.
+                let mut e = SMatrix::<f64, N, N>::identity();
+                e[(i, i)] = a;
+                e[(i, j)] = b;
+                let expected = e * before.covariance() * e.transpose();
+                prop_assert!((f.covariance() - expected).amax() <= 1e-13 * expected.amax());
                 prop_assert_eq!(before.state(), f.state());
             }
             prop_assert!(is_spd(f.covariance()), "P not symmetric positive definite after {op:?}: {}", f.covariance());
