@@ -216,13 +216,13 @@ pub(crate) const KEYS: &[Key] = &[
         "ekf.held_settling",
         0.0,
         60.0,
-        "while one learnt parameter adapts and the other is held, the held one's variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value (nothing settles while both are held); 0 keeps it; default 2, and 0 with parameters_ahead = false",
+        "while one learnt parameter adapts and the other is held, the held one's variance falls by e in this time (s) and its correlations by √e, down to 0.02 % of its nameplate value (a held ψf that walks with Rs: its spread about the walk's line; nothing settles while both are held); 0 keeps it; default 2, and 0 with parameters_ahead = false",
     ),
     real(
         "ekf.thermal_ratio",
         -1.0,
         0.0,
-        "the relative change of ψf that heating brings with a relative change of Rs: below the split, where Rs adapts and ψf is held, ψf walks with Rs in this ratio; an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K is −0.25 with the magnet as warm as the winding, and every 0.05 off costs about 1 % of Rs at 800 rpm on the thermal ramp (docs/results.md, \"Thermal drift\"); 0 holds ψf; default −0.2 (a magnet warming by 80 % of the winding's rise), and 0 with parameters_ahead = false",
+        "the relative change of ψf that heating brings with a relative change of Rs: below the split, where Rs adapts and ψf is held, ψf walks with Rs in this ratio; an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K is −0.25 with the magnet as warm as the winding; on the thermal ramp (docs/results.md, \"Thermal drift\") −0.3 costs 1.9 % of Rs at 800 rpm on average and −0.2 0.3 %; 0 holds ψf; default −0.25, and 0 with parameters_ahead = false",
     ),
     typed(
         "ekf.d_axis_flux",

@@ -44,7 +44,7 @@
 //! preset at 750 rpm (1.07°, still moving), and the Jacobian taken ahead alone +1.68° on the latter.
 //! A held parameter moves through its correlations, by as much as its variance lets it:
 //! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one
-//! adapts, and the fitted settings, with 2 s of it, read −0.14° and +0.21° after the same 5 min
+//! adapts (a held `ψf` walking with `Rs` about the walk's line), and the fitted settings, with 2 s of it, read −0.14° and +0.21° after the same 5 min
 //! (|mean| + 2σ 0.43° and 0.39°).
 //! It is slow against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong
 //! told values: with the held parameters taken as known from the first sample instead, told `Rs` ×0.7
@@ -61,24 +61,42 @@
 //! the voltages, `1 + ratio·ωψf/(Rs iq)` of what `Rs`'s own walk does (0.49 at 800 rpm under rated
 //! load with the fitted −0.2), so the filter moves `Rs` by about twice the visible part of the drift,
 //! and a ratio that is not the motor's leaves `Rs` off by that factor times the magnet's share it got
-//! wrong. On the thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in 60 s: −0.2), `Rs` at 800 rpm
-//! reads 1.55 % off at worst over 20 seeds with the ratio −0.2 (1.39 % on average), 3.13 % with −0.25 (a
-//! magnet as warm as the winding), 2.55 % with −0.15 and 5.4 % with `ψf` held. At the estimate, the noise's drift
-//! happens to follow the magnet: 2.65 % with `ψf` held.
+//! wrong. The fitted −0.25 is the materials' ratio with the magnet as warm as the winding. On the
+//! thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in 60 s, a magnet warming by 80 % of the
+//! winding's rise: −0.2), `Rs` at 800 rpm reads 1.71 % off at worst over 20 seeds with it (1.41 % on
+//! average), 1.86 % with the ramp's own −0.2 and 3.78 % with −0.3: measured, not derived, and a
+//! magnet that warms much less than its winding wants its own ratio. At the estimate, the noise's
+//! drift happens to follow the magnet: 2.65 % with `ψf` held.
 //!
 //! That walk changes the steady voltages by `ΔRs (id, iq + ω·ratio·ψf/Rs)`, and an angle error `δ` by
 //! `δ ω (ψf − (Lq − Ld) id, (Lq − Ld) iq)`. Where the two are near parallel, the filter trades one for
 //! the other, and the walk takes up the model's small errors as a large change of both parameters and
 //! of the angle: on the 2.2 kW preset at 750 rpm under rated load (MTPA, `id` −3.5 A) the sine of the
-//! angle between them is 0.32 with the ratio −0.2 (0.13 with −0.25, where `Rs` ran to half the motor's
-//! in 40 s, the angle 2° off, without any noise). So a held `ψf` walks with `Rs` only once that sine
+//! angle between them is 0.13 with the ratio −0.25 (where, ungated, `Rs` ran to half the motor's in
+//! 40 s, the angle 2° off, without any noise; 0.32 with −0.2). So a held `ψf` walks with `Rs` only once that sine
 //! has stayed above 0.5 for 50 ms (and until it has stayed below 0.4 as long; the verdict is taken only
 //! where `Rs` adapts and `ψf` is held, and forgotten at a seed or a fault). The sine is taken at the
-//! estimated `Rs` and `ψf`, the motor's, not at the told ones: told `Rs` ×1.3 and `ψf` ×0.95, the
-//! 2.2 kW preset's is 0.76 at the told values, the walk opened, and with 50 mA of noise `Rs` read 15 %
-//! low after 40 s (0.95°, against 0.55° at the estimates; 20 seeds). On the built-in motor (`id` about
+//! estimated `Rs` and `ψf`, the motor's, not at the told ones: told `Rs` ×1.3 and `ψf` ×0.95, with the
+//! ratio −0.2 the 2.2 kW preset's is 0.77 at the told values, the walk opened, and with 50 mA of noise
+//! `Rs` read 15 % low after 40 s (0.95°, against 0.55° at the estimates; 20 seeds). On the built-in motor (`id` about
 //! 0) it is 0.97 at every speed, and only the starts' first 0.24 s go without; on the 2.2 kW preset the
 //! walk is never taken.
+//!
+//! **A walk gathered while held.** The walk of `Rs` is sized for heating: the winding keeps warming
+//! while `Rs` is held above the split, and when the drive comes back below it `Rs` must catch up
+//! within a fraction of a second. While `Rs` adapts at one temperature that walk is noise in the
+//! angle: at 100 rpm under rated load, told the right values, the steady error's σ was 0.197°, against
+//! 0.128° for the 4-state EKF. So while it adapts `Rs` walks a quarter of it (in σ,
+//! [`AdaptiveSettings::q_rs`]); while it is held the full walk ([`AdaptiveSettings::q_rs_held`]) is
+//! gathered, its variance added up without entering the covariance, where it would move `Rs` through
+//! its correlations, and the sample `Rs` adapts again its variance takes what was gathered (up to
+//! `p0_rs`). At 100 rpm σ is then 0.151°; on the thermal ramp `Rs` at 800 rpm reads 1.71 % at worst
+//! over 20 seeds, and 2.92 % (the angle 1.32°) with the quarter walk and nothing gathered. A held
+//! `ψf` that walks with `Rs` settles too (see *What the noise does*), about the walk's line: with its
+//! start's variance kept there, at 1000 rpm under rated load the learnt `Rs` had reached +6.6 % after
+//! 40 s (0.466°; now −0.08 %, 0.20°). What stays of the 4-state EKF's advantage at 100 rpm is a bias
+//! (+0.076° on average, against +0.026°) that both filters share and only the 4-state one's model
+//! error hides: without the sensor's noise it reads −0.072° and the adaptive one −0.003°.
 //!
 //! **Why the equation of motion.** On a speed random walk (the 4-state model's) the estimate trails
 //! every acceleration, and the parameters, whose uncertainty is largest when the drive starts, take the
@@ -115,9 +133,14 @@ const RS: usize = 5;
 const PSI_F: usize = 6;
 
 /// The fitted [`AdaptiveSettings::thermal_ratio`].
-const THERMAL_RATIO: f64 = -0.2;
+const THERMAL_RATIO: f64 = -0.25;
 /// The fitted [`AdaptiveSettings::held_settling`] (s).
 const HELD_SETTLING: f64 = 2.0;
+/// The standard deviation of the fitted walk of `Rs` per sample while it is held, as a fraction of
+/// its nameplate value ([`AdaptiveSettings::q_rs_held`]): the pace of the thermal scenario's heating.
+const RS_WALK: f64 = 0.0025 / 1.4;
+/// How many times the walk of a held `Rs` is larger than the one it takes while it adapts (in σ).
+const RS_WALK_HELD_RATIO: f64 = 4.0;
 
 /// How the parameters adapt (variances per sample, speeds electrical).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,6 +149,9 @@ pub struct AdaptiveSettings<T> {
     pub q_rs: T,
     /// Random walk of `ψf` per sample while it adapts (Wb²).
     pub q_psi_f: T,
+    /// Random walk of `Rs` per sample while it is held (Ω²): gathered, not walked, and added to its
+    /// variance when it adapts again, up to `p0_rs` (see *A walk gathered while held*).
+    pub q_rs_held: T,
     /// Initial variance of `Rs` (Ω²): how far the nameplate may be off.
     pub p0_rs: T,
     /// Initial variance of `ψf` (Wb²).
@@ -162,25 +188,26 @@ pub struct AdaptiveSettings<T> {
 impl<T: Scalar> AdaptiveSettings<T> {
     /// Settings for a motor of nameplate `motor`, maximum speed `max_speed_rpm`, current limit
     /// `max_current` (A) and rated torque `rated_torque` (N m), sampled at 500 µs: `Rs` known to ±35 %,
-    /// `ψf` to ±16 % (one standard deviation); random walks of 0.18 % of `Rs` and 0.065 % of `ψf` per
-    /// sample, which let `Rs` settle in some 0.2 s and `ψf` in about 0.25 s (fast enough for a magnet that loses 10 % in a minute,
-    /// `Scenario::thermal` of the harness; with a quarter of that walk `ψf` lags such a drift and the
-    /// lag reads as 4.8 % of `Rs` at low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm
-    /// on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
+    /// `ψf` to ±16 % (one standard deviation); random walks of 0.045 % of `Rs` and 0.065 % of `ψf` per
+    /// sample while each adapts, and of 0.18 % of `Rs` per sample gathered while it is held (see *A walk
+    /// gathered while held*), which let `Rs` catch up in some 0.2 s after a held spell and `ψf` settle
+    /// in about 0.25 s (fast enough for a magnet that loses 10 % in a minute, `Scenario::thermal` of the
+    /// harness; with a quarter of that walk `ψf` lags such a drift and the lag reads as 4.8 % of `Rs` at
+    /// low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
     /// within ×0.5…×2; the parameters' Jacobian two samples ahead, a held `ψf` walking with `Rs` in the
     /// ratio −0.2 and a held parameter's variance settling over 2 s, which hold the learnt parameters
     /// for minutes where the textbook form drifts ([`AdaptiveSettings::at_estimate`], see *What the
-    /// noise does*); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` is half (in
-    /// σ) what it was on the 4-state mechanics: its noise is the angle's at low speed, and with twice the
-    /// walk the steady error at 250 rpm was 0.59° on average against 0.46° for the 4-state EKF told the
-    /// right values.
+    /// noise does*); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` while it adapts
+    /// is a quarter (in σ) of the one it gathers: its noise is the angle's at low speed (at 100 rpm
+    /// under rated load the steady error's σ is 0.152° with it, 0.197° with the gathered one walked).
     pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T, rated_torque: T) -> Self {
         let (rs, psi) = (motor.rs(), motor.psi_f());
         let sq = |v: T| v * v;
         let omega_max = max_speed_rpm * T::of(core::f64::consts::PI / 30.0) * motor.np();
         Self {
-            q_rs: sq(T::of(0.0025 / 1.4) * rs),
+            q_rs: sq(T::of(RS_WALK / RS_WALK_HELD_RATIO) * rs),
             q_psi_f: sq(T::of(4e-5 / 0.061_466_666_666_666_67) * psi),
+            q_rs_held: sq(T::of(RS_WALK) * rs),
             p0_rs: sq(T::of(0.5 / 1.4) * rs),
             p0_psi_f: sq(T::of(0.01 / 0.061_466_666_666_666_67) * psi),
             split_speed: T::of(0.3) * omega_max,
@@ -194,20 +221,25 @@ impl<T: Scalar> AdaptiveSettings<T> {
     }
 
     /// These settings with the filter's textbook form, the default before 0.2: the Jacobian's columns
-    /// of `Rs` and `ψf` taken at the estimate, a held `ψf` not moved with `Rs` (`thermal_ratio` 0) and
-    /// a held parameter's variance kept (`held_settling` 0). Its learnt parameters drift with the
+    /// of `Rs` and `ψf` taken at the estimate, a held `ψf` not moved with `Rs` (`thermal_ratio` 0), a
+    /// held parameter's variance kept (`held_settling` 0), and one walk of `Rs`, `q_rs_held`'s, taken
+    /// while it adapts and gathered nowhere (`q_rs_held` 0). Its learnt parameters drift with the
     /// sensor's noise, for minutes on end (see *What the noise does*); it is kept to compare against.
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
-    /// let s = AdaptiveSettings::<f64>::chbeb2009().at_estimate();
+    /// let fitted = AdaptiveSettings::<f64>::chbeb2009();
+    /// let s = fitted.at_estimate();
     /// assert_eq!((s.linearisation, s.thermal_ratio, s.held_settling), (ParameterLinearisation::AtEstimate, 0.0, 0.0));
+    /// assert_eq!((s.q_rs, s.q_rs_held), (fitted.q_rs_held, 0.0));
     /// ```
     #[must_use]
     pub fn at_estimate(mut self) -> Self {
         self.linearisation = ParameterLinearisation::AtEstimate;
         self.thermal_ratio = T::zero();
         self.held_settling = T::zero();
+        self.q_rs = self.q_rs_held;
+        self.q_rs_held = T::zero();
         self
     }
 
@@ -227,6 +259,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         let r = to / from;
         self.q_rs *= r;
         self.q_psi_f *= r;
+        self.q_rs_held *= r;
         self.load = self.load.resampled(from, to);
         self
     }
@@ -248,6 +281,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         let sq = |v: T| v * v;
         let (r, f) = (sq(to.rs() / from.rs()), sq(to.psi_f() / from.psi_f()));
         self.q_rs *= r;
+        self.q_rs_held *= r;
         self.p0_rs *= r;
         self.q_psi_f *= f;
         self.p0_psi_f *= f;
@@ -269,6 +303,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         use pmsm_model::error::{non_negative, positive};
         non_negative("q_rs", self.q_rs)?;
         non_negative("q_psi_f", self.q_psi_f)?;
+        non_negative("q_rs_held", self.q_rs_held)?;
         positive("p0_rs", self.p0_rs)?;
         positive("p0_psi_f", self.p0_psi_f)?;
         positive("split_speed", self.split_speed)?;
@@ -454,6 +489,11 @@ impl<T: Scalar> MeasurementModel<T, N, 2> for AdaptiveModel<T> {
     }
 }
 
+/// The coupled walk's `ψf` per `Rs` (Wb/Ω), `thermal_ratio·ψf/Rs` at the nameplate values `nominal`.
+fn coupled_walk<T: Scalar>(s: &AdaptiveSettings<T>, nominal: (T, T)) -> T {
+    s.thermal_ratio * nominal.1 / nominal.0
+}
+
 /// The demagnetising d current (A) beyond which `ψf` is held: where `−Ld·id` reaches three quarters of
 /// the nameplate's `ψf` (see the module documentation).
 fn weakening_current<T: Scalar>(motor: &MotorParams<T>) -> T {
@@ -474,6 +514,14 @@ const COUPLING_DEBOUNCE: f64 = 0.05;
 /// The floor of a held parameter's standard deviation under [`AdaptiveSettings::held_settling`], as a
 /// fraction of its nameplate value.
 const HELD_FLOOR: f64 = 2e-4;
+
+/// The floor of a held `ψf`'s spread about the coupled walk's line under
+/// [`AdaptiveSettings::held_settling`] (σ, as a fraction of its nameplate value): a hundredth of
+/// [`HELD_FLOOR`], so that it then moves with `Rs` in the walk's ratio and hardly otherwise. With the
+/// spread held at `HELD_FLOOR` itself, the built-in motor at 1000 rpm under rated load read `Rs`
+/// +2.55 % and 0.305° after 40 s (20 seeds), against +0.52 % and 0.226°: there the walk is near the
+/// line the steady voltages cannot see, and what `ψf` keeps of its own lets it wander along it.
+const COUPLED_FLOOR: f64 = 2e-6;
 
 /// The debounced verdict of [`coupling_sine`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -563,6 +611,8 @@ pub struct AdaptiveEstimator<T: Scalar> {
     /// The prediction of the estimate now made at the last sample (before its measurement), from which
     /// the next sample's linearisation point is predicted.
     ahead: Option<SVector<T, N>>,
+    /// The variance (Ω²) `Rs` has gathered while held, added to its own when it adapts again.
+    gathered: T,
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -607,6 +657,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             saliency: motor.lq() - motor.ld(),
             coupling: Coupling::none(),
             ahead: None,
+            gathered: T::zero(),
         })
     }
 
@@ -656,7 +707,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             on(g.psi_f, s.q_psi_f),
         ]));
         if g.coupled {
-            let along = s.thermal_ratio * nominal.1 / nominal.0;
+            let along = coupled_walk(s, nominal);
             q[(PSI_F, PSI_F)] = along * along * s.q_rs;
             q[(RS, PSI_F)] = along * s.q_rs;
             q[(PSI_F, RS)] = along * s.q_rs;
@@ -712,18 +763,22 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         Gate { rs, psi_f, coupled: rs && !psi_f && self.coupling.separable }
     }
 
-    /// Takes the next Jacobian at the estimate again, and holds `ψf` apart from `Rs` until the coupling
-    /// is shown separable again: after a seed, a new motor or a fault the predictions made before no
-    /// longer describe the state, nor the currents the operating point.
+    /// Takes the next Jacobian at the estimate again, holds `ψf` apart from `Rs` until the coupling is
+    /// shown separable again, and forgets the walk a held `Rs` gathered: after a seed, a new motor or a
+    /// fault the predictions made before no longer describe the state, nor the currents the operating
+    /// point, and the variance kept or set there is the one to start from.
     fn forget_linearisation(&mut self) {
         self.ahead = None;
         self.model.linearisation = None;
         self.coupling = Coupling::none();
+        self.gathered = T::zero();
     }
 
     /// Shrinks the variance of each parameter the gate `g` holds, and its correlations, over
     /// [`AdaptiveSettings::held_settling`] (`dt` s since the last sample), while the other adapts: a
-    /// congruence by a positive diagonal matrix, which keeps the covariance positive definite.
+    /// congruence by a positive diagonal matrix, which keeps the covariance positive definite. A held
+    /// `ψf` that walks with `Rs` settles about the line of that walk instead (a congruence by a
+    /// shear): its spread about `ψf = along·Rs` shrinks, the coupling the walk built stays.
     fn settle_held(&mut self, g: Gate, dt: T) -> Result<(), ekf::Error> {
         let time = self.settings.held_settling;
         // Nothing is learnt while both are held (a start that idles unloaded below the split): the
@@ -731,20 +786,58 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         if time <= T::zero() || !(g.rs || g.psi_f) {
             return Ok(());
         }
-        let parameters = [(RS, !g.rs, self.nominal.0), (PSI_F, !(g.psi_f || g.coupled), self.nominal.1)];
         let scale = Float::exp(-dt / (T::of(2.0) * time));
         let p = self.filter.covariance();
+        let floor = |nominal: T| {
+            let f = T::of(HELD_FLOOR) * nominal;
+            f * f
+        };
+        if g.coupled {
+            // Without settling, the start's variance of `ψf` would let it wander along the line the
+            // steady voltages cannot see for as long as anything pushes it; shrunk towards zero
+            // instead, it would no longer follow `Rs` in the walk's ratio.
+            let along = coupled_walk(&self.settings, self.nominal);
+            let spread =
+                p[(PSI_F, PSI_F)] - T::of(2.0) * along * p[(PSI_F, RS)] + along * along * p[(RS, RS)];
+            let least = T::of(COUPLED_FLOOR) * self.nominal.1;
+            if spread > least * least {
+                self.filter.shear_covariance(PSI_F, RS, scale, (T::one() - scale) * along)?;
+            }
+            return Ok(());
+        }
+        let parameters = [(RS, !g.rs, self.nominal.0), (PSI_F, !g.psi_f, self.nominal.1)];
         let mut factors = SVector::<T, N>::repeat(T::one());
         let mut shrunk = false;
         for (i, held, nominal) in parameters {
-            let floor = T::of(HELD_FLOOR) * nominal;
-            if held && p[(i, i)] > floor * floor {
+            if held && p[(i, i)] > floor(nominal) {
                 factors[i] = scale;
                 shrunk = true;
             }
         }
         if shrunk {
             self.filter.scale_covariance(&factors)?;
+        }
+        Ok(())
+    }
+
+    /// Gathers the walk of `Rs` while the gate `g` holds it, and adds what it gathered to its variance,
+    /// up to `p0_rs`, at the sample it adapts again (see *A walk gathered while held*).
+    fn gather_held(&mut self, g: Gate) -> Result<(), ekf::Error> {
+        if !g.rs {
+            self.gathered += self.settings.q_rs_held;
+            return Ok(());
+        }
+        if self.gate.rs || self.gathered <= T::zero() {
+            return Ok(());
+        }
+        let mut p = *self.filter.covariance();
+        let room = Float::max(self.settings.p0_rs - p[(RS, RS)], T::zero());
+        let added = Float::min(self.gathered, room);
+        self.gathered = T::zero();
+        if added > T::zero() {
+            // A positive variance added on the diagonal: still positive definite.
+            p[(RS, RS)] += added;
+            self.filter.reset(*self.filter.state(), p)?;
         }
         Ok(())
     }
@@ -792,6 +885,7 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
     fn update(&mut self, input: &EstimatorInput<T>) -> Result<Estimate<T>, Self::Error> {
         let x = *self.filter.state();
         let gate = self.gate_at(&x, input.dt);
+        self.gather_held(gate)?;
         if gate != self.gate {
             self.filter.set_process_noise(Self::process_noise(
                 &self.tuning,
@@ -976,7 +1070,12 @@ mod tests {
         let bad = AdaptiveSettings { bounds: (1.2, 2.0), ..s };
         assert_eq!(bad.validate().unwrap_err().field, "bounds.low");
         let fitted = (s.linearisation, s.thermal_ratio, s.held_settling);
-        assert_eq!(fitted, (ParameterLinearisation::TwoSamplesAhead, -0.2, 2.0));
+        assert_eq!(fitted, (ParameterLinearisation::TwoSamplesAhead, -0.25, 2.0));
+        // The walk of a held `Rs` is four times the one it takes while it adapts (in σ); the textbook
+        // form walks the larger one and gathers none.
+        assert!((s.q_rs_held / s.q_rs - 16.0).abs() < 1e-12 && s.q_rs_held > 0.0);
+        let bad = AdaptiveSettings { q_rs_held: -1.0, ..s };
+        assert_eq!(bad.validate().unwrap_err().field, "q_rs_held");
         assert_eq!(ParameterLinearisation::default(), ParameterLinearisation::TwoSamplesAhead);
         for ratio in [0.1, -1.5, f64::NAN] {
             let bad = AdaptiveSettings { thermal_ratio: ratio, ..s };
@@ -1089,14 +1188,73 @@ mod tests {
         for i in [RS, 0] {
             assert!((correlation(after, i) - correlation(&p, i)).abs() < 1e-12, "{i}");
         }
-        // Coupled, `ψf` walks with `Rs` and is not held: nothing settles.
+        // Coupled, `ψf` walks with `Rs` but has no walk of its own: its spread about the walk's line
+        // `ψf = along·Rs` settles, and everything that does not involve `ψf` stays.
         let before = *e.filter().covariance();
         e.settle_held(Gate { coupled: true, ..rs_adapts }, dt).unwrap();
-        assert_eq!(*e.filter().covariance(), before);
+        let after = e.filter().covariance();
+        let along = s.thermal_ratio * m.psi_f() / m.rs();
+        let spread = |p: &SMatrix<f64, N, N>| {
+            p[(PSI_F, PSI_F)] - 2.0 * along * p[(PSI_F, RS)] + along * along * p[(RS, RS)]
+        };
+        let ratio = spread(after) / spread(&before);
+        assert!((ratio / (-dt / s.held_settling).exp() - 1.0).abs() < 1e-9, "{ratio}");
+        for i in (0..N).filter(|&i| i != PSI_F) {
+            for j in (0..N).filter(|&j| j != PSI_F) {
+                assert_eq!(after[(i, j)], before[(i, j)]);
+            }
+            // The covariance of `ψf − along·Rs` with every other state shrinks by the same σ factor.
+            let with = |p: &SMatrix<f64, N, N>| p[(PSI_F, i)] - along * p[(RS, i)];
+            if i != RS && with(&before).abs() > 0.0 {
+                assert!((with(after) / with(&before) / ratio.sqrt() - 1.0).abs() < 1e-9, "{i}");
+            }
+        }
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let b = AdaptiveSettings { held_settling: bad, ..s };
             assert_eq!(b.validate().unwrap_err().field, "held_settling", "{bad}");
         }
+    }
+
+    /// While held, `Rs` gathers its held walk without moving or correlating with anything; the sample
+    /// it adapts again, its variance takes what was gathered, up to `p0_rs`, and only it.
+    #[test]
+    fn a_held_resistance_gathers_its_walk_and_takes_it_when_it_adapts_again() {
+        let (m, t) = (MotorParams::<f64>::chbeb2009(), EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0));
+        let s = AdaptiveSettings::<f64>::chbeb2009();
+        let mut e = AdaptiveEstimator::new(&m, t, s).unwrap();
+        let held = Gate { rs: false, psi_f: true, coupled: false };
+        let adapts = Gate { rs: true, psi_f: false, coupled: false };
+        // A settled `Rs` (1 % σ) that was held for 1000 samples.
+        let mut p = *e.filter().covariance();
+        p[(RS, RS)] = (0.01 * m.rs()).powi(2);
+        e.filter.reset(*e.filter().state(), p).unwrap();
+        e.gate = held;
+        for _ in 0..1000 {
+            e.gather_held(held).unwrap();
+        }
+        assert_eq!(*e.filter().covariance(), p, "nothing moves while held");
+        e.gather_held(adapts).unwrap();
+        let after = *e.filter().covariance();
+        assert!((after[(RS, RS)] - p[(RS, RS)] - 1000.0 * s.q_rs_held).abs() < 1e-12 * after[(RS, RS)]);
+        let mut rest = after;
+        rest[(RS, RS)] = p[(RS, RS)];
+        assert_eq!(rest, p, "only the variance of Rs changes");
+        // Once taken, nothing more: the gate already adapted.
+        e.gate = adapts;
+        e.gather_held(adapts).unwrap();
+        assert_eq!(*e.filter().covariance(), after);
+        // A long spell is capped at the initial variance.
+        e.gate = held;
+        for _ in 0..1_000_000 {
+            e.gather_held(held).unwrap();
+        }
+        e.gather_held(adapts).unwrap();
+        assert!((e.filter().covariance()[(RS, RS)] / s.p0_rs - 1.0).abs() < 1e-12);
+        // A seed forgets what was gathered.
+        e.gate = held;
+        e.gather_held(held).unwrap();
+        e.forget_linearisation();
+        assert_eq!(e.gathered, 0.0);
     }
 
     /// Where `Rs` adapts and `ψf` is held, the walk of the two is one walk along `[1, ratio·ψf/Rs]`: a
@@ -1119,7 +1277,10 @@ mod tests {
         };
         let told = MotorParams::new(spec).unwrap();
         let t = EkfTuning::<f64>::chbeb2009(0.02, 40.0 / 4096.0);
-        let s = AdaptiveSettings::fitted(&told, 3000.0, 16.0, 14.0);
+        // The ratio as it was measured (−0.2; with the default −0.25 the sine at the told values is
+        // 0.497, just below the gate's 0.5).
+        let s =
+            AdaptiveSettings { thermal_ratio: -0.2, ..AdaptiveSettings::fitted(&told, 3000.0, 16.0, 14.0) };
         let coupled_after_100_ms = |at: (f64, f64)| {
             let mut e = AdaptiveEstimator::new(&told, t, s).unwrap();
             // θ = 0, so that (iα, iβ) = (id, iq).
@@ -1141,8 +1302,8 @@ mod tests {
             AdaptiveEstimator::process_noise(&t, &s, nominal, Gate { rs: true, psi_f: false, coupled: true });
         let relative =
             |i: usize, j: usize| q[(i, j)] / ([m.rs(), m.psi_f()][i - RS] * [m.rs(), m.psi_f()][j - RS]);
-        assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.04).abs() < 1e-12);
-        assert!((relative(RS, PSI_F) / relative(RS, RS) + 0.2).abs() < 1e-12);
+        assert!((relative(PSI_F, PSI_F) / relative(RS, RS) - 0.0625).abs() < 1e-12);
+        assert!((relative(RS, PSI_F) / relative(RS, RS) + 0.25).abs() < 1e-12);
         let det = q[(RS, RS)] * q[(PSI_F, PSI_F)] - q[(RS, PSI_F)] * q[(PSI_F, RS)];
         assert!(det.abs() <= 1e-12 * q[(RS, RS)] * q[(PSI_F, PSI_F)]);
         let none = AdaptiveSettings { thermal_ratio: 0.0, ..s };
