@@ -270,6 +270,45 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         Ok(())
     }
 
+    /// Adds `v` to the variance of state `i`: `P ← P + v eᵢ eᵢᵀ`. A positive semidefinite term added
+    /// keeps `P` symmetric and positive definite, so only the arguments and the result's finiteness
+    /// are checked (no factorisation): the uncertainty a state gathered while nothing measured it,
+    /// given back at once. The estimate and the stored innovation stay.
+    ///
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// let p = SMatrix::<f64, 2, 2>::new(4.0, 1.0, 1.0, 9.0);
+    /// let mut f = ekf::Ekf::<f64, 2, 1>::new(SVector::zeros(), p, SMatrix::zeros(), SMatrix::identity())?;
+    /// f.add_variance(1, 0.5)?;
+    /// assert_eq!(*f.covariance(), SMatrix::<f64, 2, 2>::new(4.0, 1.0, 1.0, 9.5));
+    /// assert!(f.add_variance(1, -0.5).is_err() && f.add_variance(2, 0.5).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::OutOfRange`] (`what` [`Quantity::Scaling`], `value` the index) for `i` not a state;
+    /// [`Error::NotPositiveDefinite`] (`value` `v`) for a negative `v`; [`Error::NonFinite`] for `v`
+    /// not finite or a variance that overflows; on error nothing changes.
+    pub fn add_variance(&mut self, i: usize, v: T) -> Result<(), Error> {
+        if i >= N {
+            return Err(Error::OutOfRange { what: Quantity::Scaling, value: i as f64 });
+        }
+        check_finite(&SVector::<T, 1>::new(v), Quantity::Scaling)?;
+        if v < T::zero() {
+            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(v) });
+        }
+        let sum = self.p[(i, i)] + v;
+        if !sum.is_finite() {
+            return Err(Error::NonFinite {
+                what: Quantity::UpdatedCovariance,
+                index: i * N + i,
+                value: report(sum),
+            });
+        }
+        self.p[(i, i)] = sum;
+        Ok(())
+    }
+
     /// Replaces, in the covariance, the deviation of state `i` by `a` times itself plus `b` times that
     /// of state `j`: `P ← E P Eᵀ` with `E` the identity but for `E[i,i] = a` and `E[i,j] = b`. With
     /// `a > 0` that congruence is invertible, so `P` stays symmetric and positive definite and, as in
@@ -306,18 +345,20 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         if a <= T::zero() {
             return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(a) });
         }
+        // Only row and column `i` change: the new row first, checked, then written to both, so `P`
+        // stays exactly symmetric.
         let p = &self.p;
-        let mut out = *p;
-        // Row `i` then column `i`; the off-diagonal entries of both come from the same operands, so
-        // `P` stays exactly symmetric.
-        for k in (0..N).filter(|&k| k != i) {
-            let v = a * p[(i, k)] + b * p[(j, k)];
-            out[(i, k)] = v;
-            out[(k, i)] = v;
+        let mut row = SVector::<T, N>::from_fn(|k, _| a * p[(i, k)] + b * p[(j, k)]);
+        row[i] = a * (a * p[(i, i)] + b * p[(j, i)]) + b * (a * p[(i, j)] + b * p[(j, j)]);
+        if let Some((k, v)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            // The entry's column-major position in `P`, as for any other covariance.
+            let index = k * N + i;
+            return Err(Error::NonFinite { what: Quantity::UpdatedCovariance, index, value: report(*v) });
         }
-        out[(i, i)] = a * (a * p[(i, i)] + b * p[(j, i)]) + b * (a * p[(i, j)] + b * p[(j, j)]);
-        check_finite(&out, Quantity::UpdatedCovariance)?;
-        self.p = out;
+        for (k, v) in row.iter().enumerate() {
+            self.p[(i, k)] = *v;
+            self.p[(k, i)] = *v;
+        }
         Ok(())
     }
 

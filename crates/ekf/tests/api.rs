@@ -97,6 +97,39 @@ fn failing_steps_report_the_cause_and_change_nothing() {
     assert_eq!(before, f);
 }
 
+/// An added variance names a bad index or value (or an overflowing result) and changes nothing; a
+/// good one changes that variance alone and keeps the estimate and the last innovation.
+#[test]
+fn an_added_variance_checks_its_arguments_and_changes_that_variance_alone() {
+    let mut f = ok_filter();
+    f.step(&Drift, &SVector::zeros(), 0.1, &Position, &Vector1::new(1.0)).expect("step");
+    let before = f;
+    assert_eq!(
+        f.add_variance(2, 0.1).unwrap_err(),
+        Error::OutOfRange { what: Quantity::Scaling, value: 2.0 }
+    );
+    assert_eq!(
+        f.add_variance(0, -0.1).unwrap_err(),
+        Error::NotPositiveDefinite { what: Quantity::Scaling, value: -0.1 }
+    );
+    for bad in [f64::NAN, f64::INFINITY] {
+        let e = f.add_variance(0, bad).unwrap_err();
+        assert!(matches!(e, Error::NonFinite { what: Quantity::Scaling, .. }), "{e}");
+    }
+    assert_eq!(before, f);
+    let mut huge = f;
+    huge.add_variance(1, f64::MAX).expect("the largest finite variance");
+    let at_max = huge;
+    let e = huge.add_variance(1, f64::MAX).unwrap_err();
+    assert!(matches!(e, Error::NonFinite { what: Quantity::UpdatedCovariance, index: 3, .. }), "{e}");
+    assert_eq!(at_max, huge);
+    f.add_variance(1, 0.25).expect("added");
+    assert_eq!((f.state(), f.innovation()), (before.state(), before.innovation()));
+    let mut expected = *before.covariance();
+    expected[(1, 1)] += 0.25;
+    assert_eq!(*f.covariance(), expected);
+}
+
 /// A covariance shear names a bad index or factor (or an overflowing result) and changes nothing; a
 /// good one is the congruence `E P Eᵀ` and keeps the estimate and the last innovation.
 #[test]

@@ -58,8 +58,8 @@
 //! 0.04 V at 800 rpm on the built-in motor): with `ψf` held exactly, each 1 % the magnet loses reads as
 //! about 2 % of `Rs`. With [`AdaptiveSettings::thermal_ratio`] not zero, where `Rs` adapts and `ψf` is
 //! held, the walk of `Rs` takes `ψf` along in that ratio. The walk is seen only through what it does to
-//! the voltages, `1 + ratio·ωψf/(Rs iq)` of what `Rs`'s own walk does (0.49 at 800 rpm under rated
-//! load with the fitted −0.2), so the filter moves `Rs` by about twice the visible part of the drift,
+//! the voltages, `1 + ratio·ωψf/(Rs iq)` of what `Rs`'s own walk does (0.36 at 800 rpm under rated
+//! load with the fitted −0.25), so the filter moves `Rs` by about three times the visible part of the drift,
 //! and a ratio that is not the motor's leaves `Rs` off by that factor times the magnet's share it got
 //! wrong. The fitted −0.25 is the materials' ratio with the magnet as warm as the winding. On the
 //! thermal ramp of the harness (`Rs` +50 %, `ψf` −10 % in 60 s, a magnet warming by 80 % of the
@@ -91,10 +91,11 @@
 //! gathered, its variance added up without entering the covariance, where it would move `Rs` through
 //! its correlations, and the sample `Rs` adapts again its variance takes what was gathered (up to
 //! `p0_rs`). At 100 rpm σ is then 0.151°; on the thermal ramp `Rs` at 800 rpm reads 1.71 % at worst
-//! over 20 seeds, and 2.92 % (the angle 1.32°) with the quarter walk and nothing gathered. A held
-//! `ψf` that walks with `Rs` settles too (see *What the noise does*), about the walk's line: with its
-//! start's variance kept there, at 1000 rpm under rated load the learnt `Rs` had reached +6.6 % after
-//! 40 s (0.466°; now −0.08 %, 0.20°). What stays of the 4-state EKF's advantage at 100 rpm is a bias
+//! over 20 seeds, and with the ratio −0.2 2.92 % (the angle 1.32°) with the quarter walk and nothing
+//! gathered. A held `ψf` that walks with `Rs` settles too (see *What the noise does*), about the
+//! walk's line ([`ekf::Ekf::shear_covariance`]): with its start's variance kept there, at 1000 rpm
+//! under rated load the learnt `Rs` had reached +6.6 % after 40 s (0.466°; now +0.5 %, 0.226°, and
+//! the same after 5 min). What stays of the 4-state EKF's advantage at 100 rpm is a bias
 //! (+0.076° on average, against +0.026°) that both filters share and only the 4-state one's model
 //! error hides: without the sensor's noise it reads −0.072° and the adaptive one −0.003°.
 //!
@@ -169,11 +170,10 @@ pub struct AdaptiveSettings<T> {
     /// while `ψf` is held and `Rs` adapts, and the walk can be told from an angle error, `ψf` walks with
     /// `Rs` in this ratio, so that a magnet that warms with the winding is followed where it cannot be
     /// seen apart from `Rs`. It is the motor's: an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K
-    /// makes −0.25 if the magnet warms as much as the winding, and the fitted −0.2 is a magnet that
-    /// warms by 80 % of the winding's rise (the harness's thermal scenario, `Rs` +50 % with `ψf` −10 %).
-    /// Every 0.05 it is off costs about 1 % of `Rs` at 800 rpm on that ramp (1.55 % at worst over 20
-    /// seeds with −0.2, 3.13 % with −0.25, 2.55 % with −0.15); `0` holds `ψf` (see *A magnet that warms
-    /// with the winding*).
+    /// makes the fitted −0.25 if the magnet warms as much as the winding. On the harness's thermal
+    /// scenario (`Rs` +50 % with `ψf` −10 %, a magnet warming by 80 % of the winding's rise: −0.2) `Rs`
+    /// at 800 rpm reads 1.71 % off at worst over 20 seeds with −0.25, 1.86 % with −0.2 and 3.78 % with
+    /// −0.3; `0` holds `ψf` (see *A magnet that warms with the winding*).
     pub thermal_ratio: T,
     /// The time (s) over which a held parameter's variance falls by `e` (its correlations with the
     /// other states by `√e`) while the other parameter adapts, down to a floor of 0.02 % of its
@@ -195,7 +195,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// harness; with a quarter of that walk `ψf` lags such a drift and the lag reads as 4.8 % of `Rs` at
     /// low speed); the split at 30 % of the maximum speed (628 rad/s, 1200 rpm on the built-in motor); `Rs` held below a fifteenth of the current limit; the estimates kept
     /// within ×0.5…×2; the parameters' Jacobian two samples ahead, a held `ψf` walking with `Rs` in the
-    /// ratio −0.2 and a held parameter's variance settling over 2 s, which hold the learnt parameters
+    /// ratio −0.25 and a held parameter's variance settling over 2 s, which hold the learnt parameters
     /// for minutes where the textbook form drifts ([`AdaptiveSettings::at_estimate`], see *What the
     /// noise does*); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` while it adapts
     /// is a quarter (in σ) of the one it gathers: its noise is the angle's at low speed (at 100 rpm
@@ -830,16 +830,10 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         if self.gate.rs || self.gathered <= T::zero() {
             return Ok(());
         }
-        let mut p = *self.filter.covariance();
-        let room = Float::max(self.settings.p0_rs - p[(RS, RS)], T::zero());
+        let room = Float::max(self.settings.p0_rs - self.filter.covariance()[(RS, RS)], T::zero());
         let added = Float::min(self.gathered, room);
         self.gathered = T::zero();
-        if added > T::zero() {
-            // A positive variance added on the diagonal: still positive definite.
-            p[(RS, RS)] += added;
-            self.filter.reset(*self.filter.state(), p)?;
-        }
-        Ok(())
+        self.filter.add_variance(RS, added)
     }
 
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far

@@ -10,7 +10,7 @@
 //! 800 rpm: `ψf` is learnt only at speed and held at 800 rpm, where the drive's voltage is still twice
 //! as much back-EMF as resistive drop, so every 1 % of `ψf` the magnet has lost since (or that the slow
 //! estimate has not yet followed) reads as about 2 % of `Rs`. With the default settings a held `ψf`
-//! walks with `Rs` at 800 rpm, and the same slow walk, run as the `Slow` case, reads 1.18 % (seed 1).
+//! walks with `Rs` at 800 rpm, and the same slow walk, run as the `Slow` case, reads 1.71 % (seed 1).
 
 use sensorless_drive::adaptive::AdaptiveSettings;
 use sensorless_sim::sweep::parallel_map_on;
