@@ -221,6 +221,28 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
         self.innovation.as_ref()
     }
 
+    /// Replaces the estimate and keeps its covariance and the stored innovation: an estimate moved
+    /// onto a constraint (a parameter kept within its bounds), which needs no check of `P`, only of
+    /// the new state's finiteness.
+    ///
+    /// ```
+    /// use nalgebra::{SMatrix, SVector};
+    /// let mut f = ekf::Ekf::<f64, 2, 1>::new(SVector::zeros(), SMatrix::identity(), SMatrix::zeros(), SMatrix::identity())?;
+    /// f.set_state(SVector::from([1.0, 2.0]))?;
+    /// assert_eq!((f.state()[1], f.covariance()[(1, 1)]), (2.0, 1.0));
+    /// assert!(f.set_state(SVector::from([f64::NAN, 0.0])).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] (`what` [`Quantity::State`]) for a state that is not finite; on error
+    /// nothing changes.
+    pub fn set_state(&mut self, x: SVector<T, N>) -> Result<(), Error> {
+        check_finite(&x, Quantity::State)?;
+        self.x = x;
+        Ok(())
+    }
+
     /// Replaces the estimate and its covariance (e.g. to re-seed the filter), with the checks of
     /// [`new`](Self::new). Clears the stored innovation.
     ///

@@ -97,6 +97,21 @@ fn failing_steps_report_the_cause_and_change_nothing() {
     assert_eq!(before, f);
 }
 
+/// A state set names a non-finite entry and changes nothing; a good one keeps the covariance and the
+/// last innovation.
+#[test]
+fn a_set_state_checks_it_and_keeps_the_covariance_and_the_innovation() {
+    let mut f = ok_filter();
+    f.step(&Drift, &SVector::zeros(), 0.1, &Position, &Vector1::new(1.0)).expect("step");
+    let before = f;
+    let e = f.set_state(Vector2::new(0.0, f64::INFINITY)).unwrap_err();
+    assert!(matches!(e, Error::NonFinite { what: Quantity::State, index: 1, .. }), "{e}");
+    assert_eq!(before, f);
+    f.set_state(Vector2::new(3.0, -1.0)).expect("set");
+    assert_eq!(*f.state(), Vector2::new(3.0, -1.0));
+    assert_eq!((f.covariance(), f.innovation()), (before.covariance(), before.innovation()));
+}
+
 /// An added variance names a bad index or value (or an overflowing result) and changes nothing; a
 /// good one changes that variance alone and keeps the estimate and the last innovation.
 #[test]

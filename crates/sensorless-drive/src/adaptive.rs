@@ -847,8 +847,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             let mut y = x;
             y[RS] = rs;
             y[PSI_F] = psi;
-            let p = *self.filter.covariance();
-            self.filter.reset(y, p)?;
+            self.filter.set_state(y)?;
         }
         Ok(())
     }
