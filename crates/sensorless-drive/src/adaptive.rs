@@ -44,8 +44,8 @@
 //! preset at 750 rpm (1.07°, still moving), and the Jacobian taken ahead alone +1.68° on the latter.
 //! A held parameter moves through its correlations, by as much as its variance lets it:
 //! [`AdaptiveSettings::held_settling`] shrinks that variance while it is held and the other one
-//! adapts (a held `ψf` walking with `Rs` about the walk's line), and the fitted settings, with 2 s of it, read −0.14° and +0.21° after the same 5 min
-//! (|mean| + 2σ 0.43° and 0.39°).
+//! adapts (a held `ψf` walking with `Rs` about the walk's line), and the fitted settings, with 2 s of
+//! it, read |mean| + 2σ 0.26° and 0.38° after the same 5 min (see *A walk gathered while held*).
 //! It is slow against a start (14 % of the variance gone after 0.3 s), whose transients correct wrong
 //! told values: with the held parameters taken as known from the first sample instead, told `Rs` ×0.7
 //! and `ψf` ×0.9 read 1.60° at 250 rpm. While both are held (a start that idles unloaded below the
