@@ -19,6 +19,12 @@ use crate::linalg::{
 };
 use crate::model::{MeasurementModel, Pattern, ProcessModel};
 
+/// `Ok` for the index of a state of `N`, else [`Error::OutOfRange`] naming it (as a covariance change's
+/// argument, [`Quantity::Scaling`]).
+fn state_index<const N: usize>(i: usize) -> Result<(), Error> {
+    if i < N { Ok(()) } else { Err(Error::OutOfRange { what: Quantity::Scaling, value: i as f64 }) }
+}
+
 /// How the covariance is updated after a measurement, chosen at run time.
 ///
 /// Both forms use the same optimal gain `K = P Hᵀ S⁻¹` and give the same result in exact arithmetic; they
@@ -312,9 +318,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// [`Error::NotPositiveDefinite`] (`value` `v`) for a negative `v`; [`Error::NonFinite`] for `v`
     /// not finite or a variance that overflows; on error nothing changes.
     pub fn add_variance(&mut self, i: usize, v: T) -> Result<(), Error> {
-        if i >= N {
-            return Err(Error::OutOfRange { what: Quantity::Scaling, value: i as f64 });
-        }
+        state_index::<N>(i)?;
         check_finite(&SVector::<T, 1>::new(v), Quantity::Scaling)?;
         if v < T::zero() {
             return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(v) });
@@ -356,12 +360,10 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// [`Error::NonFinite`] for `a` (index 0) or `b` (index 1) not finite, or for a result that
     /// overflows; on error nothing changes.
     pub fn shear_covariance(&mut self, i: usize, j: usize, a: T, b: T) -> Result<(), Error> {
-        let out_of_range = |index: usize| Error::OutOfRange { what: Quantity::Scaling, value: index as f64 };
-        if i >= N {
-            return Err(out_of_range(i));
-        }
-        if j >= N || j == i {
-            return Err(out_of_range(j));
+        state_index::<N>(i)?;
+        state_index::<N>(j)?;
+        if j == i {
+            return Err(Error::OutOfRange { what: Quantity::Scaling, value: j as f64 });
         }
         check_finite(&SVector::<T, 2>::new(a, b), Quantity::Scaling)?;
         if a <= T::zero() {
