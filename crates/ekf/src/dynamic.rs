@@ -4,9 +4,12 @@
 //! The fixed-size traits describe their dimensions in the type, which a run-time size cannot satisfy, so
 //! this module has dynamic twins of them, [`DynProcessModel`] and [`DynMeasurementModel`], writing into
 //! caller-provided faer views (no allocation per call). [`Fixed`] adapts any fixed-size model to them, so
-//! one model can be run on both backends. [`DynEkf`] follows [`Ekf`](crate::Ekf) step for step: the same
-//! checks, the same covariance forms, the same guarantee that an error changes nothing. It keeps its
-//! work matrices between steps; an update allocates only the `M × M` Cholesky factor.
+//! one model can be run on both backends. [`DynEkf`] follows [`Ekf`](crate::Ekf) step for step and
+//! between steps (the estimate set or reset, the covariance scaled, sheared or a variance added, the
+//! noise replaced): the same checks, the same covariance forms, the same errors (and
+//! [`Error::DimensionMismatch`] for a vector or matrix of the wrong size), the same guarantee that an
+//! error changes nothing. It keeps its work matrices between steps; an update allocates only the
+//! `M × M` Cholesky factor, and the changes between steps that need no factorisation allocate nothing.
 
 use core::marker::PhantomData;
 
@@ -23,6 +26,7 @@ use crate::error::{Error, Quantity};
 use crate::filter::CovarianceForm;
 use crate::linalg::{c, check_finite_values, check_symmetric_by, is_positive, report, semidefinite_ridge};
 use crate::model::{MeasurementModel, ProcessModel};
+use crate::uncertainty::{self, check_scaling};
 
 /// Scalars the faer backend works with: `f32` and `f64` (anything that is both a nalgebra and a faer
 /// real field).
@@ -171,6 +175,12 @@ fn check_dim(what: Quantity, expected: usize, found: usize) -> Result<(), Error>
     if expected == found { Ok(()) } else { Err(Error::DimensionMismatch { what, expected, found }) }
 }
 
+/// Checks an estimate given by the user: `n` entries, all finite.
+fn check_state<T: DynScalar>(x: ColRef<'_, T>, n: usize) -> Result<(), Error> {
+    check_dim(Quantity::State, n, x.nrows())?;
+    check_finite_values((0..n).map(|i| x[i]), Quantity::State)
+}
+
 /// Cholesky test with the failing pivot's diagonal entry as the reported value.
 fn llt<T: DynScalar>(m: MatRef<'_, T>, what: Quantity) -> Result<Llt<T>, Error> {
     Llt::new(m, Side::Lower).map_err(|e| {
@@ -315,7 +325,7 @@ impl<T: DynScalar> DynEkf<T> {
     /// [`Error::NotPositiveDefinite`] naming the matrix.
     pub fn new(x0: Col<T>, p0: Mat<T>, q: Mat<T>, r: Mat<T>) -> Result<Self, Error> {
         let (n, m) = (x0.nrows(), r.nrows());
-        check_finite_values((0..n).map(|i| x0[i]), Quantity::State)?;
+        check_state(x0.as_ref(), n)?;
         let p = checked_covariance(p0.as_ref(), n, Quantity::Covariance, false)?;
         let q = checked_covariance(q.as_ref(), n, Quantity::ProcessNoise, true)?;
         let r = checked_covariance(r.as_ref(), m, Quantity::MeasurementNoise, false)?;
@@ -327,6 +337,36 @@ impl<T: DynScalar> DynEkf<T> {
     pub fn with_form(mut self, form: CovarianceForm) -> Self {
         self.form = form;
         self
+    }
+
+    /// Switches the covariance update form for the following updates.
+    ///
+    /// ```
+    /// use ekf::CovarianceForm;
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// f.set_form(CovarianceForm::Symmetrised);
+    /// assert_eq!(f.form(), CovarianceForm::Symmetrised);
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    pub fn set_form(&mut self, form: CovarianceForm) {
+        self.form = form;
+    }
+
+    /// The covariance update form in use ([`CovarianceForm::Joseph`] unless changed).
+    ///
+    /// ```
+    /// use ekf::CovarianceForm;
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// assert_eq!(f.form(), CovarianceForm::Joseph);
+    /// assert_eq!(f.with_form(CovarianceForm::Symmetrised).form(), CovarianceForm::Symmetrised);
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    pub fn form(&self) -> CovarianceForm {
+        self.form
     }
 
     /// The state dimension.
@@ -349,9 +389,226 @@ impl<T: DynScalar> DynEkf<T> {
         self.p.as_ref()
     }
 
+    /// The process noise covariance `Q`.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let q = faer::Mat::<f64>::from_fn(2, 2, |i, j| if i == j { 1e-3 } else { 0.0 });
+    /// let f = DynEkf::new(faer::Col::zeros(2), p, q.clone(), r)?;
+    /// assert_eq!(f.process_noise(), q.as_ref());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    pub fn process_noise(&self) -> MatRef<'_, T> {
+        self.q.as_ref()
+    }
+
+    /// The measurement noise covariance `R`.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let p = faer::Mat::<f64>::identity(2, 2);
+    /// let r = faer::Mat::<f64>::from_fn(1, 1, |_, _| 0.01);
+    /// let f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r.clone())?;
+    /// assert_eq!(f.measurement_noise(), r.as_ref());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    pub fn measurement_noise(&self) -> MatRef<'_, T> {
+        self.r.as_ref()
+    }
+
     /// The innovation of the last successful update, if any.
     pub fn innovation(&self) -> Option<&DynInnovation<T>> {
         self.innovation.as_ref()
+    }
+
+    /// Replaces the estimate and keeps its covariance and the stored innovation, as
+    /// [`Ekf::set_state`](crate::Ekf::set_state): only the new state's size and finiteness are
+    /// checked. Copied into the filter's own storage; nothing is allocated.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// f.set_state(faer::Col::from_fn(2, |i| [1.0, 2.0][i]).as_ref())?;
+    /// assert_eq!((f.state()[1], f.covariance()[(1, 1)]), (2.0, 1.0));
+    /// assert!(f.set_state(faer::Col::from_fn(2, |i| [f64::NAN, 0.0][i]).as_ref()).is_err());
+    /// assert!(f.set_state(faer::Col::zeros(3).as_ref()).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] (`what` [`Quantity::State`]) for a state of the wrong size,
+    /// [`Error::NonFinite`] (`what` [`Quantity::State`]) for one that is not finite; on error nothing
+    /// changes.
+    pub fn set_state(&mut self, x: ColRef<'_, T>) -> Result<(), Error> {
+        check_state(x, self.state_dim())?;
+        self.x.copy_from(x);
+        Ok(())
+    }
+
+    /// Replaces the estimate and its covariance (e.g. to re-seed the filter), with the checks of
+    /// [`new`](Self::new), as [`Ekf::reset`](crate::Ekf::reset). Clears the stored innovation.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// let p = faer::Mat::<f64>::from_fn(2, 2, |i, j| [[4.0, 1.0], [1.0, 9.0]][i][j]);
+    /// f.reset(faer::Col::from_fn(2, |i| [1.0, 2.0][i]).as_ref(), p.as_ref())?;
+    /// assert_eq!((f.state()[1], f.covariance()[(0, 1)]), (2.0, 1.0));
+    /// assert!(f.reset(faer::Col::zeros(2).as_ref(), faer::Mat::zeros(2, 2).as_ref()).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] for a state or covariance of the wrong size, otherwise as
+    /// [`new`](Self::new); on error nothing changes.
+    pub fn reset(&mut self, x: ColRef<'_, T>, p: MatRef<'_, T>) -> Result<(), Error> {
+        let n = self.state_dim();
+        check_state(x, n)?;
+        self.p = checked_covariance(p, n, Quantity::Covariance, false)?;
+        self.x.copy_from(x);
+        self.innovation = None;
+        Ok(())
+    }
+
+    /// Scales the covariance by a congruence with a positive diagonal, `P ← D P D` with
+    /// `D = diag(factors)`, as [`Ekf::scale_covariance`](crate::Ekf::scale_covariance): each state's
+    /// standard deviation by its factor, every correlation coefficient kept, and only the factors and
+    /// the result's finiteness checked (no factorisation). The estimate and the stored innovation
+    /// stay; nothing is allocated.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let p = faer::Mat::<f64>::from_fn(2, 2, |i, j| [[4.0, 1.0], [1.0, 9.0]][i][j]);
+    /// let r = faer::Mat::<f64>::identity(1, 1);
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// f.scale_covariance(faer::Col::from_fn(2, |i| [0.5, 1.0][i]).as_ref())?;
+    /// assert_eq!(f.covariance(), faer::Mat::from_fn(2, 2, |i, j| [[1.0, 0.5], [0.5, 9.0]][i][j]));
+    /// assert!(f.scale_covariance(faer::Col::from_fn(2, |i| [0.0, 1.0][i]).as_ref()).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] (`what` [`Quantity::Scaling`]) for factors of the wrong size,
+    /// otherwise as [`Ekf::scale_covariance`](crate::Ekf::scale_covariance):
+    /// [`Error::NotPositiveDefinite`] (`what` [`Quantity::Scaling`], `value` the factor) for a factor
+    /// that is not positive, [`Error::NonFinite`] for one that is not finite or for a scaled
+    /// covariance that overflows; on error nothing changes.
+    pub fn scale_covariance(&mut self, factors: ColRef<'_, T>) -> Result<(), Error> {
+        let n = self.state_dim();
+        check_dim(Quantity::Scaling, n, factors.nrows())?;
+        check_scaling((0..n).map(|i| factors[i]))?;
+        let w = &mut self.work;
+        for j in 0..n {
+            for i in 0..n {
+                // `dᵢ dⱼ` first, as the fixed-size filter does: `P` stays exactly symmetric.
+                w.p[(i, j)] = self.p[(i, j)] * (factors[i] * factors[j]);
+            }
+        }
+        check_finite_values(mat_values(w.p.as_ref()), Quantity::UpdatedCovariance)?;
+        core::mem::swap(&mut self.p, &mut w.p);
+        Ok(())
+    }
+
+    /// Adds `v` to the variance of state `i`, `P ← P + v eᵢ eᵢᵀ`, as
+    /// [`Ekf::add_variance`](crate::Ekf::add_variance): only the arguments and the result's
+    /// finiteness are checked (no factorisation). The estimate and the stored innovation stay.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let p = faer::Mat::<f64>::from_fn(2, 2, |i, j| [[4.0, 1.0], [1.0, 9.0]][i][j]);
+    /// let r = faer::Mat::<f64>::identity(1, 1);
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// f.add_variance(1, 0.5)?;
+    /// assert_eq!(f.covariance(), faer::Mat::from_fn(2, 2, |i, j| [[4.0, 1.0], [1.0, 9.5]][i][j]));
+    /// assert!(f.add_variance(1, -0.5).is_err() && f.add_variance(2, 0.5).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Ekf::add_variance`](crate::Ekf::add_variance): [`Error::OutOfRange`] (`what`
+    /// [`Quantity::Scaling`], `value` the index) for `i` not a state; [`Error::NotPositiveDefinite`]
+    /// (`value` `v`) for a negative `v`; [`Error::NonFinite`] for `v` not finite or a variance that
+    /// overflows; on error nothing changes.
+    pub fn add_variance(&mut self, i: usize, v: T) -> Result<(), Error> {
+        let n = self.state_dim();
+        uncertainty::add_variance(&mut self.p, n, i, v)
+    }
+
+    /// Replaces, in the covariance, the deviation of state `i` by `a` times itself plus `b` times that
+    /// of state `j`, `P ← E P Eᵀ` with `E` the identity but for `E[i,i] = a` and `E[i,j] = b`, as
+    /// [`Ekf::shear_covariance`](crate::Ekf::shear_covariance): with `a > 0` the congruence keeps `P`
+    /// symmetric positive definite, so only the arguments and the result's finiteness are checked. The
+    /// estimate and the stored innovation stay; nothing is allocated.
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let p = faer::Mat::<f64>::from_fn(2, 2, |i, j| [[4.0, 1.0], [1.0, 9.0]][i][j]);
+    /// let r = faer::Mat::<f64>::identity(1, 1);
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p.clone(), faer::Mat::zeros(2, 2), r)?;
+    /// f.shear_covariance(1, 0, 0.5, 0.25)?;
+    /// let e = faer::Mat::<f64>::from_fn(2, 2, |i, j| [[1.0, 0.0], [0.25, 0.5]][i][j]);
+    /// assert_eq!(f.covariance(), &e * &p * e.transpose());
+    /// assert!(f.shear_covariance(1, 1, 0.5, 0.25).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Ekf::shear_covariance`](crate::Ekf::shear_covariance): [`Error::OutOfRange`] (`what`
+    /// [`Quantity::Scaling`], `value` the index) for `i` or `j` not a state, or `j` equal to `i`;
+    /// [`Error::NotPositiveDefinite`] (`value` `a`) for `a` not positive; [`Error::NonFinite`] for
+    /// `a` (index 0) or `b` (index 1) not finite, or for a result that overflows; on error nothing
+    /// changes.
+    pub fn shear_covariance(&mut self, i: usize, j: usize, a: T, b: T) -> Result<(), Error> {
+        // The prediction's state buffer holds the new row until it is checked.
+        let n = self.state_dim();
+        uncertainty::shear(&mut self.p, &mut self.work.x, n, i, j, a, b)
+    }
+
+    /// Replaces `Q` (finite, symmetric, positive semidefinite), with the checks of [`new`](Self::new).
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// let q = faer::Mat::<f64>::from_fn(2, 2, |i, j| if i == j { 1e-3 } else { 0.0 });
+    /// f.set_process_noise(q.as_ref())?;
+    /// assert_eq!(f.process_noise(), q.as_ref());
+    /// assert!(f.set_process_noise(faer::Mat::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 3.0 }).as_ref()).is_err());
+    /// assert!(f.set_process_noise(faer::Mat::zeros(3, 3).as_ref()).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`new`](Self::new) ([`Error::DimensionMismatch`] for a matrix that is not
+    /// [`state_dim`](Self::state_dim) square); on error nothing changes.
+    pub fn set_process_noise(&mut self, q: MatRef<'_, T>) -> Result<(), Error> {
+        self.q = checked_covariance(q, self.state_dim(), Quantity::ProcessNoise, true)?;
+        Ok(())
+    }
+
+    /// Replaces `R` (finite, symmetric, positive definite), with the checks of [`new`](Self::new).
+    ///
+    /// ```
+    /// use ekf::dynamic::DynEkf;
+    /// let (p, r) = (faer::Mat::<f64>::identity(2, 2), faer::Mat::<f64>::identity(1, 1));
+    /// let mut f = DynEkf::new(faer::Col::zeros(2), p, faer::Mat::zeros(2, 2), r)?;
+    /// let r = faer::Mat::<f64>::from_fn(1, 1, |_, _| 0.01);
+    /// f.set_measurement_noise(r.as_ref())?;
+    /// assert_eq!(f.measurement_noise(), r.as_ref());
+    /// assert!(f.set_measurement_noise(faer::Mat::zeros(1, 1).as_ref()).is_err());
+    /// assert!(f.set_measurement_noise(faer::Mat::identity(2, 2).as_ref()).is_err());
+    /// # Ok::<(), ekf::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`new`](Self::new) ([`Error::DimensionMismatch`] for a matrix that is not
+    /// [`measurement_dim`](Self::measurement_dim) square); on error nothing changes.
+    pub fn set_measurement_noise(&mut self, r: MatRef<'_, T>) -> Result<(), Error> {
+        self.r = checked_covariance(r, self.measurement_dim(), Quantity::MeasurementNoise, false)?;
+        Ok(())
     }
 
     /// Time update, as [`Ekf::predict`](crate::Ekf::predict).

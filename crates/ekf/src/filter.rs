@@ -18,12 +18,7 @@ use crate::linalg::{
     mirror_lower, mul, mul_covariance, mul_structured, negative_zeros, report, symmetrise,
 };
 use crate::model::{MeasurementModel, Pattern, ProcessModel};
-
-/// `Ok` for the index of a state of `N`, else [`Error::OutOfRange`] naming it (as a covariance change's
-/// argument, [`Quantity::Scaling`]).
-fn state_index<const N: usize>(i: usize) -> Result<(), Error> {
-    if i < N { Ok(()) } else { Err(Error::OutOfRange { what: Quantity::Scaling, value: i as f64 }) }
-}
+use crate::uncertainty::{self, check_scaling};
 
 /// How the covariance is updated after a measurement, chosen at run time.
 ///
@@ -287,10 +282,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// that is not positive, [`Error::NonFinite`] for one that is not finite or for a scaled covariance
     /// that overflows; on error nothing changes.
     pub fn scale_covariance(&mut self, factors: &SVector<T, N>) -> Result<(), Error> {
-        check_finite(factors, Quantity::Scaling)?;
-        if let Some(&d) = factors.iter().find(|d| **d <= T::zero()) {
-            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(d) });
-        }
+        check_scaling(factors.iter().copied())?;
         // `dᵢ dⱼ` first: the same product for (i, j) and (j, i), so `P` stays exactly symmetric.
         let p = self.p.component_mul(&(factors * factors.transpose()));
         check_finite(&p, Quantity::UpdatedCovariance)?;
@@ -318,21 +310,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// [`Error::NotPositiveDefinite`] (`value` `v`) for a negative `v`; [`Error::NonFinite`] for `v`
     /// not finite or a variance that overflows; on error nothing changes.
     pub fn add_variance(&mut self, i: usize, v: T) -> Result<(), Error> {
-        state_index::<N>(i)?;
-        check_finite(&SVector::<T, 1>::new(v), Quantity::Scaling)?;
-        if v < T::zero() {
-            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(v) });
-        }
-        let sum = self.p[(i, i)] + v;
-        if !sum.is_finite() {
-            return Err(Error::NonFinite {
-                what: Quantity::UpdatedCovariance,
-                index: i * N + i,
-                value: report(sum),
-            });
-        }
-        self.p[(i, i)] = sum;
-        Ok(())
+        uncertainty::add_variance(&mut self.p, N, i, v)
     }
 
     /// Replaces, in the covariance, the deviation of state `i` by `a` times itself plus `b` times that
@@ -360,30 +338,7 @@ impl<T: RealField + Copy, const N: usize, const M: usize> Ekf<T, N, M> {
     /// [`Error::NonFinite`] for `a` (index 0) or `b` (index 1) not finite, or for a result that
     /// overflows; on error nothing changes.
     pub fn shear_covariance(&mut self, i: usize, j: usize, a: T, b: T) -> Result<(), Error> {
-        state_index::<N>(i)?;
-        state_index::<N>(j)?;
-        if j == i {
-            return Err(Error::OutOfRange { what: Quantity::Scaling, value: j as f64 });
-        }
-        check_finite(&SVector::<T, 2>::new(a, b), Quantity::Scaling)?;
-        if a <= T::zero() {
-            return Err(Error::NotPositiveDefinite { what: Quantity::Scaling, value: report(a) });
-        }
-        // Only row and column `i` change: the new row first, checked, then written to both, so `P`
-        // stays exactly symmetric.
-        let p = &self.p;
-        let mut row = SVector::<T, N>::from_fn(|k, _| a * p[(i, k)] + b * p[(j, k)]);
-        row[i] = a * (a * p[(i, i)] + b * p[(j, i)]) + b * (a * p[(i, j)] + b * p[(j, j)]);
-        if let Some((k, v)) = row.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            // The entry's column-major position in `P`, as for any other covariance.
-            let index = k * N + i;
-            return Err(Error::NonFinite { what: Quantity::UpdatedCovariance, index, value: report(*v) });
-        }
-        for (k, v) in row.iter().enumerate() {
-            self.p[(i, k)] = *v;
-            self.p[(k, i)] = *v;
-        }
-        Ok(())
+        uncertainty::shear(&mut self.p, &mut SVector::<T, N>::zeros(), N, i, j, a, b)
     }
 
     /// Replaces `Q` (finite, symmetric, positive semidefinite).

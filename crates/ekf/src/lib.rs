@@ -8,6 +8,7 @@ mod error;
 mod filter;
 mod linalg;
 mod model;
+mod uncertainty;
 
 pub use consistency::{NisMonitor, NisStatus, chi_square_quantile, normal_quantile};
 pub use error::{Error, Quantity};

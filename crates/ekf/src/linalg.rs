@@ -46,7 +46,7 @@ pub(crate) fn check_finite_values<T: RealField + Copy>(
 #[inline(always)]
 // `v − v` is the point: it is not zero for every `v`.
 #[allow(clippy::eq_op)]
-fn non_finite_part<T: RealField + Copy>(v: T) -> T {
+pub(crate) fn non_finite_part<T: RealField + Copy>(v: T) -> T {
     v - v
 }
 
