@@ -777,9 +777,8 @@ impl Config {
             }
         });
         foc.field_weakening = c.field_weakening.then(FieldWeakening::recommended);
-        let built_in = InjectionSettings::chbeb2009();
-        let injection_voltage =
-            c.injection_voltage.unwrap_or(built_in.voltage * inverter.dc_voltage() / TABLE_III.dc_voltage);
+        let built_in = InjectionSettings::for_link(inverter.dc_voltage());
+        let injection_voltage = c.injection_voltage.unwrap_or(built_in.voltage);
         let injection = (injection_voltage > 0.0).then(|| {
             let off_above = speed_key(c.injection_handover_rpm, built_in.off_above, np);
             InjectionSettings { voltage: injection_voltage, off_above, on_below: 0.5 * off_above, ..built_in }

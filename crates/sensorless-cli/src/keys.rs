@@ -183,7 +183,7 @@ pub(crate) const KEYS: &[Key] = &[
         "controller.injection_voltage",
         0.0,
         10000.0,
-        "V: the saliency tracker's square wave at low speed; 0 turns it off (the EKF at every speed); default 60 V × inverter.dc_voltage / 316 V",
+        "V: the saliency tracker's square wave at low speed; 0 turns it off (the EKF at every speed); at most half the voltage circle, controller.modulation_limit × inverter.dc_voltage / (2√3); default 60 V × inverter.dc_voltage / 316 V (a third of the circle)",
     ),
     pos(
         "controller.injection_handover_rpm",
@@ -453,7 +453,12 @@ pub(crate) const INTERNAL: &[Internal] = &[
     to("foc.field_weakening", "controller.field_weakening"),
     to("foc.field_weakening.voltage_fraction", "controller.field_weakening"),
     via("foc.field_weakening.feedback_gain", "controller.field_weakening", &["control.sampling_period"]),
-    to("injection.voltage", "controller.injection_voltage"),
+    // At most half the voltage circle of the nominal link.
+    via(
+        "injection.voltage",
+        "controller.injection_voltage",
+        &["inverter.dc_voltage", "controller.modulation_limit"],
+    ),
     to("injection.off_above", "controller.injection_handover_rpm"),
     to("injection.on_below", "controller.injection_handover_rpm"),
     via("injection.bandwidth", "controller.injection_voltage", &["control.sampling_period"]),

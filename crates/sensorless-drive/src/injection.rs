@@ -50,6 +50,10 @@ use pmsm_model::params::MotorParams;
 
 use crate::model::Scalar;
 
+/// The built-in motor's wave (V) and the link it was fitted on (V).
+const BUILT_IN_VOLTAGE: f64 = 60.0;
+const BUILT_IN_LINK: f64 = 316.0;
+
 /// Settings of the injection and of the hand-over to the EKF.
 ///
 /// ```
@@ -93,7 +97,7 @@ impl<T: Scalar> InjectionSettings<T> {
     /// up to 40 Hz as its error's mean grows to 1°, no axis shift (the simulated motor has none).
     pub fn chbeb2009() -> Self {
         Self {
-            voltage: T::of(60.0),
+            voltage: T::of(BUILT_IN_VOLTAGE),
             on_below: T::of(40.0),
             dwell: T::of(0.02),
             off_above: T::of(80.0),
@@ -102,6 +106,20 @@ impl<T: Scalar> InjectionSettings<T> {
             settle_error: T::of(1.0f64.to_radians()),
             axis_shift: T::zero(),
         }
+    }
+
+    /// [`chbeb2009`](Self::chbeb2009) on a link of `dc_voltage` (V): the wave takes the built-in
+    /// motor's share of its link, 60 V of 316 V (a third of the voltage circle), so that a low-voltage
+    /// drive keeps the same room for its loops; the other settings are the built-in ones.
+    ///
+    /// ```
+    /// use sensorless_drive::InjectionSettings;
+    /// let s = InjectionSettings::<f64>::for_link(48.0);
+    /// assert!((s.voltage - 60.0 * 48.0 / 316.0).abs() < 1e-12);
+    /// assert_eq!(InjectionSettings::<f64>::for_link(316.0), InjectionSettings::chbeb2009());
+    /// ```
+    pub fn for_link(dc_voltage: T) -> Self {
+        Self { voltage: T::of(BUILT_IN_VOLTAGE) * (dc_voltage / T::of(BUILT_IN_LINK)), ..Self::chbeb2009() }
     }
 
     /// The [`axis_shift`](Self::axis_shift) of a motor whose flux–current map is `magnetics`, fitted at

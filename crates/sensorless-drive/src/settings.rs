@@ -4,7 +4,9 @@
 //! that construction already checked.
 
 use foc_controller::FocConfig;
+use num_traits::Float;
 use pmsm_model::FieldError;
+use pmsm_model::error::check;
 use pmsm_model::params::MotorParams;
 use pulse_position::motion::{MotionConfig, ShortCircuit};
 use pulse_position::{Detector, DetectorConfig, Saliency};
@@ -54,7 +56,9 @@ pub struct DriveSettings<T> {
     /// stands still at every start and waits for standstill after a fault.
     pub catch: Option<CatchSettings<T>>,
     /// Saliency tracking by high-frequency injection at zero and low speed ([`crate::injection`]);
-    /// `None` leaves the EKF alone at every speed. Needs a current controller that injects (the dq PI).
+    /// `None` leaves the EKF alone at every speed. Needs a current controller that injects (the dq PI),
+    /// and a wave of at most half the voltage circle of the nominal link
+    /// ([`InjectionSettings::for_link`] takes a third, as the built-in motor does).
     pub injection: Option<InjectionSettings<T>>,
     /// The alignment start in place of the pulse test, for a motor without saliency (a surface-magnet
     /// rotor, `Ld ≈ Lq`): the rotor is turned onto a known angle by a d current ([`crate::align`]).
@@ -294,6 +298,17 @@ impl<T: Scalar> DriveSettings<T> {
         }
         if let Some(i) = &self.injection {
             i.validate(self.sample_time()).map_err(|e| e.within("injection"))?;
+            // The loops' command and the wave share the circle; past it the modulator scales the two
+            // together, and a start at the current limit leaves the rotor to the wave.
+            let half_circle =
+                self.foc.modulation_limit * self.foc.dc_voltage / (T::of(2.0) * Float::sqrt(T::of(3.0)));
+            check(
+                "voltage",
+                i.voltage,
+                |v| v <= half_circle,
+                "at most half the voltage circle of the nominal link, modulation_limit · Vdc / (2√3)",
+            )
+            .map_err(|e| e.within("injection"))?;
         }
         self.restart.validate().map_err(|e| e.within("restart"))
     }

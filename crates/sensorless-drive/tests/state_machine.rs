@@ -258,6 +258,25 @@ fn invalid_settings_name_their_field() {
         |s| s.ekf.discretisation = sensorless_drive::Discretisation::Rk4 { substeps: 0 },
         "ekf.discretisation.substeps",
     );
+    // A wave beyond half the voltage circle (91.2 V of 182.4 V on the 316 V link).
+    check(
+        |s| s.injection = s.injection.map(|i| sensorless_drive::InjectionSettings { voltage: 100.0, ..i }),
+        "injection.voltage",
+    );
+}
+
+#[test]
+fn the_injection_is_sized_to_the_link() {
+    // The built-in wave takes a third of the circle, and half is the most it may take.
+    let mut s = DriveSettings::<f64>::chbeb2009();
+    s.injection = Some(sensorless_drive::InjectionSettings::for_link(316.0));
+    assert!(s.validate().is_ok());
+    let half = 316.0 / (2.0 * 3f64.sqrt());
+    s.injection = s.injection.map(|i| sensorless_drive::InjectionSettings { voltage: half, ..i });
+    assert!(s.validate().is_ok());
+    s.injection = s.injection.map(|i| sensorless_drive::InjectionSettings { voltage: 1.01 * half, ..i });
+    let e = s.validate().unwrap_err();
+    assert_eq!((e.field.to_string(), e.value), ("injection.voltage".to_string(), 1.01 * half));
 }
 
 #[test]

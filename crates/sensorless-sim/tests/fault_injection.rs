@@ -124,13 +124,16 @@ fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
 }
 
 /// The same sweep on the other salient presets of `data/` (1 µs of dead time compensated; the speeds
-/// and loads scaled to each motor, 5 seeds: 540 runs each). Not all is right there, and the test holds
-/// what is: of the runs still in control when the phase opens, at least 90 % are named the open phase of
-/// the right winding (2.2 kW: 507 of 540; 48 V: 489 of 504). The misnamed ones are divergences, mostly
-/// at 225 rpm, where the simulated open phase (500 Ω in series) still carries 0.36 A at 540 V, 12 % of
-/// a third of the rated current; and on the 48 V motor at 225 rpm under a third of rated torque the
-/// phase is found only after 33–42 ms, the rotor turned 1.3–3.8° mechanical backwards by then. 36 of
-/// its runs at 225 rpm under rated torque diverge before the phase opens.
+/// and loads scaled to each motor, the wave the program gives each link, 5 seeds: 540 runs each). Not
+/// all is right there, and the test holds what is: of the runs still in control when the phase opens,
+/// at least 90 % are named the open phase of the right winding (2.2 kW: 490 of 540; 48 V: 540 of 540).
+/// The 2.2 kW motor's misnamed runs are mostly at 225 rpm (34 of 180), where its ±102.5 V wave keeps
+/// the saliency tracker in charge: there is no estimator to diverge, and only the sensor monitor's
+/// eighth of a period (11 ms) finds the phase, which still carries the wave's current through the
+/// simulated open phase (500 Ω in series): 7 runs are not found within 0.2 s and 15 end as an overload
+/// as the rotor stalls. With the built-in ±60 V the tracker's speed overshot the hand-over and the EKF
+/// found the phase (528 of 540), while on the 48 V link the same ±60 V, more than the whole voltage
+/// circle, lost 54 runs before any phase opened.
 #[test]
 fn an_open_phase_is_named_on_the_other_salient_presets() {
     for (name, cfg, torque, rpm) in salient_presets().into_iter().skip(1) {

@@ -56,6 +56,7 @@ fn presets(rows: &[Row]) -> Vec<(&'static str, SimConfig, f64, f64)> {
     use foc_controller::{CurrentStrategy, FieldWeakening, FocConfig, LowSpeedCurrent, Machine, Tuning};
     use pmsm_model::params::{InverterParams, MotorParams, MotorSpec};
     use pulse_position::{DetectorConfig, PulseFit};
+    use sensorless_drive::InjectionSettings;
     use sensorless_drive::adaptive::AdaptiveSettings;
     rows.iter()
         .map(|&(name, np, rs, ld, lq, imax, torque, rpm, kt, j, b, vdc)| {
@@ -88,6 +89,7 @@ fn presets(rows: &[Row]) -> Vec<(&'static str, SimConfig, f64, f64)> {
                 rated_current: torque / kt,
             });
             cfg.adaptive = Some(AdaptiveSettings::fitted(&motor, rpm, imax, torque));
+            cfg.injection = Some(InjectionSettings::for_link(vdc));
             let m = built_in.monitor;
             cfg.monitor.overcurrent = m.overcurrent / built_in.foc.max_current * imax;
             cfg.monitor.min_dc_voltage = m.min_dc_voltage / 316.0 * vdc;
