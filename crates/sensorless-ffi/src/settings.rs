@@ -415,9 +415,16 @@ mod tests {
             dc_voltage: 48.0,
             min_dc_voltage: 36.0,
             max_dc_voltage: 60.0,
+            injection_voltage: 9.1,
             ..SlSettings::chbeb2009()
         };
         assert!(s.to_drive_settings().map_err(DriveError::Config).and_then(Drive::new).is_ok());
+        // The built-in 60 V wave is more than the 48 V link's whole voltage circle (27.7 V).
+        let built = SlSettings { injection_voltage: 60.0, ..s }.to_drive_settings();
+        let Err(DriveError::Config(e)) = built.map_err(DriveError::Config).and_then(Drive::new) else {
+            panic!("the 60 V wave accepted on a 48 V link")
+        };
+        assert_eq!(c_field(&e.field), c"injection_voltage");
     }
 
     /// `Ld > Lq`: the pulse test is told so, from the inductances alone.
