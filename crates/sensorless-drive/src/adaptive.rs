@@ -489,9 +489,10 @@ impl<T: Scalar> MeasurementModel<T, N, 2> for AdaptiveModel<T> {
     }
 }
 
-/// The coupled walk's `ψf` per `Rs` (Wb/Ω), `thermal_ratio·ψf/Rs` at the nameplate values `nominal`.
-fn coupled_walk<T: Scalar>(s: &AdaptiveSettings<T>, nominal: (T, T)) -> T {
-    s.thermal_ratio * nominal.1 / nominal.0
+/// The coupled walk's `ψf` per `Rs` (Wb/Ω), `thermal_ratio·ψf/Rs` at `(Rs, ψf)`: the nameplate's for
+/// the walk itself, the estimates' for the gate that judges it.
+fn coupled_walk<T: Scalar>(s: &AdaptiveSettings<T>, (rs, psi_f): (T, T)) -> T {
+    s.thermal_ratio * psi_f / rs
 }
 
 /// The demagnetising d current (A) beyond which `ψf` is held: where `−Ld·id` reaches three quarters of
@@ -755,7 +756,7 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             let i_q = cs * x[1] - sn * x[0];
             // Whether the walk can be told from an angle error is the motor's question, whose `Rs`
             // and `ψf` the estimates stand for: told wrong values would open it where it is blind.
-            let along = s.thermal_ratio * x[PSI_F] / x[RS];
+            let along = coupled_walk(s, (x[RS], x[PSI_F]));
             let sine = if self.coupling.separable { COUPLING_OFF } else { COUPLING_ON };
             let sine2 = coupling_sine(x[2], i_d, i_q, x[PSI_F], self.saliency, along);
             self.coupling.follow(sine2 >= T::of(sine * sine), dt);
@@ -1186,7 +1187,7 @@ mod tests {
         let before = *e.filter().covariance();
         e.settle_held(Gate { coupled: true, ..rs_adapts }, dt).unwrap();
         let after = e.filter().covariance();
-        let along = s.thermal_ratio * m.psi_f() / m.rs();
+        let along = coupled_walk(&s, (m.rs(), m.psi_f()));
         let spread = |p: &SMatrix<f64, N, N>| {
             p[(PSI_F, PSI_F)] - 2.0 * along * p[(PSI_F, RS)] + along * along * p[(RS, RS)]
         };
