@@ -107,6 +107,29 @@
 //! It needs `J` (a wrong one reads part of an acceleration as load; a steady load is right whatever
 //! `J`), which commissioning identifies.
 //!
+//! **A load that jumps.** The load walks by 5 % of the rated torque per sample, and a rated step of
+//! an active load is twenty of those steps at once: the filter explains what it sees by the state
+//! that explains it at least cost, and at low speed the resistance's drop `Rs iq` and the back-EMF
+//! `ω ψf` lie along the same q voltage, so `Rs`, with a variance of a few percent, takes what the
+//! speed should. On the 48 V preset of `data/` (`J` 1.2·10⁻⁴ kg m², the rated step at 225 rpm takes
+//! 25 rpm off the rotor per sample) `Rs` fell 13 % in 3 ms, the speed estimate stayed at 30 rpm
+//! while the rotor stopped, and 18 of 20 runs faulted; the 4-state EKF, whose speed walks freely,
+//! and the 5-state one, whose `Rs` is fixed, faulted none. So below [`LoadJump::below_speed`],
+//! where the resistance's drop at the current limit exceeds the back-EMF, and away from the current
+//! limit, where the iron's saturation makes innovations of its own ([`LoadJump::below_current`]),
+//! each sample asks whether the load jumped one sample before the last, by [`LoadJump::torque`]
+//! (σ): the currents do not see a load within a sample, but they see the speed it changed over one,
+//! along `h`, the Jacobian's image of that change. The evidence is the log of the ratio of the
+//! innovation's likelihoods with the covariance `S + σ²h hᵀ` and with `S`,
+//! `(σ²a²/(1 + σ²b) − ln(1 + σ²b))/2` for `a = hᵀS⁻¹y`, `b = hᵀS⁻¹h`; where it exceeds
+//! [`LoadJump::evidence`], and the jump that explains the innovation best (`a/b`) is within three
+//! of `σ`, the filter takes the sample again from its state before it, with its covariance widened
+//! by `σ² g gᵀ` along the jump `g` (the load, and the speed it changed). It happens rarely (the
+//! evidence needs an NIS above 4.5, which saves the test's Jacobian on most samples), and costs a
+//! second update when it does. The 48 V step then keeps every one of 100 runs (0.323°, |mean| + 2σ;
+//! 0.352° with 1 µs of dead time, where the 4-state EKF reads 0.278° and 0.385°), and the built-in
+//! motor's fourteen presets read as without it (`docs/results.md`, "A load that jumps").
+//!
 //! [`AdaptiveEstimator`] implements the drive's [`Estimator`] seam; [`Drive::new`] builds it by default
 //! ([`DriveSettings::adaptive`]), in place of the 4-state [`EkfEstimator`](crate::EkfEstimator). The
 //! parameters it has learned survive a reseed (a restart after a fault keeps them); the load starts
@@ -116,7 +139,7 @@
 //! [`DriveSettings::adaptive`]: crate::DriveSettings::adaptive
 
 use ekf::Entry::{Any, One, Zero};
-use ekf::{Ekf, MeasurementModel, Pattern, ProcessModel};
+use ekf::{Ekf, Innovation, MeasurementModel, Pattern, ProcessModel};
 use nalgebra::{SMatrix, SVector};
 use num_traits::Float;
 use pmsm_model::FieldError;
@@ -137,6 +160,17 @@ const PSI_F: usize = 6;
 const THERMAL_RATIO: f64 = -0.25;
 /// The fitted [`AdaptiveSettings::held_settling`] (s).
 const HELD_SETTLING: f64 = 2.0;
+/// The fitted [`LoadJump::evidence`] (nats).
+const JUMP_EVIDENCE: f64 = 1.0;
+/// The fitted [`LoadJump::below_current`], as a fraction of the current limit.
+const JUMP_CURRENT: f64 = 0.8;
+/// The largest jump, in [`LoadJump::torque`]s, that the filter takes as the load's: the one that
+/// explains the innovation best (`hᵀS⁻¹y / hᵀS⁻¹h`, see [`jump_evidence`]) may not exceed it. With
+/// 1 µs of dead time, starts of the built-in motor asked for jumps of 26 to 44 N m (4 to 6 of its
+/// 6.9 N m) at 100 to 250 rad/s: taken, they moved the steady angle of `load-step` at 1000 rpm by −0.05°
+/// to −0.15° (its |mean| + 2σ 0.294° → 0.352°, 20 seeds). The 48 V preset's rated step asks for
+/// 1.1 to 3 N m (at most 2.3 of its 1.3 N m).
+const JUMP_SPAN: f64 = 3.0;
 /// The standard deviation of the fitted walk of `Rs` per sample while it is held, as a fraction of
 /// its nameplate value ([`AdaptiveSettings::q_rs_held`]): the pace of the thermal scenario's heating.
 const RS_WALK: f64 = 0.0025 / 1.4;
@@ -183,6 +217,9 @@ pub struct AdaptiveSettings<T> {
     pub held_settling: T,
     /// The load torque's and the speed's noises ([`LoadSettings`]).
     pub load: LoadSettings<T>,
+    /// The jump of the load the filter tests each sample for at low speed (see *A load that jumps*):
+    /// [`LoadJump::fitted`] in the fitted settings, `None` tests for none.
+    pub load_jump: Option<LoadJump<T>>,
 }
 
 impl<T: Scalar> AdaptiveSettings<T> {
@@ -197,9 +234,10 @@ impl<T: Scalar> AdaptiveSettings<T> {
     /// within ×0.5…×2; the parameters' Jacobian two samples ahead, a held `ψf` walking with `Rs` in the
     /// ratio −0.25 and a held parameter's variance settling over 2 s, which hold the learnt parameters
     /// for minutes where the textbook form drifts ([`AdaptiveSettings::at_estimate`], see *What the
-    /// noise does*); the load as [`LoadSettings::for_rated_torque`]. The walk of `Rs` while it adapts
-    /// is a quarter (in σ) of the one it gathers: its noise is the angle's at low speed (at 100 rpm
-    /// under rated load the steady error's σ is 0.152° with it, 0.197° with the gathered one walked).
+    /// noise does*); the load as [`LoadSettings::for_rated_torque`], tested for jumps as
+    /// [`LoadJump::fitted`]. The walk of `Rs` while it adapts is a quarter (in σ) of the one it
+    /// gathers: its noise is the angle's at low speed (at 100 rpm under rated load the steady error's
+    /// σ is 0.152° with it, 0.197° with the gathered one walked).
     pub fn fitted(motor: &MotorParams<T>, max_speed_rpm: T, max_current: T, rated_torque: T) -> Self {
         let (rs, psi) = (motor.rs(), motor.psi_f());
         let sq = |v: T| v * v;
@@ -217,21 +255,23 @@ impl<T: Scalar> AdaptiveSettings<T> {
             thermal_ratio: T::of(THERMAL_RATIO),
             held_settling: T::of(HELD_SETTLING),
             load: LoadSettings::for_rated_torque(rated_torque),
+            load_jump: Some(LoadJump::fitted(motor, max_current)),
         }
     }
 
     /// These settings with the filter's textbook form, the default before 0.2: the Jacobian's columns
     /// of `Rs` and `ψf` taken at the estimate, a held `ψf` not moved with `Rs` (`thermal_ratio` 0), a
-    /// held parameter's variance kept (`held_settling` 0), and one walk of `Rs`, `q_rs_held`'s, taken
-    /// while it adapts and gathered nowhere (`q_rs_held` 0). Its learnt parameters drift with the
-    /// sensor's noise, for minutes on end (see *What the noise does*); it is kept to compare against.
+    /// held parameter's variance kept (`held_settling` 0), one walk of `Rs`, `q_rs_held`'s, taken
+    /// while it adapts and gathered nowhere (`q_rs_held` 0), and no test for a jump of the load
+    /// (`load_jump` `None`). Its learnt parameters drift with the sensor's noise, for minutes on end
+    /// (see *What the noise does*); it is kept to compare against.
     ///
     /// ```
     /// use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
     /// let fitted = AdaptiveSettings::<f64>::chbeb2009();
     /// let s = fitted.at_estimate();
     /// assert_eq!((s.linearisation, s.thermal_ratio, s.held_settling), (ParameterLinearisation::AtEstimate, 0.0, 0.0));
-    /// assert_eq!((s.q_rs, s.q_rs_held), (fitted.q_rs_held, 0.0));
+    /// assert_eq!((s.q_rs, s.q_rs_held, s.load_jump), (fitted.q_rs_held, 0.0, None));
     /// ```
     #[must_use]
     pub fn at_estimate(mut self) -> Self {
@@ -240,6 +280,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         self.held_settling = T::zero();
         self.q_rs = self.q_rs_held;
         self.q_rs_held = T::zero();
+        self.load_jump = None;
         self
     }
 
@@ -265,8 +306,8 @@ impl<T: Scalar> AdaptiveSettings<T> {
     }
 
     /// These settings, fitted to the nameplate `from`, for the nameplate `to`: the variances of `Rs`
-    /// and `ψf` scaled with the squares of the values (the speeds, the current and the load's noises
-    /// are not the winding's and stay).
+    /// and `ψf` scaled with the squares of the values, and the load's jump as [`LoadJump::refitted`]
+    /// (the speeds, the current and the load's noises are not the winding's and stay).
     ///
     /// ```
     /// use pmsm_model::params::{MotorParams, MotorSpec};
@@ -285,6 +326,7 @@ impl<T: Scalar> AdaptiveSettings<T> {
         self.p0_rs *= r;
         self.q_psi_f *= f;
         self.p0_psi_f *= f;
+        self.load_jump = self.load_jump.map(|j| j.refitted(from, to));
         self
     }
 
@@ -321,8 +363,108 @@ impl<T: Scalar> AdaptiveSettings<T> {
         if !(self.held_settling >= T::zero() && Float::is_finite(self.held_settling)) {
             return Err(FieldError::new("held_settling", self.held_settling.to_f64(), "finite and >= 0"));
         }
+        if let Some(jump) = &self.load_jump {
+            jump.validate().map_err(|e| e.within("load_jump"))?;
+        }
         self.load.validate().map_err(|e| e.within("load"))
     }
+}
+
+/// The jump of the load torque that [`AdaptiveEstimator`] tests each sample for, where a change of the
+/// speed hides behind the resistance's drop (see *A load that jumps* in the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadJump<T> {
+    /// The jump's standard deviation (N m).
+    pub torque: T,
+    /// The electrical speed (rad/s) below which the filter tests for it.
+    pub below_speed: T,
+    /// The current amplitude (A) below which the filter tests for it.
+    pub below_current: T,
+    /// The evidence (nats: the log of the likelihood ratio of the sample's innovation, with the jump
+    /// against without) beyond which the filter takes the jump.
+    pub evidence: T,
+}
+
+impl<T: Scalar> LoadJump<T> {
+    /// For a motor of nameplate `motor` and current limit `max_current` (A): a jump as large as the
+    /// magnet's torque at the current limit (`1.5·np·ψf·I`, one standard deviation: the most a load
+    /// can take from the drive), tested below the speed at which the back-EMF `ω ψf` equals the
+    /// resistance's drop at the current limit `Rs·I` (342 rad/s, 653 rpm on the built-in motor) and
+    /// below 80 % of the current limit, and taken on 1 nat of evidence. Near the limit the iron
+    /// saturates and the model's inductances are off: in the 2.2 kW preset's open-phase sweep 200 of
+    /// the 374 jumps taken were there (at 14 to 16 A of 16), asking for 40 to 74 N m (3 to 5 times its
+    /// rated torque), and they took the sweep's right names from 490 of 540 to 478. On the 48 V preset's rated step at 225 rpm (100 seeds), evidence of
+    /// 0.5 to 1.5 nats kept every run, 2 nats faulted 8; a jump of half that torque faulted one, of a
+    /// quarter 38.
+    ///
+    /// ```
+    /// use pmsm_model::params::MotorParams;
+    /// use sensorless_drive::adaptive::LoadJump;
+    /// let j = LoadJump::<f64>::fitted(&MotorParams::chbeb2009(), 15.0);
+    /// assert!((j.torque - 1.5 * 5.0 * 0.0614667 * 15.0).abs() < 1e-3);
+    /// assert!((j.below_speed - 1.4 * 15.0 / 0.0614667).abs() < 1e-2);
+    /// assert!(j.validate().is_ok());
+    /// ```
+    pub fn fitted(motor: &MotorParams<T>, max_current: T) -> Self {
+        Self {
+            torque: T::of(1.5) * motor.np() * motor.psi_f() * max_current,
+            below_speed: motor.rs() * max_current / motor.psi_f(),
+            below_current: T::of(JUMP_CURRENT) * max_current,
+            evidence: T::of(JUMP_EVIDENCE),
+        }
+    }
+
+    /// This jump, fitted to the nameplate `from`, for the nameplate `to`: the torque with `ψf`, the
+    /// speed with `Rs/ψf`.
+    #[must_use]
+    pub fn refitted(mut self, from: &MotorParams<T>, to: &MotorParams<T>) -> Self {
+        let flux = to.psi_f() / from.psi_f();
+        self.torque *= flux;
+        self.below_speed *= to.rs() / from.rs() / flux;
+        self
+    }
+
+    /// Checks every setting; the error names the field.
+    ///
+    /// # Errors
+    /// A [`FieldError`] for a non-positive or non-finite torque, a negative or non-finite speed,
+    /// current or evidence.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        use pmsm_model::error::{non_negative, positive};
+        positive("torque", self.torque)?;
+        non_negative("below_speed", self.below_speed)?;
+        non_negative("below_current", self.below_current)?;
+        non_negative("evidence", self.evidence)?;
+        Ok(())
+    }
+
+    /// The innovation's NIS below which no jump can reach [`LoadJump::evidence`]: the evidence of a
+    /// jump of any size along any direction is at most `(t − 1 − ln t)/2` for the innovation's
+    /// squared length `t` along that direction, and `t` is at most the NIS. It saves the test's
+    /// Jacobian on most samples.
+    fn least_nis(&self) -> T {
+        // Newton's steps on the convex `x − 1 − ln x − 2λ` from a start beyond the root stay beyond it
+        // and fall to it (at 0 evidence, a double root at 1, by halves).
+        let target = T::of(2.0) * self.evidence;
+        let mut x = T::of(3.0) + T::of(2.0) * target;
+        for _ in 0..64 {
+            let f = x - T::one() - Float::ln(x) - target;
+            if !(f > T::zero()) {
+                break;
+            }
+            x = x - f / (T::one() - T::one() / x);
+        }
+        x
+    }
+}
+
+/// The evidence (nats) of a jump with variance `variance` along the measurement's direction `h`, for
+/// an innovation `y` of covariance `S`, given `a = hᵀS⁻¹y` and `b = hᵀS⁻¹h`: the log of the ratio of
+/// the innovation's likelihoods with the covariance `S + variance·h hᵀ` and with `S` (by the matrix
+/// determinant lemma and Sherman–Morrison, without a second update).
+fn jump_evidence<T: Scalar>(a: T, b: T, variance: T) -> T {
+    let widened = T::one() + variance * b;
+    T::of(0.5) * (variance * a * a / widened - Float::ln(widened))
 }
 
 /// Where [`AdaptiveEstimator`] takes the Jacobian's columns of `Rs` and `ψf` (see the module
@@ -614,6 +756,10 @@ pub struct AdaptiveEstimator<T: Scalar> {
     ahead: Option<SVector<T, N>>,
     /// The variance (Ω²) `Rs` has gathered while held, added to its own when it adapts again.
     gathered: T,
+    /// [`LoadJump::least_nis`] of the settings' jump.
+    jump_nis: T,
+    /// The load jumps taken.
+    jumps: u32,
 }
 
 impl<T: Scalar> AdaptiveEstimator<T> {
@@ -659,6 +805,8 @@ impl<T: Scalar> AdaptiveEstimator<T> {
             coupling: Coupling::none(),
             ahead: None,
             gathered: T::zero(),
+            jump_nis: settings.load_jump.map_or(T::zero(), |j| j.least_nis()),
+            jumps: 0,
         })
     }
 
@@ -677,6 +825,12 @@ impl<T: Scalar> AdaptiveEstimator<T> {
     /// Whether `Rs` and `ψf` adapt at this sample: `(rs, psi_f)`.
     pub fn adapting(&self) -> (bool, bool) {
         (self.gate.rs, self.gate.psi_f)
+    }
+
+    /// How many samples the filter has taken again with a jump of the load since it was built (see
+    /// *A load that jumps*).
+    pub fn load_jumps(&self) -> u32 {
+        self.jumps
     }
 
     /// The filter.
@@ -837,6 +991,77 @@ impl<T: Scalar> AdaptiveEstimator<T> {
         self.filter.add_variance(RS, added)
     }
 
+    /// Takes the sample again, from the estimate, covariance and rejection count `before` it, with the
+    /// uncertainty of a jump of the load, when the jump explains the sample's `innovation` by more than
+    /// its evidence (see *A load that jumps*); returns the innovation the filter took. It does not
+    /// fail: a jump the filter cannot take (a widened covariance it refuses) leaves the sample as it was
+    /// taken. Out of line: it runs on a few samples in a hundred, and inlined it would take the
+    /// filter's step out of line on every sample.
+    #[cold]
+    #[inline(never)]
+    fn take_jump(
+        &mut self,
+        jump: LoadJump<T>,
+        before: &(SVector<T, N>, SMatrix<T, N, N>, u16),
+        input: &EstimatorInput<T>,
+        innovation: Innovation<T, 2>,
+    ) -> Innovation<T, 2> {
+        // Without the voltages there was no prediction to miss a jump.
+        let Some(v) = input.v_ab else {
+            return innovation;
+        };
+        let Some(s_inv) = innovation.covariance.try_inverse() else {
+            return innovation;
+        };
+        let (x, p, rejected) = before;
+        let u = SVector::<T, 2>::new(v.alpha, v.beta);
+        let f = self.model.process_jacobian(x, &u, input.dt);
+        // A jump one sample before the last: the load, and the speed it has changed over that sample,
+        // which the currents show first at this one (they do not see the load itself within a sample).
+        let mut g = SVector::<T, N>::zeros();
+        g[TL] = T::one();
+        g[2] = f[(2, TL)];
+        let h = f.fixed_rows::<2>(0) * g;
+        let variance = jump.torque * jump.torque;
+        let a = (h.transpose() * s_inv * innovation.residual)[0];
+        let b = (h.transpose() * s_inv * h)[0];
+        // A jump the innovation asks to be many times the largest a load takes is the model's error
+        // (the dead time's at low speed, the iron's at the current limit), not the load's.
+        let plausible = Float::abs(a) <= T::of(JUMP_SPAN) * jump.torque * b;
+        if !(plausible && jump_evidence(a, b, variance) > jump.evidence) {
+            return innovation;
+        }
+        // The sample as the filter took it, to stand if the jump cannot be taken.
+        let taken = (*self.filter.state(), *self.filter.covariance(), self.rejected);
+        self.rejected = *rejected;
+        let again = self
+            .filter
+            .reset(*x, p + g * g.transpose() * variance)
+            .map_err(EkfEstimatorError::from)
+            .and_then(|()| {
+                estimator::filter_sample(
+                    &mut self.filter,
+                    &self.model,
+                    input,
+                    &self.tuning,
+                    &mut self.rejected,
+                )
+            });
+        match again {
+            Ok(innovation) => {
+                self.jumps = self.jumps.saturating_add(1);
+                innovation
+            }
+            // A jump the filter cannot take is not taken: the sample stands as it was (the covariance
+            // it took, positive definite, passes the reset's checks again).
+            Err(_) => {
+                let _ = self.filter.reset(taken.0, taken.1);
+                self.rejected = taken.2;
+                innovation
+            }
+        }
+    }
+
     /// Keeps the parameter estimates within their bounds (a state the filter drove beyond them, far
     /// from any motor, is put back on the bound with its covariance unchanged).
     fn bound(&mut self) -> Result<(), ekf::Error> {
@@ -901,8 +1126,23 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
             let two = self.ahead.map(|a| self.model.advance(&a, &u, input.dt));
             (self.model.advance(self.filter.state(), &u, input.dt), two)
         });
-        let innovation =
+        // The filter as it was, where the sample may have to be taken again with a jump of the load.
+        // (`x`, taken before the gate, is still the state: the gate and the settling touch only `P`.)
+        let current = x[0] * x[0] + x[1] * x[1];
+        let jump = self
+            .settings
+            .load_jump
+            .filter(|j| Float::abs(x[2]) < j.below_speed && current < j.below_current * j.below_current);
+        let before = jump.map(|_| (*self.filter.state(), *self.filter.covariance(), self.rejected));
+        let mut innovation =
             estimator::filter_sample(&mut self.filter, &self.model, input, &self.tuning, &mut self.rejected)?;
+        // A rejected sample is a glitch's; below the least NIS no jump can have the evidence.
+        if let (Some(jump), Some(before)) = (jump, before)
+            && self.rejected == 0
+            && innovation.nis > self.jump_nis
+        {
+            innovation = self.take_jump(jump, &before, input, innovation);
+        }
         (self.ahead, self.model.linearisation) = match predicted {
             Some((one, two)) => (Some(one), two),
             None => (None, None),
@@ -1315,5 +1555,90 @@ mod tests {
             Gate { rs: false, psi_f: true, coupled: false },
         );
         assert_eq!((fast[(RS, RS)], fast[(RS, PSI_F)], fast[(PSI_F, PSI_F)]), (0.0, 0.0, s.q_psi_f));
+    }
+
+    /// The evidence in closed form is the log of the ratio of the innovation's Gaussian likelihoods
+    /// with the covariance widened by the jump and without, computed directly (inverses and
+    /// determinants), on pseudo-random innovations, covariances and directions (a fixed seed).
+    #[test]
+    fn the_jump_s_evidence_is_the_log_likelihood_ratio() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let l = SMatrix::<f64, 2, 2>::new(1.0 + next().abs(), 0.0, next(), 0.1 + next().abs());
+            let s = l * l.transpose();
+            let (y, h) =
+                (SVector::<f64, 2>::new(3.0 * next(), 3.0 * next()), SVector::<f64, 2>::new(next(), next()));
+            let variance = 10f64.powf(2.0 * next());
+            let s_inv = s.try_inverse().unwrap();
+            let (a, b) = ((h.transpose() * s_inv * y)[0], (h.transpose() * s_inv * h)[0]);
+            let widened = s + h * h.transpose() * variance;
+            let nis = |c: &SMatrix<f64, 2, 2>| (y.transpose() * c.try_inverse().unwrap() * y)[0];
+            let direct =
+                0.5 * (nis(&s) - nis(&widened)) - 0.5 * (widened.determinant() / s.determinant()).ln();
+            let closed = jump_evidence(a, b, variance);
+            assert!((closed - direct).abs() < 1e-9 * (1.0 + direct.abs()), "{closed} against {direct}");
+        }
+    }
+
+    /// Below [`LoadJump::least_nis`] no jump of any size along any direction reaches the evidence, and
+    /// just above it one does: the bound that spares the test's Jacobian is exact, not a guess.
+    #[test]
+    fn below_the_least_nis_no_jump_has_the_evidence() {
+        for evidence in [0.0, 0.5, 1.0, 3.0] {
+            let jump = LoadJump { torque: 1.0, below_speed: 1.0, below_current: 1.0, evidence };
+            let x = jump.least_nis();
+            assert!((x - 1.0 - x.ln() - 2.0 * evidence).abs() < 1e-9, "{evidence}: {x}");
+            assert!(x >= 1.0);
+            // The best a jump can do for an innovation of NIS `nis`: all of it along `h` (a² = nis·b),
+            // at the variance that maximises the evidence; a grid of variances around it.
+            let best = |nis: f64| {
+                (-60..=60)
+                    .map(|k| jump_evidence(nis.sqrt(), 1.0, 10f64.powf(f64::from(k) / 10.0)))
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            assert!(best(x * (1.0 - 1e-6)) <= evidence + 1e-9, "{evidence}");
+            assert!(best(x * 1.05) > evidence, "{evidence}");
+        }
+    }
+
+    /// The fitted jump is the built-in motor's peak magnet torque, tested below the speed where the
+    /// back-EMF equals the drop at the current limit; a commissioned nameplate scales both; the
+    /// textbook form tests for none, and a bad jump is refused, named.
+    #[test]
+    fn the_load_jump_is_fitted_to_the_motor() {
+        let motor = MotorParams::<f64>::chbeb2009();
+        let s = AdaptiveSettings::<f64>::chbeb2009();
+        let jump = s.load_jump.unwrap();
+        assert!((jump.torque - 1.5 * 5.0 * motor.psi_f() * 15.0).abs() < 1e-12);
+        assert!((jump.below_speed * motor.psi_f() - motor.rs() * 15.0).abs() < 1e-12);
+        assert!((jump.below_current - 12.0).abs() < 1e-12);
+        assert_eq!(jump.evidence, JUMP_EVIDENCE);
+        assert!((jump.least_nis() - 4.505).abs() < 1e-3);
+        let hot = MotorParams::new(pmsm_model::params::MotorSpec {
+            rs: 1.5 * motor.rs(),
+            psi_f: 0.9 * motor.psi_f(),
+            ..motor.spec()
+        })
+        .unwrap();
+        let refitted = s.refitted(&motor, &hot).load_jump.unwrap();
+        let expected = LoadJump::fitted(&hot, 15.0);
+        assert!((refitted.torque - expected.torque).abs() < 1e-12);
+        assert!((refitted.below_speed - expected.below_speed).abs() < 1e-9);
+        assert_eq!(s.at_estimate().load_jump, None);
+        for (bad, field) in [
+            (LoadJump { torque: 0.0, ..jump }, "load_jump.torque"),
+            (LoadJump { below_speed: f64::NAN, ..jump }, "load_jump.below_speed"),
+            (LoadJump { below_current: -1.0, ..jump }, "load_jump.below_current"),
+            (LoadJump { evidence: -1.0, ..jump }, "load_jump.evidence"),
+        ] {
+            let e = AdaptiveSettings { load_jump: Some(bad), ..s }.validate().unwrap_err();
+            assert_eq!(e.field, field);
+        }
     }
 }

@@ -317,3 +317,49 @@ fn the_parameters_drift_along_the_line_the_steady_voltages_cannot_see() {
         assert!((psi / psi_predicted - 1.0).abs() < 0.15, "seed {}: {psi} against {psi_predicted}", seed + 1);
     }
 }
+
+/// A rated step of an active load at 7.5 % of the speed limit (225 rpm) on the 48 V preset
+/// (`common::salient_presets`, 1 µs of dead time; `J` 1.2·10⁻⁴ kg m²: the step takes 25 rpm off the
+/// rotor per sample), 20 seeds, told the right values. Without the test for a jump of the load
+/// (`sensorless_drive::adaptive`, *A load that jumps*) `Rs` takes what the speed should, the speed
+/// estimate stays up while the rotor stops, and most runs fault (19 of 20 measured); with it none does,
+/// and the |mean| + 2σ is within 1.5 times the 4-state EKF's on average (0.383° against 0.424°,
+/// measured).
+#[test]
+fn a_rated_step_at_low_speed_is_taken_by_the_load_not_the_resistance() {
+    let (_, cfg, rated, max_rpm) =
+        common::salient_presets().into_iter().find(|p| p.0 == "motor-48v-lowl").expect("the 48 V preset");
+    let mut sc = Scenario::steps();
+    sc.initial_angle = 1.0;
+    sc.speed_profile = vec![(0.0, 0.0), (0.05, 0.075 * max_rpm)];
+    sc.load_profile = vec![(0.1, pmsm_model::mechanics::Load::constant(rated))];
+    let without = cfg.adaptive.map(|a| AdaptiveSettings { load_jump: None, ..a });
+    let drives =
+        [cfg.clone(), SimConfig { adaptive: without, ..cfg.clone() }, SimConfig { adaptive: None, ..cfg }];
+    let mut items = Vec::new();
+    for d in 0..drives.len() {
+        for seed in 1..=20 {
+            items.push((d, seed));
+        }
+    }
+    let results = parallel_map_on(threads(), &items, |&(d, seed)| {
+        let t = run(&SimConfig { seed, ..drives[d].clone() }, &sc).unwrap();
+        (t.summary.faults.len(), accuracy(&t))
+    });
+    let of =
+        |d: usize| results.iter().zip(&items).filter(|(_, i)| i.0 == d).map(|(r, _)| *r).collect::<Vec<_>>();
+    let faults = |d: usize| of(d).iter().filter(|r| r.0 > 0).count();
+    let mean = |d: usize| of(d).iter().map(|r| r.1).sum::<f64>() / 20.0;
+    println!(
+        "48 V rated step at 225 rpm, 20 seeds: {} faulted with the jump test ({:.3}°), {} without, {} with the 4-state EKF ({:.3}°)",
+        faults(0),
+        mean(0),
+        faults(1),
+        faults(2),
+        mean(2)
+    );
+    assert_eq!(faults(0), 0);
+    assert!(faults(1) >= 10, "{}", faults(1));
+    assert_eq!(faults(2), 0);
+    assert!(mean(0) <= 1.5 * mean(2), "{} against {}", mean(0), mean(2));
+}

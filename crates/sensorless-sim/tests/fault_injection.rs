@@ -126,7 +126,8 @@ fn an_open_phase_is_named_at_any_speed_load_winding_and_moment() {
 /// The same sweep on the other salient presets of `data/` (1 µs of dead time compensated; the speeds
 /// and loads scaled to each motor, the wave the program gives each link, 5 seeds: 540 runs each). Not
 /// all is right there, and the test holds what is: of the runs still in control when the phase opens,
-/// at least 90 % are named the open phase of the right winding (2.2 kW: 490 of 540; 48 V: 540 of 540).
+/// at least 90 % are named the open phase of the right winding (2.2 kW: 489 of 540; 48 V: 535 of 540,
+/// 540 before the adaptive estimator's test for a jump of the load changed five starts).
 /// The 2.2 kW motor's misnamed runs are mostly at 225 rpm (34 of 180), where its ±102.5 V wave keeps
 /// the saliency tracker in charge: there is no estimator to diverge, and only the sensor monitor's
 /// eighth of a period (11 ms) finds the phase, which still carries the wave's current through the
