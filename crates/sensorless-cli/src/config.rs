@@ -16,7 +16,7 @@ use pmsm_model::mechanics::Load;
 use pmsm_model::params::{InverterParams, MotorParams, MotorSpec, chbeb2009::TABLE_III};
 use pmsm_model::sensor::CurrentSensorSpec;
 use pulse_position::{AngleMethod, DetectorConfig, PolarityRule, PulseFit};
-use sensorless_drive::adaptive::{AdaptiveSettings, ParameterLinearisation};
+use sensorless_drive::adaptive::{AdaptiveSettings, LoadJump, ParameterLinearisation};
 use sensorless_drive::inductance::SHORT_SETS;
 use sensorless_drive::load::LoadSettings;
 use sensorless_drive::model::Discretisation;
@@ -373,6 +373,7 @@ pub(crate) struct EkfSection {
     pub(crate) parameters_ahead: Option<bool>,
     pub(crate) held_settling: Option<f64>,
     pub(crate) thermal_ratio: Option<f64>,
+    pub(crate) load_jump: Option<f64>,
 }
 
 /// `[protection]`: fault limits and restarts. The drive's other checks (sensor plausibility, overload,
@@ -853,6 +854,13 @@ impl Config {
         if let Some(thermal_ratio) = self.ekf.thermal_ratio {
             drive.adaptive = drive.adaptive.map(|a| AdaptiveSettings { thermal_ratio, ..a });
         }
+        if let Some(torque) = self.ekf.load_jump {
+            let fitted = LoadJump::fitted(&drive.motor, self.motor.max_phase_current);
+            drive.adaptive = drive.adaptive.map(|a| AdaptiveSettings {
+                load_jump: (torque > 0.0).then(|| LoadJump { torque, ..a.load_jump.unwrap_or(fitted) }),
+                ..a
+            });
+        }
         drive.load_torque = self.ekf.load_torque.unwrap_or(false).then(|| {
             LoadSettings::for_rated_torque(self.motor.rated_torque)
                 .resampled(TABLE_III.sampling_period, self.control.sampling_period)
@@ -1013,6 +1021,7 @@ impl Config {
                 ),
                 held_settling: Some(drive.adaptive.map_or(0.0, |a| a.held_settling)),
                 thermal_ratio: Some(drive.adaptive.map_or(0.0, |a| a.thermal_ratio)),
+                load_jump: Some(drive.adaptive.and_then(|a| a.load_jump).map_or(0.0, |j| j.torque)),
             },
             scenario: ScenarioSection {
                 preset: self.scenario.preset,

@@ -224,6 +224,12 @@ pub(crate) const KEYS: &[Key] = &[
         0.0,
         "the relative change of ψf that heating brings with a relative change of Rs: below the split, where Rs adapts and ψf is held, ψf walks with Rs in this ratio; an NdFeB magnet's −0.1 %/K against copper's +0.39 %/K is −0.25 with the magnet as warm as the winding; on the thermal ramp (docs/results.md, \"Thermal drift\") −0.3 costs 1.9 % of Rs at 800 rpm on average and −0.2 0.3 %; 0 holds ψf; default −0.25, and 0 with parameters_ahead = false",
     ),
+    real(
+        "ekf.load_jump",
+        0.0,
+        1e4,
+        "the standard deviation (N m) of a jump of the load the adaptive EKF tests each sample for below the speed where the back-EMF equals the resistance's drop at the current limit (motor.stator_resistance · motor.max_phase_current / ψf) and below 80 % of motor.max_phase_current: where a jump explains the currents by more than 1 nat, and asks for at most 3 times this, the sample is taken again with the load's and the speed's uncertainty widened along it, so that the speed, not Rs, follows a step of the load (docs/results.md, \"A load that jumps\"); 0 tests for none; default the magnet's torque at the current limit, 1.5 · pole_pairs · ψf · max_phase_current, and 0 with parameters_ahead = false",
+    ),
     typed(
         "ekf.d_axis_flux",
         "true or false",
