@@ -16,6 +16,10 @@
 //! * `drive/adaptive_at_estimate_step/f64`: the same with `AdaptiveSettings::at_estimate` (the textbook
 //!   form: every column at the estimate, no settling), the baseline of the row above.
 //! * `drive/load_step/f64`: the 5-state EKF with the load torque as a state, through the same seam.
+//! * `drive/adaptive_step/f64/low_speed`: the adaptive estimator on the last 0.2 s of `low-speed`
+//!   (100 rpm under rated torque), where it tests each sample for a jump of the load (a copy of the
+//!   filter, and the test's Jacobian where the NIS allows a jump); `…/no_jump_test`, the same without
+//!   the test (`load_jump: None`), its baseline.
 //! * `drive/control_step`: the whole control step of the no_std core, [`Drive::step`]: sample checks and
 //!   monitors, EKF prediction over the last period and update, speed and current loops, SVPWM; with
 //!   the default (adaptive) estimator and with the 4-state EKF. Target: ≤ 250 ns (f64, 4-state).
@@ -47,6 +51,14 @@ use sensorless_sim::{Record, Scenario, SimConfig, run};
 
 const TS: f64 = 500e-6;
 const BUDGET_NS: f64 = 500e3;
+
+/// The last 0.2 s of the `low-speed` scenario: 100 rpm at rated torque, where the adaptive estimator
+/// tests each sample for a jump of the load.
+fn low_speed_recording() -> Vec<Record> {
+    let trace = run(&SimConfig::chbeb2009(), &Scenario::low_speed(100.0)).expect("the low-speed preset runs");
+    let end = Scenario::low_speed(100.0).duration;
+    trace.window(end - 0.2, end).copied().collect()
+}
 
 /// The last 0.2 s of the `steps` scenario: 4000 rpm at rated torque.
 fn recording() -> Vec<Record> {
@@ -111,11 +123,13 @@ impl<E: Estimator<f64> + Clone> EstimatorReplay<E> {
         estimator
             .seed(Seed { angle: r0.theta, omega, sigma: 0.01, speed_sigma: Some(1.0), currents: None })
             .expect("a valid seed");
+        // A record's voltage is the one held over the coming sample; the estimator's input is the
+        // one held over the last, which led to the currents measured now.
         let inputs = records
-            .iter()
-            .map(|r| EstimatorInput {
-                i_ab: AlphaBeta::new(r.i_alpha_meas, r.i_beta_meas),
-                v_ab: Some(AlphaBeta::new(r.v_alpha, r.v_beta)),
+            .windows(2)
+            .map(|w| EstimatorInput {
+                i_ab: AlphaBeta::new(w[1].i_alpha_meas, w[1].i_beta_meas),
+                v_ab: Some(AlphaBeta::new(w[0].v_alpha, w[0].v_beta)),
                 dt: TS,
             })
             .collect();
@@ -137,10 +151,25 @@ impl<E: Estimator<f64> + Clone> EstimatorReplay<E> {
 }
 
 type AdaptiveReplay = EstimatorReplay<AdaptiveEstimator<f64>>;
+
+impl AdaptiveReplay {
+    /// The samples of one pass of the replay, those whose NIS let the test for a jump of the load run
+    /// its Jacobian (above 4.5), and the jumps taken.
+    fn jumps(&self) -> (usize, usize, u32) {
+        let mut e = self.estimator.clone();
+        let tested = self
+            .inputs
+            .iter()
+            .filter(|i| e.update(i).ok().and_then(|x| x.nis).is_some_and(|n| n > 4.5))
+            .count();
+        (self.inputs.len(), tested, e.load_jumps())
+    }
+}
 type LoadReplay = EstimatorReplay<EkfEstimator<f64, LoadTorqueModel<f64>, 5>>;
 /// The estimators with more states than the 4-state EKF: the adaptive estimator with its default
-/// settings and with `AdaptiveSettings::at_estimate`, and the 5-state one.
-type MoreStates = (AdaptiveReplay, AdaptiveReplay, LoadReplay);
+/// settings and with `AdaptiveSettings::at_estimate`, and the 5-state one; the adaptive estimator at
+/// 100 rpm with its default settings and without the test for a jump of the load.
+type MoreStates = (AdaptiveReplay, AdaptiveReplay, LoadReplay, AdaptiveReplay, AdaptiveReplay);
 
 struct ControlReplay<T: Scalar> {
     samples: Vec<Sample<T>>,
@@ -250,10 +279,14 @@ fn setup() -> (EkfReplays, MoreStates, ControlReplays) {
     let load =
         LoadTorqueModel::new(&s.motor, &s.ekf, LoadSettings::for_rated_torque(3.3)).expect("valid model");
     let load = EkfEstimator::new(load, s.ekf).expect("valid estimator");
+    let low = low_speed_recording();
+    let no_jump = adaptive(AdaptiveSettings { load_jump: None, ..AdaptiveSettings::chbeb2009() });
     let more = (
-        EstimatorReplay::new(&rec, fitted),
+        EstimatorReplay::new(&rec, fitted.clone()),
         EstimatorReplay::new(&rec, at_estimate),
         EstimatorReplay::new(&rec, load),
+        EstimatorReplay::new(&low, fitted),
+        EstimatorReplay::new(&low, no_jump),
     );
     let control = [("adaptive", true), ("four_state", false)]
         .into_iter()
@@ -274,6 +307,8 @@ fn cases<'a>(ekf: &'a EkfReplays, more: &'a MoreStates, control: &'a ControlRepl
     rows.push(("adaptive_step/f64".into(), Box::new(|n| more.0.run(n)), Some(250.0)));
     rows.push(("adaptive_at_estimate_step/f64".into(), Box::new(|n| more.1.run(n)), None));
     rows.push(("load_step/f64".into(), Box::new(|n| more.2.run(n)), None));
+    rows.push(("adaptive_step/f64/low_speed".into(), Box::new(|n| more.3.run(n)), None));
+    rows.push(("adaptive_step/f64/low_speed/no_jump_test".into(), Box::new(|n| more.4.run(n)), None));
     for (name, c64, _) in control {
         let target = (*name == "four_state").then_some(250.0);
         rows.push((format!("control_step/f64/{name}"), Box::new(|n| c64.run(n)), target));
@@ -297,6 +332,10 @@ fn benches(c: &mut Criterion) {
     for (name, run, target) in &rows {
         report(&format!("drive/{name}"), time_per_step(N, run), *target);
     }
+    let (samples, tested, jumps) = more.3.jumps();
+    println!(
+        "drive/adaptive_step/f64/low_speed: of the replay's {samples} samples {tested} ran the load-jump test's Jacobian, {jumps} took a jump"
+    );
 }
 
 fn time(n: u64, f: impl Fn(u64)) -> std::time::Duration {
