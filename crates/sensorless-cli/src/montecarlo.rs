@@ -163,7 +163,7 @@ fn describe(m: &Mismatch) -> String {
 }
 
 /// The figures reported per run, in the order of `runs.csv` and of each cell's statistics.
-const FIGURES: [&str; 14] = [
+const FIGURES: [&str; 15] = [
     "angle_error_mean_deg",
     "angle_error_std_deg",
     "mean_abs_plus_2sigma_deg",
@@ -178,6 +178,7 @@ const FIGURES: [&str; 14] = [
     "worst_through_zero_deg",
     "rs_error_end_pct",
     "psi_f_error_end_pct",
+    "load_jumps",
 ];
 
 /// The index of `mean_abs_plus_2sigma_deg` in [`FIGURES`].
@@ -468,6 +469,7 @@ fn row(cell: usize, mismatch: Mismatch, seed: u64, window: Option<(f64, f64)>, t
             worst_through_zero(trace),
             rs,
             psi_f,
+            s.load_jumps.map(f64::from),
         ],
     }
 }

@@ -210,6 +210,10 @@ pub(crate) struct SummaryJson<'a> {
     final_speed_rpm: f64,
     final_speed_hat_rpm: f64,
     nis_mean: Option<f64>,
+    /// The samples the adaptive estimator took again with a jump of the load; absent for the 4-state
+    /// and 5-state EKFs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    load_jumps: Option<u32>,
     final_phase: String,
     catches: Vec<CatchJson>,
     detections: Vec<DetectionJson>,
@@ -254,6 +258,7 @@ pub(crate) fn summary<'a>(v: &'a Validated, trace: &Trace) -> SummaryJson<'a> {
         final_speed_rpm: s.final_speed_rpm,
         final_speed_hat_rpm: s.final_speed_hat_rpm,
         nis_mean: s.nis_mean,
+        load_jumps: s.load_jumps,
         final_phase: s.final_phase.name().to_string(),
         catches: s.catches.iter().map(CatchJson::from).collect(),
         detections: s.detections.iter().map(DetectionJson::from).collect(),

@@ -35,7 +35,7 @@ fn csv(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
-const FIGURES: [&str; 14] = [
+const FIGURES: [&str; 15] = [
     "angle_error_mean_deg",
     "angle_error_std_deg",
     "mean_abs_plus_2sigma_deg",
@@ -50,6 +50,7 @@ const FIGURES: [&str; 14] = [
     "worst_through_zero_deg",
     "rs_error_end_pct",
     "psi_f_error_end_pct",
+    "load_jumps",
 ];
 
 /// The estimator's factors every row and cell carries.
@@ -213,6 +214,7 @@ fn a_grid_reports_every_cell_and_the_same_seeds_give_the_same_output() {
     assert_eq!(at, [(1.0, 1.0), (1.0, 1.05), (1.5, 1.0), (1.5, 1.05)]);
     assert_eq!(cells[0]["faulted"], 0);
     assert_eq!(cells[0]["rs_error_end_pct"]["count"], 0, "the 4-state EKF learns no Rs");
+    assert_eq!(cells[0]["load_jumps"]["count"], 0, "nor tests for a jump of the load");
     assert!(cells[2]["faulted"].as_u64().unwrap() > 0, "{}", cells[2]);
     assert!(s["not_running"].as_u64().unwrap() > 0);
     assert!(stderr(&o).contains("do not end in closed-loop control"), "{}", stderr(&o));

@@ -1184,6 +1184,11 @@ impl<T: Scalar> Estimator<T> for AdaptiveEstimator<T> {
         Some(self.parameters())
     }
 
+    /// [`AdaptiveEstimator::load_jumps`], or `None` with no jump to test for.
+    fn load_jumps(&self) -> Option<u32> {
+        self.settings.load_jump.map(|_| self.jumps)
+    }
+
     /// Takes `Rs` and `ψf` back to their values and variances at the last seed. A run that ends in a
     /// fault may have learned the fault: seeded 180° off, the magnet flux read half the motor's, and
     /// every restart then began from it and diverged again.

@@ -143,6 +143,10 @@ impl<T: Scalar> Estimator<T> for DefaultEstimator<T> {
         either!(self, e => e.learned_parameters())
     }
 
+    fn load_jumps(&self) -> Option<u32> {
+        either!(self, e => Estimator::load_jumps(e))
+    }
+
     fn faulted(&mut self) {
         either!(self, e => e.faulted());
     }

@@ -176,6 +176,13 @@ pub trait Estimator<T> {
         None
     }
 
+    /// How many samples the estimator has taken again with a jump of the load, for telemetry
+    /// ([`AdaptiveEstimator::load_jumps`](crate::adaptive::AdaptiveEstimator::load_jumps)); `None`, the
+    /// default, for one that does not test for them.
+    fn load_jumps(&self) -> Option<u32> {
+        None
+    }
+
     /// The drive has faulted while this estimator ran: what it learned since its last seed may be the
     /// fault's doing (a divergence, a wrong polarity) rather than the motor's. The default does
     /// nothing: an estimator that learns nothing beyond its state has nothing to forget.
@@ -198,6 +205,9 @@ impl<T, E: Estimator<T> + ?Sized> Estimator<T> for &mut E {
     }
     fn learned_parameters(&self) -> Option<(T, T)> {
         (**self).learned_parameters()
+    }
+    fn load_jumps(&self) -> Option<u32> {
+        (**self).load_jumps()
     }
     fn faulted(&mut self) {
         (**self).faulted();

@@ -578,7 +578,7 @@ where
         let b = &r.backward;
         let mech = |x: f64| x.to_degrees() / np;
         let backward = (mech(b.largest), mech(b.total), mech(b.before_fault.unwrap_or(b.largest)));
-        let summary = summarise(
+        let mut summary = summarise(
             self.scenario,
             &r.records,
             r.run_start,
@@ -587,6 +587,7 @@ where
             r.events,
             self.drive.phase(),
         );
+        summary.load_jumps = self.drive.estimator().load_jumps();
         Trace { sample_time: self.ts, records: r.records, pulses: r.pulses, summary }
     }
 }

@@ -313,6 +313,9 @@ pub struct Summary {
     pub faults: Vec<FaultRecord>,
     /// Phase at the end.
     pub final_phase: PhaseKind,
+    /// The samples the estimator took again with a jump of the load (`sensorless_drive::adaptive`,
+    /// *A load that jumps*); `None` for an estimator that does not test for them.
+    pub load_jumps: Option<u32>,
 }
 
 /// Everything a run produced.
@@ -404,6 +407,7 @@ pub(crate) fn summarise(
         commissionings: events.commissionings,
         faults: events.faults,
         final_phase: phase,
+        load_jumps: None,
     }
 }
 

@@ -344,7 +344,7 @@ fn a_rated_step_at_low_speed_is_taken_by_the_load_not_the_resistance() {
     }
     let results = parallel_map_on(threads(), &items, |&(d, seed)| {
         let t = run(&SimConfig { seed, ..drives[d].clone() }, &sc).unwrap();
-        (t.summary.faults.len(), accuracy(&t))
+        (t.summary.faults.len(), accuracy(&t), t.summary.load_jumps)
     });
     let of =
         |d: usize| results.iter().zip(&items).filter(|(_, i)| i.0 == d).map(|(r, _)| *r).collect::<Vec<_>>();
@@ -359,7 +359,25 @@ fn a_rated_step_at_low_speed_is_taken_by_the_load_not_the_resistance() {
         mean(2)
     );
     assert_eq!(faults(0), 0);
+    // Every run took the step as a jump; without the test there is none to count.
+    assert!(of(0).iter().all(|r| r.2.is_some_and(|n| n >= 1)), "{:?}", of(0));
+    assert!(of(1).iter().chain(&of(2)).all(|r| r.2.is_none()));
     assert!(faults(1) >= 10, "{}", faults(1));
     assert_eq!(faults(2), 0);
     assert!(mean(0) <= 1.5 * mean(2), "{} against {}", mean(0), mean(2));
+}
+
+/// The test for a jump of the load stays out of the built-in motor's paper scenario (1 µs of dead
+/// time, told the right values and told `Rs` ×1.5, `ψf` ×0.9): no jump taken on 10 seeds each.
+#[test]
+fn the_paper_scenario_takes_no_load_jump() {
+    let items: Vec<(u64, bool)> = (1..=10).flat_map(|seed| [(seed, false), (seed, true)]).collect();
+    let jumps = parallel_map_on(threads(), &items, |&(seed, told_wrong)| {
+        let mut sc = Scenario::paper();
+        if told_wrong {
+            sc.mismatch = wrong(1.5, 0.9);
+        }
+        run(&SimConfig { seed, ..drive(true) }, &sc).unwrap().summary.load_jumps
+    });
+    assert!(jumps.iter().all(|&j| j == Some(0)), "{jumps:?}");
 }
